@@ -1,0 +1,3 @@
+from navbridge.cli import main
+
+raise SystemExit(main())
