@@ -56,9 +56,7 @@ class FieldSpec:
         return struct.calcsize("<" + self.struct_code)
 
 
-def spec(
-    wire: str, unit: str = "", scale: float = 1.0, doc: str = "", since: int = 0
-) -> Any:
+def spec(wire: str, unit: str = "", scale: float = 1.0, doc: str = "", since: int = 0) -> Any:
     """A dataclass field declaring one payload field (use as the field's default)."""
     meta = {SPEC_KEY: FieldSpec(wire, unit, scale, doc, since)}
     if since:
@@ -139,12 +137,17 @@ class Layout:
 
     def doc_table(self) -> str:
         """The layout as a Markdown table, for the docs."""
-        rows = ["| offset | field | type | unit | scale | since N | meaning |", "|---|---|---|---|---|---|---|"]
+        rows = [
+            "| offset | field | type | unit | scale | since N | meaning |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for f in self.fields:
             s = f.spec
             since = str(s.since) if s.since else ""
             scale = "" if s.scale == 1.0 else f"{s.scale:.9g}"
-            rows.append(f"| {f.offset} | {f.name} | {s.wire} | {s.unit} | {scale} | {since} | {s.doc} |")
+            rows.append(
+                f"| {f.offset} | {f.name} | {s.wire} | {s.unit} | {scale} | {since} | {s.doc} |"
+            )
         return "\n".join(rows)
 
 

@@ -1,0 +1,277 @@
+"""The configuration: a TOML file, validated by pydantic models that reject unknown keys.
+
+Every setting has a default, so an empty file (or none) is a valid configuration. Command-line
+flags are merged into the file's table before validation, so a bad flag is reported by the key it
+sets, exactly like a bad file. Any problem raises :class:`ConfigError` with one line that names
+the key; the CLI prints it and exits with status 78 (EX_CONFIG), which systemd does not restart.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import socket
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator
+
+EX_CONFIG = 78
+
+
+class ConfigError(Exception):
+    """A configuration problem, with a one-line message naming the key."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# Endpoints
+
+
+@dataclass(frozen=True, slots=True)
+class Endpoint:
+    """A MAVLink UDP endpoint.
+
+    ``udp:HOST:PORT`` sends to a ground station listening at HOST:PORT and takes its replies on
+    the same socket (MAVProxy's ``--out udp:``, mavlink-router's Normal mode).
+    ``udpin:HOST:PORT`` listens at HOST:PORT and sends to every peer heard from recently
+    (mavlink-router's Server mode, pymavlink's ``udpin:``).
+    """
+
+    kind: Literal["udp", "udpin"]
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"{self.kind}:{host}:{self.port}"
+
+    def describe(self) -> str:
+        if self.kind == "udp":
+            return f"{self}: sending to a ground station listening on {self.host}:{self.port}"
+        return f"{self}: listening on {self.host}:{self.port}, answering every peer heard"
+
+
+_ENDPOINT_RE = re.compile(r"^(udp|udpout|udpin):(\[[^\]]+\]|[^:\[\]]+):(\d+)$")
+
+
+def parse_endpoint(text: str) -> Endpoint:
+    m = _ENDPOINT_RE.match(text.strip())
+    if not m:
+        raise ValueError(f"{text!r} is not udp:HOST:PORT or udpin:HOST:PORT")
+    kind, host, port_text = m.groups()
+    port = int(port_text)
+    if not 1 <= port <= 65535:
+        raise ValueError(f"port {port} in {text!r} is not 1..65535")
+    return Endpoint("udpin" if kind == "udpin" else "udp", host.strip("[]"), port)
+
+
+# ---------------------------------------------------------------------------------------------
+# Sections
+
+EVERY_FRAME = math.inf
+
+
+def _parse_rate(value: Any) -> Any:
+    if isinstance(value, str) and value.strip().lower() == "frame":
+        return EVERY_FRAME
+    return value
+
+
+# A message rate: Hz (at most that often), 0 = off, or "frame" (inf) = with every device frame.
+Rate = Annotated[float, BeforeValidator(_parse_rate), Field(ge=0)]
+
+
+class SerialConfig(_Model):
+    port: str = Field("/dev/ttyUSB0", min_length=1)
+    """A device path (prefer /dev/serial/by-id/...) or a pyserial URL (socket://, rfc2217://)."""
+    baud: Annotated[int, Field(ge=50, le=4_000_000)] = 115200
+    reconnect_interval: Annotated[float, Field(gt=0, le=60)] = 1.0
+
+
+class DeviceConfig(_Model):
+    dual_antenna: bool = False
+    """A dual-antenna heading module is fitted: HDT = 0 then means north, not "no heading"."""
+    silent_timeout: Annotated[float, Field(gt=0, le=60)] = 1.0
+    """Seconds without a frame after which the device counts as silent."""
+
+
+class RatesConfig(_Model):
+    attitude: Rate = EVERY_FRAME
+    global_position_int: Rate = EVERY_FRAME
+    vfr_hud: Rate = EVERY_FRAME
+    gps_raw_int: Rate = 5.0
+    altitude: Rate = 5.0
+    attitude_quaternion: Rate = 0.0
+    scaled_pressure: Rate = 1.0
+    heartbeat: Rate = 1.0
+    sys_status: Rate = 1.0
+    system_time: Rate = 1.0
+
+
+class MavlinkConfig(_Model):
+    endpoints: list[str] = Field(default_factory=lambda: ["udp:127.0.0.1:14550"])
+    identity: Literal["vehicle", "component"] = "vehicle"
+    system_id: Annotated[int, Field(ge=1, le=255)] = 1
+    component_id: Annotated[int, Field(ge=1, le=255)] | None = None
+    """Default 1 (MAV_COMP_ID_AUTOPILOT1) as a vehicle, 220 (MAV_COMP_ID_GPS) as a component."""
+    vehicle_type: str | int = "GENERIC"
+    """The HEARTBEAT's MAV_TYPE as a vehicle: a name without MAV_TYPE_ (GENERIC, FIXED_WING,
+    QUADROTOR, GROUND_ROVER, SURFACE_BOAT...) or a number."""
+    peer_timeout: Annotated[float, Field(gt=0)] = 10.0
+    """udpin endpoints stop sending to a peer not heard from for this many seconds."""
+    rates: RatesConfig = Field(default_factory=RatesConfig)
+
+    @field_validator("endpoints")
+    @classmethod
+    def _check_endpoints(cls, value: list[str]) -> list[str]:
+        for text in value:
+            parse_endpoint(text)
+        return value
+
+    @field_validator("vehicle_type")
+    @classmethod
+    def _check_vehicle_type(cls, value: str | int) -> str | int:
+        mav_type_number(value)
+        return value
+
+    def parsed_endpoints(self) -> list[Endpoint]:
+        return [parse_endpoint(e) for e in self.endpoints]
+
+    @property
+    def effective_component_id(self) -> int:
+        if self.component_id is not None:
+            return self.component_id
+        return 1 if self.identity == "vehicle" else 220
+
+
+class MqttConfig(_Model):
+    url: str | None = None
+    """mqtt://[user@]host[:port] or mqtts://...; unset = no MQTT."""
+    topic_prefix: str = Field("navbridge", min_length=1)
+    device_id: str | None = None
+    """Default: this machine's host name."""
+    rate: Annotated[float, Field(ge=0)] = 10.0
+    """nav messages per second (decimated); 0 = every frame."""
+    qos: Literal[0, 1, 2] = 0
+    ca_file: Path | None = None
+    username: str | None = None
+    password_file: Path | None = None
+    """A file holding the password; or set NAVBRIDGE_MQTT_PASSWORD in the environment."""
+    queue_size: Annotated[int, Field(ge=1)] = 1000
+
+    @field_validator("url")
+    @classmethod
+    def _check_url(cls, value: str | None) -> str | None:
+        if value is not None and not re.match(r"^mqtts?://", value):
+            raise ValueError(f"{value!r} is not mqtt://host[:port] or mqtts://host[:port]")
+        return value
+
+    @property
+    def effective_device_id(self) -> str:
+        return self.device_id or socket.gethostname()
+
+
+class MagcalConfig(_Model):
+    poll_rate: Annotated[float, Field(gt=0, le=50)] = 5.0
+    """0x04 progress queries per second while a calibration runs."""
+    timeout: Annotated[float, Field(gt=0)] = 5.0
+    """A calibration whose device has not answered a poll for this long ends as failed."""
+
+
+class Config(_Model):
+    serial: SerialConfig = Field(default_factory=SerialConfig)
+    device: DeviceConfig = Field(default_factory=DeviceConfig)
+    mavlink: MavlinkConfig = Field(default_factory=MavlinkConfig)
+    mqtt: MqttConfig = Field(default_factory=MqttConfig)
+    magcal: MagcalConfig = Field(default_factory=MagcalConfig)
+    log_level: Literal["debug", "info", "warning", "error"] = "info"
+
+
+# ---------------------------------------------------------------------------------------------
+# MAV_TYPE names
+
+
+def mav_type_number(value: str | int) -> int:
+    """A MAV_TYPE given by name ("FIXED_WING" or "MAV_TYPE_FIXED_WING") or number."""
+    from navbridge.mavlink.dialect import mavlink
+
+    if isinstance(value, int):
+        if value not in mavlink.enums["MAV_TYPE"]:
+            raise ValueError(f"{value} is not a MAV_TYPE")
+        return value
+    name = value.upper()
+    if not name.startswith("MAV_TYPE_"):
+        name = "MAV_TYPE_" + name
+    number = getattr(mavlink, name, None)
+    if not isinstance(number, int):
+        raise ValueError(f"{value!r} is not a MAV_TYPE name (GENERIC, FIXED_WING, QUADROTOR...)")
+    return number
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading
+
+
+def _format_error(err: ValidationError, origin: str) -> str:
+    first = err.errors()[0]
+    key = ".".join(str(p) for p in first["loc"]) or "(top level)"
+    msg = first["msg"]
+    if first["type"] == "extra_forbidden":
+        msg = "unknown key"
+    elif msg.startswith("Value error, "):
+        msg = msg.removeprefix("Value error, ")
+    more = len(err.errors()) - 1
+    tail = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
+    return f"{origin}: {key}: {msg}{tail}"
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read: {exc}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def load_config(path: Path | None = None, overrides: dict[str, Any] | None = None) -> Config:
+    """The validated configuration from ``path`` (None: defaults) with ``overrides`` applied.
+
+    ``overrides`` is a nested table like the file's, from command-line flags.
+    """
+    raw = read_toml(path) if path is not None else {}
+    origin = str(path) if path is not None else "configuration"
+    if overrides:
+        # Validate the file alone first, so a bad file is blamed on the file.
+        if path is not None:
+            _validate(raw, origin)
+        raw = _merge(raw, overrides)
+        origin = "command line" if path is None else f"{path} with the command line"
+    return _validate(raw, origin)
+
+
+def _validate(raw: dict[str, Any], origin: str) -> Config:
+    try:
+        return Config.model_validate(raw)
+    except ValidationError as err:
+        raise ConfigError(_format_error(err, origin)) from None
