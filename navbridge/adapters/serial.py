@@ -1,0 +1,165 @@
+"""The serial adapter: opens the NAV device, reads it, writes commands, reconnects forever.
+
+An unplugged USB adapter is normal life, not an error: the link retries the same path every
+``reconnect_interval`` seconds for as long as the daemon runs, and a port that does not exist at
+start is the same case. Reading never waits on writing: writes go to the transport's buffer.
+
+Device paths and ``socket://`` URLs go through pyserial-asyncio-fast, which reads on the event
+loop. Other pyserial URLs (``rfc2217://``, ``loop://``...) have no file descriptor to watch, so
+they are read by a thread that hands each chunk to the loop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import urllib.parse
+from collections.abc import Callable
+
+import serial
+import serial_asyncio_fast
+
+log = logging.getLogger("navbridge.serial")
+
+# How much one read may return; a 200 Hz stream of 134-byte frames is ~27 kB/s.
+_READ_SIZE = 4096
+
+
+class _Protocol(asyncio.Protocol):
+    def __init__(self, link: SerialLink) -> None:
+        self._link = link
+        self.lost: asyncio.Future[Exception | None] = asyncio.get_running_loop().create_future()
+
+    def data_received(self, data: bytes) -> None:
+        self._link._received(data)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if not self.lost.done():
+            self.lost.set_result(exc)
+
+
+class SerialLink:
+    """The connection to the device, kept open for as long as ``run()`` runs."""
+
+    def __init__(
+        self,
+        port: str,
+        baud: int,
+        on_data: Callable[[bytes], None],
+        on_connected: Callable[[bool], None] = lambda _: None,
+        reconnect_interval: float = 1.0,
+    ) -> None:
+        self.port = port
+        self.baud = baud
+        self.reconnect_interval = reconnect_interval
+        self._on_data = on_data
+        self._on_connected = on_connected
+        self._write: Callable[[bytes], None] | None = None
+        self.connected = False
+        self.connects = 0  # successful opens, for status displays
+        self.bytes_read = 0
+        self.bytes_written = 0
+        self.writes_dropped = 0  # commands that found no device to go to
+
+    def write(self, data: bytes) -> bool:
+        """Queue ``data`` for the device without blocking; False when no device is open."""
+        if self._write is None:
+            self.writes_dropped += 1
+            return False
+        self._write(data)
+        self.bytes_written += len(data)
+        return True
+
+    def _received(self, data: bytes) -> None:
+        self.bytes_read += len(data)
+        self._on_data(data)
+
+    async def run(self) -> None:
+        """Open, read until the device goes away, wait, and open again; until cancelled."""
+        waiting_logged = False
+        while True:
+            try:
+                reason = await self._session()
+            except (serial.SerialException, OSError, ValueError) as exc:
+                # Not there (yet): say so once, then keep trying quietly.
+                if not waiting_logged:
+                    log.warning("waiting for %s: %s", self.port, _reason(exc))
+                    waiting_logged = True
+                else:
+                    log.debug("still waiting for %s: %s", self.port, _reason(exc))
+            else:
+                log.warning("lost %s: %s; reconnecting", self.port, reason)
+                waiting_logged = False
+            await asyncio.sleep(self.reconnect_interval)
+
+    async def _session(self) -> str:
+        """One connection from open to loss; returns why it ended."""
+        scheme = urllib.parse.urlparse(self.port).scheme
+        if scheme in ("", "socket"):
+            return await self._session_asyncio()
+        return await self._session_thread()
+
+    async def _session_asyncio(self) -> str:
+        loop = asyncio.get_running_loop()
+        transport, protocol = await serial_asyncio_fast.create_serial_connection(
+            loop, lambda: _Protocol(self), self.port, baudrate=self.baud, timeout=0
+        )
+        assert isinstance(protocol, _Protocol)
+        self._write = transport.write
+        self._up()
+        try:
+            exc = await protocol.lost
+        finally:
+            self._down()
+            transport.close()
+        return _reason(exc) if exc else "closed"
+
+    async def _session_thread(self) -> str:
+        loop = asyncio.get_running_loop()
+        port = await loop.run_in_executor(
+            None, lambda: serial.serial_for_url(self.port, baudrate=self.baud, timeout=0.1)
+        )
+        stop = False
+
+        def reader() -> str:
+            while not stop:
+                try:
+                    data = port.read(_READ_SIZE)
+                except (serial.SerialException, OSError) as exc:
+                    return _reason(exc)
+                if data:
+                    loop.call_soon_threadsafe(self._received, data)
+            return "closed"
+
+        def write(data: bytes) -> None:
+            # The write lands in the port's own buffer (or socket) quickly; do it off the loop.
+            loop.run_in_executor(None, port.write, data)
+
+        self._write = write
+        self._up()
+        try:
+            return await loop.run_in_executor(None, reader)
+        finally:
+            stop = True
+            self._down()
+            await loop.run_in_executor(None, port.close)
+
+    def _up(self) -> None:
+        self.connected = True
+        self.connects += 1
+        log.info("connected to %s at %d baud", self.port, self.baud)
+        self._on_connected(True)
+
+    def _down(self) -> None:
+        self._write = None
+        if self.connected:
+            self.connected = False
+            self._on_connected(False)
+
+
+def _reason(exc: BaseException | None) -> str:
+    if exc is None:
+        return "closed"
+    text = str(exc) or type(exc).__name__
+    # pyserial wraps OSError texts as "[Errno 2] could not open port X: [Errno 2] No such ..."
+    return text.split(": ", 1)[-1] if text.startswith("[Errno") else text

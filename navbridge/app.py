@@ -1,0 +1,246 @@
+"""The daemon: builds the bridge from the configuration and runs its adapters in one TaskGroup.
+
+Everything with a clock, a socket or a file descriptor lives here or in ``adapters/``; the parts
+in ``nav/`` and ``mavlink/`` are handed bytes, messages and the time, and return the same.
+
+    serial bytes -> FrameDecoder -> NavFrame  -> Translator      -> MAVLink -> every endpoint
+                                 -> 0xA1      -> MagCalMachine   -> MAVLink -> every endpoint
+    endpoint datagrams -> MAVLink parser -> CommandHandler -> COMMAND_ACK, 0xCC -> serial
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from navbridge.adapters.serial import SerialLink
+from navbridge.adapters.udp import Address, UdpEndpoint
+from navbridge.config import Config
+from navbridge.mavlink.commands import CommandHandler
+from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.magcal import MagCalMachine, MagCalOutput
+from navbridge.mavlink.translate import Translator
+from navbridge.nav.decoder import FrameDecoder
+from navbridge.nav.encoder import encode_magcal_command
+from navbridge.nav.frames import MagCalStatus, NavFrame
+
+log = logging.getLogger("navbridge")
+
+# How often the periodic work runs: 1 Hz messages, calibration polls (5 Hz by default), silence.
+TICK_INTERVAL = 0.05
+
+
+class StartupError(Exception):
+    """The bridge cannot start as configured (an endpoint cannot be opened)."""
+
+
+@dataclass(slots=True)
+class InboundStats:
+    datagrams: int = 0
+    messages: int = 0
+    bad: int = 0  # unparsable bytes, bad CRCs, MAVLink we could not decode
+    own: int = 0  # our own messages echoed back by a router
+
+
+class Bridge:
+    """The wiring between the sans-I/O parts and the adapters."""
+
+    def __init__(
+        self,
+        config: Config,
+        clock: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
+        self.config = config
+        self.clock = clock
+        self.wall_clock = wall_clock
+        mav = config.mavlink
+        self.system_id = mav.system_id
+        self.component_id = mav.effective_component_id
+        self.decoder = FrameDecoder()
+        self.translator = Translator(mav, config.device, boot_time=clock())
+        self.magcal = MagCalMachine(config.magcal)
+        self.commands = CommandHandler(self.system_id, self.component_id, self.magcal)
+        self.encoder = mavlink.MAVLink(None, self.system_id, self.component_id)
+        self.serial = SerialLink(
+            config.serial.port,
+            config.serial.baud,
+            on_data=self.on_serial_data,
+            reconnect_interval=config.serial.reconnect_interval,
+        )
+        self.endpoints = [
+            UdpEndpoint(ep, self.on_datagram, clock, mav.peer_timeout)
+            for ep in mav.parsed_endpoints()
+        ]
+        self._parsers = {id(ep): _parser() for ep in self.endpoints}
+        self.inbound = InboundStats()
+        self.messages_out: dict[str, int] = {}
+        # Extra consumers of every packed message (tlog writers, tests): (bytes, message).
+        self.sinks: list[Callable[[bytes, MAVLinkMessage], None]] = []
+
+    # -- device -> ground stations ------------------------------------------------------------
+
+    def on_serial_data(self, data: bytes) -> None:
+        frames = self.decoder.feed(data)
+        if not frames:
+            return
+        now = self.clock()
+        unix_now = self.wall_clock()
+        for frame in frames:
+            if isinstance(frame, NavFrame):
+                self.send(self.translator.on_frame(frame, now, unix_now))
+            elif isinstance(frame, MagCalStatus):
+                self._apply(self.magcal.on_status(frame, now))
+
+    def send(self, messages: list[MAVLinkMessage]) -> None:
+        """Pack each message once and send the same bytes to every endpoint."""
+        counts = self.messages_out
+        for msg in messages:
+            buf = msg.pack(self.encoder)
+            for ep in self.endpoints:
+                ep.send(buf)
+            name = msg.get_type()
+            counts[name] = counts.get(name, 0) + 1
+            for sink in self.sinks:
+                sink(buf, msg)
+
+    def _apply(self, out: MagCalOutput) -> None:
+        self.send(out.messages)
+        for action in out.device:
+            self.serial.write(encode_magcal_command(action))
+
+    def tick(self) -> None:
+        now = self.clock()
+        self.send(
+            self.translator.tick(now, self.wall_clock(), self.serial.connected, self.decoder.stats)
+        )
+        self._apply(self.magcal.tick(now))
+
+    # -- ground stations -> device ------------------------------------------------------------
+
+    def on_datagram(self, data: bytes, endpoint: UdpEndpoint, addr: Address) -> None:
+        self.inbound.datagrams += 1
+        parser = self._parsers[id(endpoint)]
+        try:
+            messages = parser.parse_buffer(data) or []
+        except Exception:  # pymavlink raises a variety of errors on hostile input
+            self.inbound.bad += 1
+            _reset(parser)
+            return
+        # A datagram holds whole packets; a partial tail must not poison the next datagram.
+        _reset(parser)
+        now = self.clock()
+        for msg in messages:
+            if msg.get_type() == "BAD_DATA":
+                self.inbound.bad += 1
+                continue
+            self.inbound.messages += 1
+            if (
+                msg.get_srcSystem() == self.system_id
+                and msg.get_srcComponent() == self.component_id
+            ):
+                self.inbound.own += 1
+                continue
+            try:
+                answer = self.commands.handle(msg, now)
+            except Exception:
+                log.exception("could not handle %s", msg.get_type())
+                continue
+            if answer is None:
+                continue
+            self.send(answer.messages)
+            for action in answer.device:
+                self.serial.write(encode_magcal_command(action))
+
+    # -- running ------------------------------------------------------------------------------
+
+    async def open_endpoints(self) -> None:
+        for index, ep in enumerate(self.endpoints):
+            try:
+                await ep.open()
+            except OSError as exc:
+                for opened in self.endpoints[:index]:
+                    opened.close()
+                raise StartupError(
+                    f"mavlink.endpoints: {ep.endpoint}: cannot open: {exc.strerror or exc}"
+                ) from None
+            log.info("endpoint %s", ep.endpoint.describe())
+
+    def close(self) -> None:
+        for ep in self.endpoints:
+            ep.close()
+
+    async def _ticker(self) -> None:
+        while True:
+            self.tick()
+            await asyncio.sleep(TICK_INTERVAL)
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Run until ``stop`` is set; endpoints must be open."""
+        async with asyncio.TaskGroup() as tg:
+            tasks = [tg.create_task(self.serial.run()), tg.create_task(self._ticker())]
+            await stop.wait()
+            for task in tasks:
+                task.cancel()
+
+
+def _parser() -> mavlink.MAVLink:
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    return parser
+
+
+def _reset(parser: mavlink.MAVLink) -> None:
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+
+
+async def run_daemon(config: Config, simulate: object | None = None) -> int:
+    """The whole daemon until SIGTERM/SIGINT; returns the exit status.
+
+    ``simulate``: options for a built-in simulated device (navbridge.sim.serve), which then
+    takes the place of the serial port, on a real pseudo-terminal.
+    """
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, stop.set)
+
+    sim_task: asyncio.Task | None = None
+    if simulate is not None:
+        from navbridge.sim.serve import start_simulator
+
+        sim_task, port = await start_simulator(simulate)
+        config = config.model_copy(
+            update={"serial": config.serial.model_copy(update={"port": port})}
+        )
+        log.info("simulated NAV device on %s", port)
+
+    bridge = Bridge(config)
+    try:
+        await bridge.open_endpoints()
+        log.info(
+            "navbridge up: %s at %d baud -> %d endpoint(s), system %d component %d (%s)",
+            config.serial.port,
+            config.serial.baud,
+            len(bridge.endpoints),
+            bridge.system_id,
+            bridge.component_id,
+            config.mavlink.identity,
+        )
+        await bridge.run(stop)
+    finally:
+        bridge.close()
+        if sim_task is not None:
+            sim_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await sim_task
+    log.info("navbridge stopped")
+    return 0

@@ -1,0 +1,185 @@
+"""The ``navbridge`` command: subcommands -> configuration -> the daemon or a tool.
+
+Exit statuses follow sysexits.h, so systemd can tell a bad configuration (78, EX_CONFIG: do not
+restart) from a crash. No traceback reaches a user: unexpected errors print one line (the whole
+traceback with --log-level debug) and exit 70 (EX_SOFTWARE).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+from navbridge import __version__
+from navbridge.config import EX_CONFIG, Config, ConfigError, load_config
+
+EX_OK = 0
+EX_SOFTWARE = 70
+
+DEFAULT_CONFIG = Path("/etc/navbridge/navbridge.toml")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad flag in one line with EX_CONFIG, like a bad file."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EX_CONFIG, f"{self.prog}: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="navbridge",
+        description="Bridge a NAV30/NAV40/NAV50 GPS/INS unit to MAVLink 2 over UDP.",
+    )
+    parser.add_argument("--version", action="version", version=f"navbridge {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run the bridge", description="Run the bridge.")
+    run.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE",
+        help=f"TOML configuration (default: {DEFAULT_CONFIG} if it exists)",
+    )
+    run.add_argument("--serial", metavar="PORT_OR_URL", help="device path or pyserial URL")
+    run.add_argument("--baud", metavar="N", help="serial baud rate")
+    run.add_argument(
+        "--out",
+        action="append",
+        metavar="ENDPOINT",
+        help="MAVLink endpoint udp:HOST:PORT or udpin:HOST:PORT; repeat for several "
+        "(replaces the file's endpoints)",
+    )
+    run.add_argument("--mqtt", metavar="URL", help="MQTT broker mqtt://host[:port]")
+    run.add_argument("--log-level", choices=["debug", "info", "warning", "error"])
+    run.add_argument(
+        "--simulate",
+        action="store_true",
+        help="use the built-in simulated NAV device instead of a serial port",
+    )
+    run.add_argument(
+        "--sim-rate",
+        type=float,
+        default=10.0,
+        metavar="HZ",
+        help="frame rate of the simulated device (default 10)",
+    )
+
+    check = sub.add_parser(
+        "check-config", help="validate a configuration file", description="Validate FILE."
+    )
+    check.add_argument("file", type=Path, metavar="FILE")
+
+    sim = sub.add_parser(
+        "simulate",
+        help="run a stand-alone simulated NAV device",
+        description="A simulated NAV device on a pseudo-terminal or a TCP port.",
+    )
+    where = sim.add_mutually_exclusive_group()
+    where.add_argument("--pty", action="store_true", help="on a new pseudo-terminal (default)")
+    where.add_argument("--tcp", metavar="HOST:PORT", help="as a TCP server (socket://HOST:PORT)")
+    sim.add_argument("--rate", type=float, default=10.0, metavar="HZ", help="frames/s, 1-200")
+    sim.add_argument("--baud", type=int, default=115200, metavar="N")
+    sim.add_argument("--length", type=int, default=122, choices=[116, 122, 134])
+    sim.add_argument("--model", default="NAV50", choices=["NAV30", "NAV40", "NAV50"])
+    sim.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="FAULT",
+        help="inject a fault, e.g. noise=0.05, checksum=0.01, gps-loss=20:30, "
+        "sensor=gyro, magcal-fail=60; repeatable",
+    )
+    sim.add_argument("--seed", type=int, default=None)
+    return parser
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if args.serial is not None:
+        out.setdefault("serial", {})["port"] = args.serial
+    if args.baud is not None:
+        out.setdefault("serial", {})["baud"] = args.baud
+    if args.out:
+        out.setdefault("mavlink", {})["endpoints"] = args.out
+    if args.mqtt is not None:
+        out.setdefault("mqtt", {})["url"] = args.mqtt
+    if args.log_level is not None:
+        out["log_level"] = args.log_level
+    return out
+
+
+def _config_for_run(args: argparse.Namespace) -> Config:
+    path = args.config
+    if path is None and DEFAULT_CONFIG.exists():
+        path = DEFAULT_CONFIG
+    return load_config(path, _overrides(args))
+
+
+def setup_logging(level: str) -> None:
+    # journald adds the time stamp and the unit; one line per event, nothing per frame.
+    logging.basicConfig(
+        level=getattr(logging, level.upper()),
+        format="%(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    config = _config_for_run(args)
+    from navbridge.app import StartupError, run_daemon
+
+    setup_logging(config.log_level)
+    simulate = None
+    if args.simulate:
+        from navbridge.sim.serve import SimulatorOptions
+
+        simulate = SimulatorOptions(pty=True, rate=args.sim_rate)
+    try:
+        return asyncio.run(run_daemon(config, simulate))
+    except StartupError as exc:
+        print(f"navbridge: {exc}", file=sys.stderr)
+        return EX_CONFIG
+
+
+def _cmd_check_config(args: argparse.Namespace) -> int:
+    config = load_config(args.file)
+    endpoints = ", ".join(config.mavlink.endpoints) or "none"
+    print(f"{args.file}: valid ({config.serial.port} at {config.serial.baud} baud -> {endpoints})")
+    return EX_OK
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from navbridge.sim.serve import run_simulator, simulator_options_from_args
+
+    setup_logging("info")
+    return asyncio.run(run_simulator(simulator_options_from_args(args)))
+
+
+COMMANDS = {"run": _cmd_run, "check-config": _cmd_check_config, "simulate": _cmd_simulate}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EX_OK
+    debug = getattr(args, "log_level", None) == "debug"
+    try:
+        return COMMANDS[args.command](args)
+    except ConfigError as exc:
+        print(f"navbridge: config error: {exc}", file=sys.stderr)
+        return EX_CONFIG
+    except KeyboardInterrupt:
+        return 130
+    except Exception as exc:
+        if debug:
+            raise
+        print(f"navbridge: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EX_SOFTWARE

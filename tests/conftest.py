@@ -1,0 +1,37 @@
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from helpers import Daemon, PtyDevice, ground_station
+
+
+@pytest.fixture
+def device(tmp_path: Path) -> Iterator[PtyDevice]:
+    dev = PtyDevice(tmp_path / "nav0")
+    yield dev
+    dev.close()
+
+
+@pytest.fixture
+def gcs() -> Iterator[tuple[Any, int]]:
+    conn, port = ground_station()
+    yield conn, port
+    conn.close()
+
+
+@pytest.fixture
+def start_daemon(tmp_path: Path) -> Iterator[Callable[..., Daemon]]:
+    """Start the real daemon; every one started is stopped (and must exit 0) at teardown."""
+    started: list[Daemon] = []
+
+    def start(*args: str) -> Daemon:
+        d = Daemon(args, tmp_path / f"daemon{len(started)}.log")
+        started.append(d)
+        return d
+
+    yield start
+    for d in started:
+        d.stop()

@@ -1,0 +1,209 @@
+"""Real parts for end-to-end tests: a pseudo-terminal device, the daemon process, a ground station.
+
+Nothing here is a mock. ``PtyDevice`` is a real pseudo-terminal whose slave end the daemon opens
+as its serial port; ``Daemon`` is the real ``navbridge`` process; ``ground_station`` is pymavlink
+listening on a real UDP socket.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import tty
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil
+
+from navbridge.nav.encoder import encode_nav_frame
+from navbridge.nav.frames import DEG, NavFrame
+
+REPO = Path(__file__).resolve().parent.parent
+
+# A frame of plausible values: level flight near Zürich with a 3D fix, GPS week 2345 (mod 1024).
+BASE_FRAME = NavFrame(
+    counter=1,
+    state=1,
+    pitch=0.05,
+    roll=-0.1,
+    yaw=1.0,
+    yaw_gps=57.0 * DEG,
+    pitch_rate=0.01,
+    roll_rate=-0.02,
+    yaw_rate=0.03,
+    lon=8.5455940,
+    lat=47.3977420,
+    alt_baro=489.0,
+    alt_gps=488.5,
+    alt=488.25,
+    velocity_n=3.0,
+    velocity_e=4.0,
+    velocity_d=-0.5,
+    velocity_air=0.0,
+    accel_n=0.1,
+    accel_e=0.2,
+    accel_d=-9.81,
+    satellite_num=14,
+    hdop=0.87,
+    vdop=1.23,
+    gps_status=3,
+    gps_hh=12,
+    gps_mm=0,
+    gps_ss=0,
+    temperature=25,
+    HDT=0.0,
+    HDG_Dev=0.0,
+    redundancy=0x45,
+    GPS0_DT=0.2,
+    GPS1_DT=0.0,
+    GPS_vn=3.0,
+    GPS_ve=4.0,
+    GPS_vd=-0.5,
+    gps_ms=0,
+    gps_day=3,
+    gps_week=2345 % 1024,
+    ahrs_state=0,
+)
+
+
+def nav_frame(**changes: Any) -> NavFrame:
+    return dataclasses.replace(BASE_FRAME, **changes)
+
+
+def nav_bytes(length: int = 122, **changes: Any) -> bytes:
+    return encode_nav_frame(nav_frame(**changes), length)
+
+
+class PtyDevice:
+    """A NAV device on a real pseudo-terminal; the daemon opens ``path`` (a stable symlink)."""
+
+    def __init__(self, link: Path) -> None:
+        self.link = link
+        self.master: int | None = None
+        self.slave: int | None = None
+        self.received = bytearray()
+        self.plug()
+
+    def plug(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self.master, self.slave = master, slave
+        tmp = self.link.with_name(self.link.name + ".new")
+        tmp.unlink(missing_ok=True)
+        tmp.symlink_to(os.ttyname(slave))
+        tmp.replace(self.link)
+
+    def unplug(self) -> None:
+        """Close both ends, as a USB adapter pulled out: the daemon's reads fail."""
+        for fd in (self.master, self.slave):
+            if fd is not None:
+                os.close(fd)
+        self.master = self.slave = None
+
+    @property
+    def path(self) -> str:
+        return str(self.link)
+
+    def write(self, data: bytes) -> None:
+        assert self.master is not None
+        view = memoryview(data)
+        while view:
+            try:
+                n = os.write(self.master, view)
+            except BlockingIOError:
+                time.sleep(0.001)
+                continue
+            view = view[n:]
+
+    def read_available(self) -> bytes:
+        """Bytes the daemon wrote to the device since the last call."""
+        out = bytearray()
+        while self.master is not None:
+            try:
+                chunk = os.read(self.master, 4096)
+            except (BlockingIOError, OSError):
+                break
+            if not chunk:
+                break
+            out += chunk
+        self.received += out
+        return bytes(out)
+
+    def close(self) -> None:
+        self.unplug()
+        self.link.unlink(missing_ok=True)
+
+
+class Daemon:
+    """The real navbridge process."""
+
+    def __init__(self, args: Iterable[str], log_path: Path) -> None:
+        self.log_path = log_path
+        self._log = open(log_path, "wb")  # noqa: SIM115
+        self.args = [sys.executable, "-m", "navbridge", *args]
+        self.proc = subprocess.Popen(
+            self.args, stdout=self._log, stderr=subprocess.STDOUT, cwd=REPO
+        )
+
+    @property
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def stop(self, sig: int = signal.SIGTERM, timeout: float = 10.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+
+def ground_station() -> tuple[Any, int]:
+    """pymavlink listening on a free loopback port: (connection, port)."""
+    conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255)
+    return conn, conn.port.getsockname()[1]
+
+
+def wait_for(
+    gcs: Any,
+    type_: str | list[str],
+    timeout: float = 10.0,
+    condition: Callable[[Any], bool] = lambda m: True,
+) -> Any:
+    """The next message of ``type_`` satisfying ``condition``, or an AssertionError."""
+    deadline = time.monotonic() + timeout
+    while True:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise AssertionError(f"no {type_} within {timeout} s")
+        msg = gcs.recv_match(type=type_, blocking=True, timeout=min(remaining, 0.5))
+        if msg is not None and condition(msg):
+            return msg
+
+
+def drain(gcs: Any, seconds: float) -> list[Any]:
+    """Every message that arrives in the next ``seconds``."""
+    out = []
+    deadline = time.monotonic() + seconds
+    while (remaining := deadline - time.monotonic()) > 0:
+        msg = gcs.recv_match(blocking=True, timeout=min(remaining, 0.2))
+        if msg is not None and msg.get_type() != "BAD_DATA":
+            out.append(msg)
+    return out
+
+
+def isclose(a: float, b: float, tol: float = 1e-6) -> bool:
+    return math.isclose(a, b, rel_tol=0, abs_tol=tol)
