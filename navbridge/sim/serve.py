@@ -1,0 +1,399 @@
+"""The simulator's I/O: a SimulatedDevice behind a pseudo-terminal or a TCP port.
+
+The device core is pure; this module owns the file descriptors and the clock. Output follows a
+steady schedule (tick ``n`` at ``start + n / rate``, so nothing drifts, and a late tick is caught up
+by the device, which emits every frame due). Writes never block the event loop: what the reader
+does not take waits in a bounded backlog, and output beyond it is dropped whole, a chunk of whole
+frames at a time, and counted, as a real serial line loses what nobody reads.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import fcntl
+import math
+import os
+import signal
+import sys
+import termios
+import time
+import tty
+from collections.abc import AsyncIterator, Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from navbridge.nav.frames import NAV_LENGTH_DEFAULT
+from navbridge.sim.calibration import CalibrationTiming
+from navbridge.sim.device import SimulatedDevice, max_rate_for_baud
+from navbridge.sim.faults import FaultConfig, parse_faults
+from navbridge.sim.vehicle import Vehicle
+
+# Bytes the reader may fall behind by before output is dropped: about a second at 10 Hz.
+MAX_BACKLOG = 8192
+_READ_SIZE = 4096
+_MIN_TICK = 0.005  # s: at high rates, several frames per write rather than a wake-up per frame
+
+_BAUDS = {
+    int(name[1:]): getattr(termios, name)
+    for name in dir(termios)
+    if name.startswith("B") and name[1:].isdigit()
+}
+
+
+@dataclass(slots=True)
+class OutputStats:
+    """What the I/O did with the device's output."""
+
+    bytes_written: int = 0
+    bytes_dropped: int = 0  # output no reader took, dropped rather than buffered without bound
+    bytes_received: int = 0  # from the host(s)
+    max_backlog: int = 0  # the largest backlog seen, bytes
+    clients: int = 0  # TCP clients connected now
+
+
+class _Backlog:
+    """Bytes waiting for a non-blocking fd, bounded at ``limit``."""
+
+    def __init__(self, limit: int, stats: OutputStats) -> None:
+        self.buf = bytearray()
+        self.limit = limit
+        self.stats = stats
+
+    def push(self, data: bytes) -> bool:
+        """Queue ``data``; False (and counted) when it would exceed the limit."""
+        if not data:
+            return True
+        if len(self.buf) + len(data) > self.limit:
+            self.stats.bytes_dropped += len(data)
+            return False
+        self.buf += data
+        self.stats.max_backlog = max(self.stats.max_backlog, len(self.buf))
+        return True
+
+    def flush(self, fd: int) -> None:
+        while self.buf:
+            try:
+                n = os.write(fd, self.buf)
+            except (BlockingIOError, InterruptedError):
+                return  # the reader is behind: keep the rest for the next tick
+            self.stats.bytes_written += n
+            del self.buf[:n]
+
+
+async def _ticks(period: float) -> AsyncIterator[float]:
+    """Yield seconds since the start at ``period`` intervals, on an absolute schedule."""
+    loop = asyncio.get_running_loop()
+    start = loop.time()
+    n = 0
+    while True:
+        yield loop.time() - start
+        n += 1
+        behind = loop.time() - (start + n * period)
+        if behind > 0:
+            # The loop was busy: skip the missed ticks; the device emits what fell due meanwhile.
+            n += math.ceil(behind / period)
+        await asyncio.sleep(start + n * period - loop.time())
+
+
+def _tick_period(device: SimulatedDevice) -> float:
+    return max(1.0 / device.rate_hz, _MIN_TICK)
+
+
+def _configure_pty(fd: int, baud: int) -> None:
+    # Raw, so that no byte of a binary frame is translated (CR to NL) or echoed back to the
+    # device; the baud rate only informs readers that ask, a pty is not throttled by it.
+    tty.setraw(fd)
+    speed = _BAUDS.get(baud)
+    if speed is not None:
+        attrs = termios.tcgetattr(fd)
+        attrs[4] = attrs[5] = speed
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
+
+
+def _pending_input(fd: int) -> int:
+    buf = fcntl.ioctl(fd, termios.FIONREAD, b"\0\0\0\0")
+    return int.from_bytes(buf, sys.byteorder)
+
+
+async def serve_pty(
+    device: SimulatedDevice,
+    on_ready: Callable[[str], None],
+    baud: int = 115200,
+    link: Path | None = None,
+    *,
+    stats: OutputStats | None = None,
+    max_backlog: int = MAX_BACKLOG,
+) -> None:
+    """Run ``device`` behind a new pseudo-terminal until cancelled.
+
+    ``on_ready`` gets the slave's path (e.g. /dev/pts/7) once. ``link``, if given, is a symlink
+    made to point at the slave and removed at exit (an existing symlink there is replaced).
+
+    This process keeps the slave open itself, so readers may come and go without the pty hanging
+    up. When nobody reads, the kernel's buffer fills; the output is then dropped, and the stale
+    bytes in the kernel are discarded too, so a reader that opens later gets current frames.
+    """
+    stats = stats if stats is not None else OutputStats()
+    loop = asyncio.get_running_loop()
+    master, slave = os.openpty()
+    made_link = False
+    try:
+        _configure_pty(slave, baud)
+        os.set_blocking(master, False)
+        path = os.ttyname(slave)
+        if link is not None:
+            if link.is_symlink():
+                link.unlink()
+            link.symlink_to(path)
+            made_link = True
+        backlog = _Backlog(max_backlog, stats)
+        start = loop.time()
+
+        def send(data: bytes) -> None:
+            if not backlog.push(data):
+                with contextlib.suppress(OSError):
+                    # Nobody is reading: what the kernel holds is stale by now.
+                    stats.bytes_dropped += _pending_input(slave)
+                    termios.tcflush(slave, termios.TCIFLUSH)
+            backlog.flush(master)
+
+        def on_readable() -> None:
+            try:
+                data = os.read(master, _READ_SIZE)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return  # EIO while no one has the slave open: nothing to read
+            stats.bytes_received += len(data)
+            now = loop.time() - start
+            device.receive(data, now)
+            # Answer at once (a 0xA1 reply is due now) rather than at the next tick.
+            send(device.advance(now))
+
+        loop.add_reader(master, on_readable)
+        try:
+            on_ready(path)
+            async for _ in _ticks(_tick_period(device)):
+                send(device.advance(loop.time() - start))
+        finally:
+            loop.remove_reader(master)
+    finally:
+        os.close(master)
+        os.close(slave)
+        if made_link and link is not None:
+            with contextlib.suppress(OSError):
+                link.unlink()
+
+
+def socket_url(host: str, port: int) -> str:
+    """The pyserial URL of a TCP endpoint."""
+    return f"socket://[{host}]:{port}" if ":" in host else f"socket://{host}:{port}"
+
+
+async def serve_tcp(
+    device: SimulatedDevice,
+    host: str,
+    port: int,
+    on_ready: Callable[[str], None],
+    *,
+    stats: OutputStats | None = None,
+    max_backlog: int = MAX_BACKLOG,
+) -> None:
+    """Serve ``device`` on a TCP port until cancelled; pyserial opens it as ``socket://H:P``.
+
+    ``on_ready`` gets that URL, with the actual port (so ``port=0`` picks a free one). Every
+    client gets the stream from the moment it connects, replies included, and may send commands;
+    a client that does not read loses output beyond ``max_backlog`` bytes, counted in ``stats``.
+    """
+    stats = stats if stats is not None else OutputStats()
+    loop = asyncio.get_running_loop()
+    clients: set[asyncio.StreamWriter] = set()
+    start = loop.time()
+
+    def send(data: bytes) -> None:
+        if not data:
+            return
+        for writer in list(clients):
+            transport = writer.transport
+            if transport.is_closing():
+                continue
+            queued = transport.get_write_buffer_size()
+            if queued + len(data) > max_backlog:
+                stats.bytes_dropped += len(data)
+                continue
+            transport.write(data)
+            stats.bytes_written += len(data)
+            stats.max_backlog = max(stats.max_backlog, queued + len(data))
+
+    async def handle(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        clients.add(writer)
+        stats.clients = len(clients)
+        try:
+            while data := await reader.read(_READ_SIZE):
+                stats.bytes_received += len(data)
+                now = loop.time() - start
+                device.receive(data, now)
+                send(device.advance(now))
+        except ConnectionError:
+            pass
+        finally:
+            clients.discard(writer)
+            stats.clients = len(clients)
+            writer.close()
+
+    server = await asyncio.start_server(handle, host, port)
+    try:
+        bound_port = server.sockets[0].getsockname()[1]
+        on_ready(socket_url(host, bound_port))
+        async for _ in _ticks(_tick_period(device)):
+            # With no client the device runs on regardless; its output goes nowhere.
+            send(device.advance(loop.time() - start))
+    finally:
+        server.close()
+        for writer in list(clients):
+            writer.close()
+        await server.wait_closed()
+
+
+# ---------------------------------------------------------------------------------------------
+# The `navbridge simulate` command
+
+
+@dataclass(slots=True)
+class SimulatorOptions:
+    """The options of ``navbridge simulate``, one field per flag.
+
+    ``navbridge simulate [--pty | --tcp HOST:PORT] [--rate HZ] [--baud N] [--length N]
+    [--model M] [--fault ...] [--seed N] [--link PATH]``: a pty is used unless ``tcp`` is given.
+
+    ``faults`` takes either a FaultConfig or the list of ``--fault`` strings as given. Each is
+    ``NAME[=VALUE]`` and the option may be repeated:
+
+    - ``noise=P[:MAX]``: with probability P before each frame, 1 to MAX (16) random bytes
+    - ``checksum=P``: with probability P a frame has a corrupted byte (bad checksum)
+    - ``false-header=P``: with probability P a false ``EB 90 N D1`` precedes a frame
+    - ``truncate=P``: with probability P only the first part of a frame is sent
+    - ``gps-loss=A:B``: no fix from A to B seconds after start (repeatable)
+    - ``sensor=S[:A:B]``: S (compass, gyro, accel, baro) faulty, always or from A to B s
+    - ``compass-cal``: the compass needs calibration until one is accepted
+    - ``magcal-fail=PCT``: compass calibrations fail on reaching PCT percent
+
+    e.g. ``--fault noise=0.05 --fault checksum=0.01 --fault gps-loss=20:30 --fault sensor=gyro
+    --fault magcal-fail=60``. A bad value raises ValueError naming the option.
+    """
+
+    pty: bool = False
+    tcp: str | None = None  # "HOST:PORT"
+    rate: float = 10.0
+    baud: int = 115200
+    length: int = NAV_LENGTH_DEFAULT
+    model: str = "NAV50"
+    faults: FaultConfig | Sequence[str] = field(default_factory=FaultConfig)
+    seed: int = 0
+    link: Path | None = None
+    cal_duration: float = 20.0  # s a compass calibration takes
+
+    def fault_config(self) -> FaultConfig:
+        if isinstance(self.faults, FaultConfig):
+            return self.faults
+        return parse_faults(self.faults)
+
+    def tcp_address(self) -> tuple[str, int]:
+        """``tcp`` as (host, port); ValueError when it is not HOST:PORT."""
+        host, sep, port = (self.tcp or "").rpartition(":")
+        if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise ValueError(f"--tcp {self.tcp}: not HOST:PORT")
+        return host.strip("[]"), int(port)
+
+    def device(self, gps_start_unix: float) -> SimulatedDevice:
+        """The device these options describe (ValueError on a bad option)."""
+        return SimulatedDevice(
+            rate_hz=self.rate,
+            frame_length=self.length,
+            model=self.model,
+            vehicle=Vehicle(seed=self.seed),
+            gps_start_unix=gps_start_unix,
+            faults=self.fault_config(),
+            seed=self.seed,
+            calibration=CalibrationTiming(duration=self.cal_duration),
+        )
+
+
+def describe(device: SimulatedDevice, where: str) -> str:
+    """The simulator's first line; ``where`` (the pty path or URL) is its last word."""
+    rate = f"{device.rate_hz:g}"
+    return (
+        f"navbridge simulator: {device.model} at {rate} Hz, "
+        f"{device.frame_length}-byte frames, on {where}"
+    )
+
+
+async def run_simulator(options: SimulatorOptions) -> int:
+    """Run the simulator the options describe until SIGINT/SIGTERM or cancellation.
+
+    Prints one line to stdout when ready, ending with the pty path (or the socket:// URL), and
+    flushes it. Returns 0 after a signal, 2 (with a one-line message on stderr) on a bad option.
+    """
+    try:
+        if options.pty and options.tcp:
+            raise ValueError("--pty and --tcp exclude each other")
+        address = options.tcp_address() if options.tcp else None
+        device = options.device(time.time())
+    except ValueError as e:
+        print(f"navbridge simulate: {e}", file=sys.stderr)
+        return 2
+
+    limit = max_rate_for_baud(options.baud, device.frame_length)
+    if device.rate_hz > limit:
+        print(
+            f"navbridge simulate: warning: {device.rate_hz:g} Hz of {device.frame_length}-byte "
+            f"frames needs {device.rate_hz * 10 * device.frame_length:.0f} baud; {options.baud} "
+            f"baud carries at most {limit:.0f} frames/s",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    def on_ready(where: str) -> None:
+        print(describe(device, where), flush=True)
+
+    stats = OutputStats()
+    if address is None:
+        serving = serve_pty(device, on_ready, options.baud, options.link, stats=stats)
+    else:
+        serving = serve_tcp(device, address[0], address[1], on_ready, stats=stats)
+
+    loop = asyncio.get_running_loop()
+    task = asyncio.ensure_future(serving)
+    signalled = False
+
+    def stop() -> None:
+        nonlocal signalled
+        signalled = True
+        task.cancel()
+
+    handled: list[signal.Signals] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, stop)
+            handled.append(sig)
+        except (NotImplementedError, RuntimeError, ValueError):
+            pass  # not the main thread: the caller's cancellation stops us instead
+    try:
+        await task
+    except asyncio.CancelledError:
+        if not signalled:
+            raise  # cancelled from outside, not by a signal: let the caller see it
+    except OSError as e:
+        print(f"navbridge simulate: {e}", file=sys.stderr)
+        return 1
+    finally:
+        for sig in handled:
+            loop.remove_signal_handler(sig)
+    inj = device.injected
+    print(
+        f"navbridge simulator: sent {inj.frames} frames and {inj.replies} replies, "
+        f"dropped {stats.bytes_dropped} bytes no reader took",
+        file=sys.stderr,
+    )
+    return 0
