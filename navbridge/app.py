@@ -18,6 +18,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from navbridge.adapters.notify import Notifier
 from navbridge.adapters.serial import SerialLink
 from navbridge.adapters.udp import Address, UdpEndpoint
 from navbridge.config import Config
@@ -33,6 +34,19 @@ log = logging.getLogger("navbridge")
 
 # How often the periodic work runs: 1 Hz messages, calibration polls (5 Hz by default), silence.
 TICK_INTERVAL = 0.05
+# How often systemd's STATUS= line is refreshed, and how often the one-line summary is logged.
+STATUS_INTERVAL = 5.0
+SUMMARY_INTERVAL = 60.0
+
+_FIX_NAMES = {
+    0: "no GPS",
+    1: "no fix",
+    2: "2D fix",
+    3: "3D fix",
+    4: "DGPS fix",
+    5: "RTK float",
+    6: "RTK fixed",
+}
 
 
 class StartupError(Exception):
@@ -180,10 +194,52 @@ class Bridge:
             self.tick()
             await asyncio.sleep(TICK_INTERVAL)
 
-    async def run(self, stop: asyncio.Event) -> None:
+    def status_text(self) -> str:
+        """The live state in a few words, for systemd's STATUS= and the periodic summary."""
+        s = self.translator.summary
+        if not self.serial.connected:
+            return f"waiting for {self.serial.port}"
+        if s.get("silent", True):
+            return f"{self.serial.port} open, no frames"
+        rate = s.get("frame_rate_hz") or 0.0
+        fix = _FIX_NAMES.get(s.get("fix_type", 0), "unknown fix")
+        return f"device connected, {rate:.0f} Hz, {fix}, {s.get('satellites', 0)} satellites"
+
+    def summary_line(self) -> str:
+        st = self.decoder.stats
+        clients = sum(len(ep.peers()) for ep in self.endpoints)
+        return (
+            f"{self.status_text()}; frames {st.frames_decoded}, dropped {st.frames_dropped} "
+            f"(checksum {st.bad_checksum}, length {st.bad_length}, unknown {st.unknown_id}), "
+            f"skipped {st.bytes_skipped} B; mavlink in {self.inbound.messages} "
+            f"(bad {self.inbound.bad}); {clients} client(s)"
+        )
+
+    async def _housekeeping(self, notifier: Notifier) -> None:
+        """systemd's watchdog and STATUS=, and the periodic one-line summary in the log."""
+        interval = min(notifier.watchdog_interval or STATUS_INTERVAL, STATUS_INTERVAL)
+        last_status = last_summary = self.clock()
+        while True:
+            await asyncio.sleep(interval)
+            # Reaching this line at all is the proof that the event loop is healthy.
+            notifier.watchdog()
+            now = self.clock()
+            if now - last_status >= STATUS_INTERVAL:
+                notifier.status(self.status_text())
+                last_status = now
+            if now - last_summary >= SUMMARY_INTERVAL:
+                log.info("%s", self.summary_line())
+                last_summary = now
+
+    async def run(self, stop: asyncio.Event, notifier: Notifier | None = None) -> None:
         """Run until ``stop`` is set; endpoints must be open."""
+        notifier = notifier or Notifier({})
         async with asyncio.TaskGroup() as tg:
-            tasks = [tg.create_task(self.serial.run()), tg.create_task(self._ticker())]
+            tasks = [
+                tg.create_task(self.serial.run()),
+                tg.create_task(self._ticker()),
+                tg.create_task(self._housekeeping(notifier)),
+            ]
             await stop.wait()
             for task in tasks:
                 task.cancel()
@@ -224,6 +280,7 @@ async def run_daemon(config: Config, simulate: object | None = None) -> int:
         log.info("simulated NAV device on %s", port)
 
     bridge = Bridge(config)
+    notifier = Notifier()
     try:
         await bridge.open_endpoints()
         log.info(
@@ -235,9 +292,12 @@ async def run_daemon(config: Config, simulate: object | None = None) -> int:
             bridge.component_id,
             config.mavlink.identity,
         )
-        await bridge.run(stop)
+        notifier.ready(bridge.status_text())
+        await bridge.run(stop, notifier)
+        notifier.stopping()
     finally:
         bridge.close()
+        notifier.close()
         if sim_task is not None:
             sim_task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
