@@ -17,6 +17,7 @@ import signal
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from navbridge.adapters.notify import Notifier
 from navbridge.adapters.serial import SerialLink
@@ -29,6 +30,9 @@ from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalStatus, NavFrame
+
+if TYPE_CHECKING:
+    from navbridge.sim.serve import SimulatorOptions
 
 log = logging.getLogger("navbridge")
 
@@ -258,7 +262,18 @@ def _reset(parser: mavlink.MAVLink) -> None:
     parser.have_prefix_error = False
 
 
-async def run_daemon(config: Config, simulate: object | None = None) -> int:
+async def start_simulator(options: SimulatorOptions) -> tuple[asyncio.Task[None], str]:
+    """A simulated device on a new pty, served by a task of its own: (task, the pty's path)."""
+    from navbridge.sim.serve import serve_pty
+
+    loop = asyncio.get_running_loop()
+    ready: asyncio.Future[str] = loop.create_future()
+    device = options.device(time.time())
+    task = asyncio.create_task(serve_pty(device, ready.set_result, options.baud))
+    return task, await ready
+
+
+async def run_daemon(config: Config, simulate: SimulatorOptions | None = None) -> int:
     """The whole daemon until SIGTERM/SIGINT; returns the exit status.
 
     ``simulate``: options for a built-in simulated device (navbridge.sim.serve), which then
@@ -271,8 +286,6 @@ async def run_daemon(config: Config, simulate: object | None = None) -> int:
 
     sim_task: asyncio.Task | None = None
     if simulate is not None:
-        from navbridge.sim.serve import start_simulator
-
         sim_task, port = await start_simulator(simulate)
         config = config.model_copy(
             update={"serial": config.serial.model_copy(update={"port": port})}

@@ -95,7 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="inject a fault, e.g. noise=0.05, checksum=0.01, gps-loss=20:30, "
         "sensor=gyro, magcal-fail=60; repeatable",
     )
-    sim.add_argument("--seed", type=int, default=None)
+    sim.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+    sim.add_argument("--link", type=Path, metavar="PATH", help="a symlink to the pty, kept at PATH")
     return parser
 
 
@@ -139,7 +140,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.simulate:
         from navbridge.sim.serve import SimulatorOptions
 
-        simulate = SimulatorOptions(pty=True, rate=args.sim_rate)
+        simulate = SimulatorOptions(pty=True, rate=args.sim_rate, baud=config.serial.baud)
+        try:
+            simulate.device(0.0)
+        except ValueError as exc:
+            print(f"navbridge: --sim-rate: {exc}", file=sys.stderr)
+            return EX_CONFIG
     try:
         return asyncio.run(run_daemon(config, simulate))
     except StartupError as exc:
@@ -155,10 +161,28 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from navbridge.sim.serve import run_simulator, simulator_options_from_args
+    from navbridge.sim.serve import SimulatorOptions, run_simulator
 
+    options = SimulatorOptions(
+        pty=not args.tcp,
+        tcp=args.tcp,
+        rate=args.rate,
+        baud=args.baud,
+        length=args.length,
+        model=args.model,
+        faults=args.fault,
+        seed=args.seed if args.seed is not None else 0,
+        link=args.link,
+    )
+    try:
+        options.device(0.0)  # every option checked before anything opens
+        if options.tcp:
+            options.tcp_address()
+    except ValueError as exc:
+        print(f"navbridge simulate: {exc}", file=sys.stderr)
+        return EX_CONFIG
     setup_logging("info")
-    return asyncio.run(run_simulator(simulator_options_from_args(args)))
+    return asyncio.run(run_simulator(options))
 
 
 COMMANDS = {"run": _cmd_run, "check-config": _cmd_check_config, "simulate": _cmd_simulate}
