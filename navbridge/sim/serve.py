@@ -267,8 +267,8 @@ class SimulatorOptions:
     ``navbridge simulate [--pty | --tcp HOST:PORT] [--rate HZ] [--baud N] [--length N]
     [--model M] [--fault ...] [--seed N] [--link PATH]``: a pty is used unless ``tcp`` is given.
 
-    ``faults`` takes either a FaultConfig or the list of ``--fault`` strings as given. Each is
-    ``NAME[=VALUE]`` and the option may be repeated:
+    ``faults`` takes a FaultConfig, or the list of ``--fault`` strings as given (None: none).
+    Each is ``NAME[=VALUE]`` and the option may be repeated:
 
     - ``noise=P[:MAX]``: with probability P before each frame, 1 to MAX (16) random bytes
     - ``checksum=P``: with probability P a frame has a corrupted byte (bad checksum)
@@ -289,7 +289,7 @@ class SimulatorOptions:
     baud: int = 115200
     length: int = NAV_LENGTH_DEFAULT
     model: str = "NAV50"
-    faults: FaultConfig | Sequence[str] = field(default_factory=FaultConfig)
+    faults: FaultConfig | Sequence[str] | None = field(default_factory=FaultConfig)
     seed: int = 0
     link: Path | None = None
     cal_duration: float = 20.0  # s a compass calibration takes
@@ -297,7 +297,7 @@ class SimulatorOptions:
     def fault_config(self) -> FaultConfig:
         if isinstance(self.faults, FaultConfig):
             return self.faults
-        return parse_faults(self.faults)
+        return parse_faults(self.faults or ())
 
     def tcp_address(self) -> tuple[str, int]:
         """``tcp`` as (host, port); ValueError when it is not HOST:PORT."""
