@@ -148,6 +148,14 @@ _STATUSTEXT_MAX = 50
 
 _NAN = math.nan
 
+# A tick this close before a deadline counts as at it, so that float rounding of
+# start + k * period (1.2000000000000002 for 6 * 0.2) cannot push a poll to the next tick.
+_EPSILON = 1e-6
+
+
+def _due(now: float, deadline: float) -> bool:
+    return now >= deadline - _EPSILON
+
 
 class State(Enum):
     IDLE = "idle"  # no calibration since the bridge started
@@ -323,18 +331,18 @@ class MagCalMachine:
         cal = self._cal
         if cal is None:
             return out
-        if self._state is State.WAITING and now >= cal.start_at:
+        if self._state is State.WAITING and _due(now, cal.start_at):
             self._send_start(cal, now, out)
             self._fire(Event.DELAY_ELAPSED)
         elif self._state is State.RUNNING:
-            if now >= cal.last_heard + self._timeout:
+            if _due(now, cal.last_heard + self._timeout):
                 self._time_out(cal, now, out)
-            elif now >= self._next_poll(cal):
+            elif _due(now, self._next_poll(cal)):
                 out.device.append(MagCalAction.QUERY)
                 cal.polls += 1
                 # One poll per tick; a late tick skips the polls it missed rather than bursting.
                 cal.poll_index += 1
-                while self._next_poll(cal) <= now:
+                while _due(now, self._next_poll(cal)):
                     cal.poll_index += 1
         return out
 
