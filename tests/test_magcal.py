@@ -320,6 +320,26 @@ def test_a_stale_result_from_before_the_start_does_not_end_it() -> None:
     assert [r.cal_status for r in b.reports()] == [SUCCESS]
 
 
+def test_a_lost_start_is_sent_again() -> None:
+    b = Bench()
+    b.cmd(START, 0, 0, 1, 0, at=0.0)
+    # The device answers, but never started: the 0x01 was lost (the port was not open yet).
+    b.run(1.9, lambda t: single(NOT_STARTED))
+    assert b.device.count(S) == 1
+    b.run(0.2, lambda t: single(NOT_STARTED))
+    assert b.device.count(S) == 2  # at the first answer 2 s after the 0x01
+    b.run(1.8, lambda t: single(NOT_STARTED))
+    assert b.device.count(S) == 2
+    b.run(0.4, lambda t: single(SUCCESS, 100))  # an old result is no start either
+    assert b.device.count(S) == 3
+    summary = b.m.summary
+    assert summary["attempt"] == 1 and summary["starts_resent"] == 2
+    # Once it starts, no more.
+    b.run(10.0, succeed_after(b.now, 4.0))
+    assert b.device.count(S) == 3
+    assert [(r.cal_status, r.autosaved) for r in b.reports()] == [(SUCCESS, 1)]
+
+
 def test_failure_without_retry_reports_failed() -> None:
     b = Bench()
     b.cmd(START, 0, 0, 1, 0)

@@ -38,11 +38,15 @@ Start, delay, restart
     then the new calibration with all its counters reset. A START after a finished calibration
     discards a result that was never accepted, as ArduPilot's does. p5 (autoreboot) is ignored.
 
-Stale answers
+Stale answers, lost starts
     After every 0x01 a compass's 4 (success) or 5 (failed) counts only once the device has shown
     that compass at 1, 2 or 3 (waiting or running) in this attempt. A device answering a poll
     with the result of the previous calibration therefore cannot end the new one at once. A
     compass that goes from a final status back to 1-3 is taken to be retrying on the device.
+    The device does not acknowledge 0x01, so a lost one (written before the serial port was
+    open, or garbled on the line) shows only as a device that answers polls without starting:
+    when it has answered but shown no compass of the mask waiting or running for
+    START_RESEND_AFTER seconds since the latest 0x01, the 0x01 goes out again (not a new attempt).
 
 Progress and reports
     Every 0xA1 while running gives one MAG_CAL_PROGRESS per compass in the mask whose report has
@@ -152,6 +156,9 @@ _NAN = math.nan
 # start + k * period (1.2000000000000002 for 6 * 0.2) cannot push a poll to the next tick.
 _EPSILON = 1e-6
 
+# Seconds of answers without any compass of the mask starting before the 0x01 is sent again.
+START_RESEND_AFTER = 2.0
+
 
 def _due(now: float, deadline: float) -> bool:
     return now >= deadline - _EPSILON
@@ -240,7 +247,9 @@ class _Calibration:
     start_at: float  # when the first 0x01 is due
     attempt: int = 0  # 0x01 frames sent
     device_mask: int = 0  # the device's cal_mask bits seen since the start
-    started_at: float | None = None  # the latest 0x01
+    started_at: float | None = None  # the attempt's 0x01, the anchor of its polls
+    start_sent_at: float = 0.0  # the latest 0x01, resent or not
+    starts_resent: int = 0
     last_heard: float = 0.0  # the latest 0x01 or 0xA1, for the timeout
     poll_index: int = 1  # the next poll is due at started_at + poll_index * period
     polls: int = 0
@@ -322,6 +331,12 @@ class MagCalMachine:
             elif comp.armed and (struct.cal_status == _SUCCESS or struct.cal_status in _FAILURES):
                 comp.result = struct.cal_status
             out.messages.append(_progress(comp.index, mask, struct))
+        if not any(c.armed for c in cal.in_mask()):
+            if now - cal.start_sent_at >= START_RESEND_AFTER - _EPSILON:
+                out.device.append(MagCalAction.START)
+                cal.start_sent_at = now
+                cal.starts_resent += 1
+            return out  # nothing started, so nothing can have finished
         self._end_attempt(cal, now, out)
         return out
 
@@ -412,6 +427,7 @@ class MagCalMachine:
     def _send_start(self, cal: _Calibration, now: float, out: MagCalOutput) -> None:
         cal.attempt += 1
         cal.started_at = now
+        cal.start_sent_at = now
         cal.last_heard = now
         cal.poll_index = 1
         for comp in cal.compasses:
@@ -504,6 +520,7 @@ class MagCalMachine:
             "saved": False,
             "attempt": 0,
             "polls": 0,
+            "starts_resent": 0,
             "awaiting_accept": self._awaiting_accept(),
             "compasses": [],
             "reports": [self._reports[i] for i in sorted(self._reports)],
@@ -519,6 +536,7 @@ class MagCalMachine:
                 saved=bool(compasses) and all(c.saved for c in compasses),
                 attempt=cal.attempt,
                 polls=cal.polls,
+                starts_resent=cal.starts_resent,
                 compasses=[_compass_summary(c) for c in compasses],
             )
         return summary
