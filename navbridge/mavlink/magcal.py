@@ -122,7 +122,6 @@ COMPASS_SLOTS = 3  # an 0xA1 frame always carries three structs
 _SLOT_BITS = (1 << COMPASS_SLOTS) - 1
 
 # The device's cal_status values, which are MAVLink's MAG_CAL_STATUS.
-_NOT_STARTED = mavlink.MAG_CAL_NOT_STARTED
 _SUCCESS = mavlink.MAG_CAL_SUCCESS
 _FAILED = mavlink.MAG_CAL_FAILED
 _IN_PROGRESS = frozenset(
@@ -245,7 +244,7 @@ class _Calibration:
     retry: bool
     autosave: bool
     start_at: float  # when the first 0x01 is due
-    attempt: int = 0  # 0x01 frames sent
+    attempt: int = 0  # attempts started (a resent 0x01 is not a new one)
     device_mask: int = 0  # the device's cal_mask bits seen since the start
     started_at: float | None = None  # the attempt's 0x01, the anchor of its polls
     start_sent_at: float = 0.0  # the latest 0x01, resent or not
@@ -262,8 +261,7 @@ class _Calibration:
         return self.requested_mask or self.device_mask or 0b001
 
     def in_mask(self) -> list[_Compass]:
-        mask = self.mask
-        return [c for c in self.compasses if mask & (1 << c.index)]
+        return self.select(self.mask)
 
     def select(self, mask: int) -> list[_Compass]:
         return [c for c in self.compasses if mask & (1 << c.index)]
@@ -385,7 +383,7 @@ class MagCalMachine:
         cal = _Calibration(mask, _flag(p[1]), _flag(p[2]), start_at=now + delay)
         self._cal = cal
         if delay > 0:
-            out.messages.append(_text(_INFO, f"Compass calibration starts in {delay:.3g} s"))
+            out.messages.append(_text(_INFO, f"Compass calibration starts in {delay:g} s"))
             self._fire(Event.START_DELAYED)
         else:
             self._send_start(cal, now, out)
