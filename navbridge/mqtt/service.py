@@ -1,0 +1,217 @@
+"""MQTT wired to the bridge: frames in (decimated), status and calibration out, commands in.
+
+The bridge calls :meth:`MqttService.on_frame` for every NavFrame after the MAVLink work is done;
+when the frame is not due (decimation to ``mqtt.rate``) that is one comparison. Calibration
+snapshots are made when the bridge sends a calibration message (MAG_CAL_PROGRESS, MAG_CAL_REPORT,
+a STATUSTEXT, a MAG_CAL COMMAND_ACK), whichever side started the calibration, coalesced to one
+per event-loop turn, and only published when something other than the time changed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+from typing import TYPE_CHECKING, Any
+
+from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.gpstime import frame_gps_time
+from navbridge.mavlink.rates import RateLimiter
+from navbridge.mqtt.commands import COMMAND_IDS, CommandError, parse_magcal_command
+from navbridge.mqtt.payloads import (
+    ahrs_name,
+    command_result,
+    fix_name,
+    frame_length,
+    magcal_payload,
+    nav_payload,
+    offline_payload,
+    status_payload,
+    versions,
+)
+from navbridge.nav.frames import NAV_FRAME_ID, NavFrame
+
+if TYPE_CHECKING:
+    from navbridge.app import Bridge
+
+log = logging.getLogger("navbridge.mqtt")
+
+_MAGCAL_MESSAGES = frozenset(
+    (
+        mavlink.MAVLINK_MSG_ID_MAG_CAL_PROGRESS,
+        mavlink.MAVLINK_MSG_ID_MAG_CAL_REPORT,
+        mavlink.MAVLINK_MSG_ID_STATUSTEXT,
+    )
+)
+_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+_ACTION_OF = {command: action for action, command in COMMAND_IDS.items()}
+_SHOWN_PAYLOAD = 60  # characters of a rejected command shown in the log
+
+
+class MqttService:
+    def __init__(self, bridge: Bridge) -> None:
+        from navbridge.adapters.mqtt import MqttLink
+
+        self.bridge = bridge
+        config = bridge.config.mqtt
+        self.device_id = config.effective_device_id
+        self.versions = versions()
+        # mqtt.rate 0 means every frame; RateLimiter spells that inf.
+        self._limiter = RateLimiter(config.rate or math.inf)
+        self._started = bridge.clock()
+        self._last_frame_at: float | None = None
+        self._last_frame: NavFrame | None = None
+        self._rate_mark: tuple[float, int] | None = None  # (time, nav frames) at last status
+        self._frame_rate: float | None = None
+        self._last_command: dict[str, Any] | None = None
+        self._magcal_scheduled = False
+        self._magcal_published: dict[str, Any] | None = None
+        self.link = MqttLink(
+            config,
+            status=self.status,
+            offline=offline_payload(self.device_id, self.versions),
+            on_command=self.on_command,
+        )
+        bridge.sinks.append(self._on_message)
+
+    # -- device -> broker ---------------------------------------------------------------------
+
+    def on_frame(self, frame: NavFrame, now: float, unix_now: float) -> None:
+        self._last_frame_at = now
+        self._last_frame = frame
+        if not self._limiter.ready(now):
+            return
+        try:
+            summary = self.bridge.translator.summary
+            # The translator's rule, so MQTT and MAVLink agree on when lat/lon are a position;
+            # the GPS clock fields are trusted from the same moment.
+            valid = bool(summary.get("position_valid", frame.gps_status >= 2))
+            gps_time = None
+            if valid:
+                gps_time = frame_gps_time(
+                    frame.gps_week,
+                    frame.gps_day,
+                    frame.gps_hh,
+                    frame.gps_mm,
+                    frame.gps_ss,
+                    frame.gps_ms,
+                    unix_now,
+                )
+            payload = nav_payload(frame, unix_now, gps_time, valid)
+        except Exception as exc:  # never let MQTT disturb the serial path
+            log.debug("mqtt: nav payload failed: %s", exc, exc_info=True)
+            return
+        self.link.offer_nav(payload)
+
+    def status(self) -> dict[str, Any]:
+        bridge = self.bridge
+        now = bridge.clock()
+        stats = bridge.decoder.stats
+        nav_frames = stats.frames.get(NAV_FRAME_ID, 0)
+        mark = self._rate_mark
+        if mark is not None and now > mark[0]:
+            self._frame_rate = (nav_frames - mark[1]) / (now - mark[0])
+        self._rate_mark = (now, nav_frames)
+        age = None if self._last_frame_at is None else max(now - self._last_frame_at, 0.0)
+        frame = self._last_frame
+        link = self.link
+        return status_payload(
+            device_id=self.device_id,
+            versions=self.versions,
+            unix_now=bridge.wall_clock(),
+            uptime=now - self._started,
+            device={
+                "connected": bridge.serial.connected,
+                "silent": age is None or age > bridge.config.device.silent_timeout,
+                "last_frame_age": age,
+                "frame_rate_hz": self._frame_rate,
+                "frame_length": None if frame is None else frame_length(frame),
+                "gps_fix": None if frame is None else fix_name(frame.gps_status),
+                "satellites": None if frame is None else frame.satellite_num,
+                "ahrs": None if frame is None else ahrs_name(frame.state),
+            },
+            counters={
+                "bytes_received": stats.bytes_received,
+                "bytes_skipped": stats.bytes_skipped,
+                "frames_decoded": stats.frames_decoded,
+                "nav_frames": nav_frames,
+                "frames_dropped": stats.frames_dropped,
+                "bad_checksum": stats.bad_checksum,
+                "bad_length": stats.bad_length,
+                "unknown_id": stats.unknown_id,
+                "odd_length": stats.odd_length,
+            },
+            mqtt={
+                "published": link.stats.published,
+                "dropped": link.outbox.dropped,
+                "queued": len(link.outbox),
+                "connects": link.stats.connects,
+            },
+        )
+
+    # -- calibration --------------------------------------------------------------------------
+
+    def on_command(self, payload: bytes, retained: bool) -> None:
+        """A message on cmd/magcal: drive the same MagCalMachine as MAVLink does."""
+        shown = payload[:_SHOWN_PAYLOAD].decode("utf-8", "replace")
+        if retained:
+            # A retained command would replay at every (re)connect: a calibration started by
+            # a reboot is a surprise nobody wants.
+            log.warning("mqtt: ignored a retained command on cmd/magcal: %r", shown)
+            return
+        try:
+            request = parse_magcal_command(payload)
+        except CommandError as exc:
+            log.warning("mqtt: ignored cmd/magcal %r: %s", shown, exc)
+            return
+        bridge = self.bridge
+        result, out = bridge.magcal.command(request.command, request.params, bridge.clock())
+        bridge.apply_magcal(out)
+        self._last_command = command_result(request.action, result, "mqtt", bridge.wall_clock())
+        log.info("mqtt: magcal %s: %s", request.action, self._last_command["result"])
+        self._schedule_magcal()
+
+    def _on_message(self, buf: bytes, msg: MAVLinkMessage) -> None:
+        """Every message the bridge sends: notice the calibration's."""
+        msg_id = msg.get_msgId()
+        if msg_id in _MAGCAL_MESSAGES:
+            self._schedule_magcal()
+        elif msg_id == _COMMAND_ACK and msg.command in _ACTION_OF:
+            # Only a ground station's command is ACKed (MQTT commands answer on magcal).
+            self._last_command = command_result(
+                _ACTION_OF[msg.command], msg.result, "mavlink", self.bridge.wall_clock()
+            )
+            self._schedule_magcal()
+
+    def _schedule_magcal(self) -> None:
+        # One snapshot per event-loop turn, however many messages one 0xA1 caused.
+        if self._magcal_scheduled:
+            return
+        self._magcal_scheduled = True
+        try:
+            asyncio.get_running_loop().call_soon(self._publish_magcal)
+        except RuntimeError:  # no loop (a synchronous caller): publish now
+            self._publish_magcal()
+
+    def _publish_magcal(self) -> None:
+        self._magcal_scheduled = False
+        try:
+            payload = magcal_payload(
+                self.bridge.magcal.summary, self.bridge.wall_clock(), self._last_command
+            )
+        except Exception as exc:
+            log.debug("mqtt: magcal payload failed: %s", exc, exc_info=True)
+            return
+        unchanged = dict(payload, time=None)
+        if unchanged == self._magcal_published:
+            return
+        self._magcal_published = unchanged
+        self.link.offer_magcal(payload)
+
+    # -- running ------------------------------------------------------------------------------
+
+    async def run(self) -> None:
+        await self.link.run()
+
+    def stop(self) -> None:
+        self.link.stop()
