@@ -32,6 +32,7 @@ from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalStatus, NavFrame
 
 if TYPE_CHECKING:
+    from navbridge.mqtt.service import MqttService
     from navbridge.sim.serve import SimulatorOptions
 
 log = logging.getLogger("navbridge")
@@ -100,6 +101,12 @@ class Bridge:
         self.messages_out: dict[str, int] = {}
         # Extra consumers of every packed message (tlog writers, tests): (bytes, message).
         self.sinks: list[Callable[[bytes, MAVLinkMessage], None]] = []
+        # MQTT when configured (navbridge/mqtt/): fed from on_serial_data, run in run().
+        self.mqtt: MqttService | None = None
+        if config.mqtt.url:
+            from navbridge.mqtt.service import MqttService
+
+            self.mqtt = MqttService(self)
 
     # -- device -> ground stations ------------------------------------------------------------
 
@@ -112,6 +119,8 @@ class Bridge:
         for frame in frames:
             if isinstance(frame, NavFrame):
                 self.send(self.translator.on_frame(frame, now, unix_now))
+                if self.mqtt is not None:  # after MAVLink: MQTT never delays it
+                    self.mqtt.on_frame(frame, now, unix_now)
             elif isinstance(frame, MagCalStatus):
                 self._apply(self.magcal.on_status(frame, now))
 
@@ -126,6 +135,10 @@ class Bridge:
             counts[name] = counts.get(name, 0) + 1
             for sink in self.sinks:
                 sink(buf, msg)
+
+    def apply_magcal(self, out: MagCalOutput) -> None:
+        """Send a calibration output: its messages to every endpoint, its 0xCC to the device."""
+        self._apply(out)
 
     def _apply(self, out: MagCalOutput) -> None:
         self.send(out.messages)
@@ -244,7 +257,12 @@ class Bridge:
                 tg.create_task(self._ticker()),
                 tg.create_task(self._housekeeping(notifier)),
             ]
+            if self.mqtt is not None:
+                # Not cancelled below: stop() lets it publish status offline first (bounded).
+                tg.create_task(self.mqtt.run())
             await stop.wait()
+            if self.mqtt is not None:
+                self.mqtt.stop()
             for task in tasks:
                 task.cancel()
 
