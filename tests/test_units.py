@@ -106,7 +106,7 @@ def test_wrap_cdeg_unknown(rad: float) -> None:
     assert math.isnan(wrap_pi(rad))
 
 
-@given(st.floats(allow_nan=False, allow_infinity=False, min_value=-1e12, max_value=1e12))
+@given(st.floats(min_value=-1e300, max_value=1e300))
 def test_wrapped_angles_in_range(rad: float) -> None:
     assert 0 <= wrap_cdeg(rad) <= 35999
     assert 0 <= wrap_deg(rad) <= 359
@@ -116,6 +116,13 @@ def test_wrapped_angles_in_range(rad: float) -> None:
     # The same direction: the difference is a whole number of turns.
     assert math.isclose(math.cos(wrapped), math.cos(rad), abs_tol=1e-6)
     assert math.isclose(math.sin(wrapped), math.sin(rad), abs_tol=1e-6)
+
+
+def test_angle_too_large_to_scale_is_unknown() -> None:
+    assert wrap_cdeg(1e307) == UINT16_MAX
+    assert wrap_deg(-1e308) == 0
+    assert cdeg_north_36000(1e307) == 0
+    assert -math.pi <= wrap_pi(1e308) <= math.pi
 
 
 @pytest.mark.parametrize(

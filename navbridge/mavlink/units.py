@@ -68,24 +68,27 @@ def wrap_cdeg(rad: float, unknown: int = UINT16_MAX) -> int:
 
     Rounded before wrapping, so −0.0001 rad (−0.57 cdeg) is 35999 and 2π is 0, never 36000.
     """
-    if not -math.inf < rad < math.inf:
+    cdeg = rad * RAD_TO_CDEG  # checked after scaling: a huge finite angle overflows to inf
+    if not -math.inf < cdeg < math.inf:
         return unknown
-    return round(rad * RAD_TO_CDEG) % 36000
+    return round(cdeg) % 36000
 
 
 def wrap_deg(rad: float, unknown: int = 0) -> int:
     """An angle in radians as whole degrees 0..359 (north 0); ``unknown`` when not finite."""
-    if not -math.inf < rad < math.inf:
+    deg = rad * RAD_TO_DEG
+    if not -math.inf < deg < math.inf:
         return unknown
-    return round(rad * RAD_TO_DEG) % 360
+    return round(deg) % 360
 
 
 def cdeg_north_36000(rad: float) -> int:
     """An angle as centidegrees 1..36000, north being 36000, for fields where 0 means "none"
     (GPS_RAW_INT.yaw); 0 when not finite."""
-    if not -math.inf < rad < math.inf:
+    cdeg = rad * RAD_TO_CDEG
+    if not -math.inf < cdeg < math.inf:
         return 0
-    return round(rad * RAD_TO_CDEG) % 36000 or 36000
+    return round(cdeg) % 36000 or 36000
 
 
 def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
