@@ -1,0 +1,699 @@
+"""NAV frames to MAVLink messages, as mavlink-mapping.md specifies; no I/O, no clock.
+
+The caller passes every time in: ``now`` (monotonic seconds) and ``unix_now`` (the host's UTC
+wall clock, used only to resolve the 10-bit GPS week). ``on_frame`` answers each NavFrame with the
+messages it causes; ``tick``, called about every 100 ms, answers with the periodic ones and with
+what the passage of time reveals (silence). Every message returned packs: see ``units.py`` for
+how values are kept within their fields (integers rounded, clamped, NaN/±inf to the field's
+"unknown"; floats that are not finite become NaN).
+
+Per frame, each at most at its configured rate (``RatesConfig``; ``inf`` = every frame):
+
+- ATTITUDE: roll, pitch, rates as given; yaw wrapped to −π..π.
+- GLOBAL_POSITION_INT: lat/lon degE7 (0/0 while there is no position, below), alt mm,
+  relative_alt mm above home (0 until home exists), vx/vy/vz cm/s (0 when not finite), hdg cdeg
+  0..35999 from yaw (65535 when not finite).
+- VFR_HUD: groundspeed hypot(vn, ve), heading whole degrees 0..359 from yaw (0 when not finite:
+  the field has no "unknown"), alt m, climb −velocity_d, airspeed 0 and throttle 0 (the device's
+  velocity_air is marked invalid by the vendor).
+- GPS_RAW_INT: when the GPS part of the frame changes (alt_gps, GPS_vn/ve/vd, yaw_gps,
+  satellite_num, hdop, vdop, gps_status, HDT, the GPS clock fields), at most at
+  ``rates.gps_raw_int``, and at least once a second (or at the configured rate, if that is
+  lower) even when nothing changes; 0 turns it off. fix_type ← gps_status (values above 6 are
+  undocumented and sent as 0, no GPS); eph/epv ← hdop/vdop × 100 (65535 unknown); vel ←
+  hypot(GPS_vn, GPS_ve) cm/s (65534 at most, 65535 unknown); cog ← yaw_gps cdeg 0..35999;
+  satellites_visible (255 unknown); alt ← alt_gps mm; time_usec ← the GPS time as UTC UNIX µs
+  when known, else 0. Extension yaw ← HDT in cdeg, 36000 meaning north and 0 meaning no
+  dual-antenna heading: HDT ≤ 0 or above 360° is "no heading" unless ``device.dual_antenna``,
+  with which HDT = 0 is north. hdg_acc ← HDG_Dev (degE5) while that heading is valid.
+- ALTITUDE: altitude_monotonic ← alt_baro, altitude_amsl ← alt, altitude_relative ← alt above
+  home (NaN until home), altitude_local/terrain and bottom_clearance NaN (not measured; NaN is
+  what PX4 sends for them). time_usec is the bridge's boot time in µs, like time_boot_ms.
+- ATTITUDE_QUATERNION: the ZYX (yaw-pitch-roll) quaternion of the Euler angles.
+- SCALED_PRESSURE: temperature cdegC ← temperature; press_abs and press_diff NaN, since the
+  device reports no pressure (0 hPa would read as a vacuum); temperature_press_diff 0 ("not
+  available" by the message's definition).
+
+Position: the INS lat/lon are not a position until the device has reported a 2D or better fix
+(gps_status ≥ 2) since the translator started, since the device came back from silence, or
+since its AHRS re-initialised; until then GLOBAL_POSITION_INT and GPS_RAW_INT carry lat = lon =
+0. A latitude outside ±90° or longitude outside ±180° is no position either. Home is the INS
+altitude of the first frame with a 3D fix (gps_status ≥ 3); it is kept through silences (the
+vehicle's home does not move when a cable is unplugged).
+
+GPS time (``gpstime.py``): the clock fields are trusted once the device has reported a fix
+since the translator started or came back from silence; before that a receiver's clock fields
+are unspecified (typically zeros, which would resolve to a confident but wrong date).
+
+Periodic, from ``tick`` at their configured rates (default 1 Hz):
+
+- HEARTBEAT (``identity.py``): system_status BOOT while the AHRS initialises (state 0), ACTIVE
+  when normal (1), CRITICAL when in error (2 or an undocumented 3..7), when the device is silent,
+  the serial port is lost, or no frame has been seen yet.
+- SYS_STATUS: nothing present until a frame has been seen; then 3D_GYRO, 3D_ACCEL, 3D_MAG,
+  ABSOLUTE_PRESSURE, GPS and AHRS present and enabled. Healthy: each sensor unless its fault bit
+  is set (the magnetometer also while it needs calibration); GPS with a 3D fix or better (a 2D
+  fix is not a healthy GPS for a vehicle); AHRS when its state is normal. While the device is
+  silent or the port is lost nothing is healthy. Battery: "not sent" (voltage UINT16_MAX,
+  current −1, remaining −1). errors_comm = frames dropped since start (clamped to UINT16_MAX),
+  drop_rate_comm = dropped / (decoded + dropped) since the previous SYS_STATUS in 0.01 % units;
+  errors_count1..4 = bad checksums, bad lengths, unknown ids, odd lengths (the decoder's own
+  counters; the fields are autopilot-specific).
+- SYSTEM_TIME: the last resolved GPS time (UTC) advanced by the monotonic time since the frame
+  whose clock fields changed to it, else 0.
+
+STATUSTEXT, only when something changes, never per frame: compass calibration needed/done, each
+sensor fault appearing/clearing, a redundancy switch, GPS fix lost/regained, the AHRS entering or
+leaving error (and its re-initialisation), the device going silent/resuming, the serial port
+lost/regained. Problems already present in the first frame are announced once; the first
+frame's redundancy selection and fix state are the baseline and not announced.
+"""
+
+from __future__ import annotations
+
+import math
+from operator import attrgetter
+from typing import Any
+
+from navbridge.config import DeviceConfig, MavlinkConfig
+from navbridge.mavlink.dialect import MAVLinkMessage
+from navbridge.mavlink.dialect import mavlink as _ml
+from navbridge.mavlink.gpstime import frame_gps_time
+from navbridge.mavlink.identity import Identity
+from navbridge.mavlink.rates import RateLimiter
+from navbridge.mavlink.units import (
+    INT16_MAX,
+    INT16_MIN,
+    INT32_MAX,
+    INT32_MIN,
+    NAN,
+    RAD_TO_DEG,
+    UINT8_MAX,
+    UINT16_MAX,
+    UINT32_MAX,
+    UINT64_MAX,
+    cdeg_north_36000,
+    clamp_int,
+    euler_to_quaternion,
+    f32,
+    wrap_cdeg,
+    wrap_deg,
+    wrap_pi,
+)
+from navbridge.nav.decoder import DecoderStats
+from navbridge.nav.frames import (
+    STATE_ACCEL_FAULT,
+    STATE_AHRS_MASK,
+    STATE_BARO_FAULT,
+    STATE_COMPASS_FAULT,
+    STATE_COMPASS_NEEDS_CAL,
+    STATE_GYRO_FAULT,
+    AhrsState,
+    GpsStatus,
+    NavFrame,
+)
+
+_Attitude = _ml.MAVLink_attitude_message
+_GlobalPositionInt = _ml.MAVLink_global_position_int_message
+_VfrHud = _ml.MAVLink_vfr_hud_message
+_GpsRawInt = _ml.MAVLink_gps_raw_int_message
+_Altitude = _ml.MAVLink_altitude_message
+_AttitudeQuaternion = _ml.MAVLink_attitude_quaternion_message
+_ScaledPressure = _ml.MAVLink_scaled_pressure_message
+_SysStatus = _ml.MAVLink_sys_status_message
+_SystemTime = _ml.MAVLink_system_time_message
+_Statustext = _ml.MAVLink_statustext_message
+
+SEVERITY_CRITICAL = _ml.MAV_SEVERITY_CRITICAL
+SEVERITY_WARNING = _ml.MAV_SEVERITY_WARNING
+SEVERITY_NOTICE = _ml.MAV_SEVERITY_NOTICE
+SEVERITY_INFO = _ml.MAV_SEVERITY_INFO
+
+STATUSTEXT_MAX = 50  # STATUSTEXT.text is char[50]
+
+_SENSOR_GYRO = _ml.MAV_SYS_STATUS_SENSOR_3D_GYRO
+_SENSOR_ACCEL = _ml.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+_SENSOR_MAG = _ml.MAV_SYS_STATUS_SENSOR_3D_MAG
+_SENSOR_BARO = _ml.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+_SENSOR_GPS = _ml.MAV_SYS_STATUS_SENSOR_GPS
+_SENSOR_AHRS = _ml.MAV_SYS_STATUS_AHRS
+SENSORS_PRESENT = (
+    _SENSOR_GYRO | _SENSOR_ACCEL | _SENSOR_MAG | _SENSOR_BARO | _SENSOR_GPS | _SENSOR_AHRS
+)
+
+# The gps_status a frame must report for a position (2D) and for home and GPS health (3D).
+FIX_FOR_POSITION = GpsStatus.FIX_2D
+FIX_FOR_HOME = GpsStatus.FIX_3D
+_MAX_FIX = GpsStatus.RTK_FIXED
+
+# "At least once a second" for GPS_RAW_INT, whatever changes.
+GPS_RAW_MIN_RATE = 1.0
+
+# The window over which the frame rate of ``summary`` is measured.
+RATE_WINDOW = 1.0
+
+_FAULTS = (
+    (STATE_COMPASS_FAULT, "compass"),
+    (STATE_GYRO_FAULT, "gyro"),
+    (STATE_ACCEL_FAULT, "accelerometer"),
+    (STATE_BARO_FAULT, "barometer"),
+)
+
+# redundancy byte: (shift, sensor, names of the sources by value)
+_IMU_SOURCES = ("external", "internal #1", "internal #2")
+_REDUNDANCY = (
+    (0, "accelerometer", _IMU_SOURCES),
+    (2, "gyro", _IMU_SOURCES),
+    (4, "compass", ("external", "internal")),
+    (6, "GPS", ("internal", "external")),
+)
+
+_FIX_NAMES = {2: "2D", 3: "3D", 4: "DGPS", 5: "RTK float", 6: "RTK fixed"}
+
+# Everything GPS_RAW_INT reports that comes from the receiver: a change in any is news.
+_gps_part = attrgetter(
+    "alt_gps",
+    "GPS_vn",
+    "GPS_ve",
+    "GPS_vd",
+    "yaw_gps",
+    "satellite_num",
+    "hdop",
+    "vdop",
+    "gps_status",
+    "HDT",
+    "gps_hh",
+    "gps_mm",
+    "gps_ss",
+    "gps_ms",
+    "gps_day",
+    "gps_week",
+)
+
+_DEG_E5_PER_RAD = RAD_TO_DEG * 1e5
+_FULL_CIRCLE = 2.0 * math.pi
+
+
+def _ahrs_class(state: int) -> int:
+    """The AHRS state bits, undocumented values (3..7) counting as an error."""
+    ahrs = state & STATE_AHRS_MASK
+    return ahrs if ahrs <= AhrsState.NORMAL else AhrsState.ERROR
+
+
+class Translator:
+    """NavFrames in, MAVLink messages out; see the module docstring for the mapping."""
+
+    def __init__(self, mavlink: MavlinkConfig, device: DeviceConfig, boot_time: float) -> None:
+        self.identity = Identity.from_config(mavlink)
+        self._boot = boot_time
+        self._dual_antenna = device.dual_antenna
+        self._silent_timeout = device.silent_timeout
+
+        rates = mavlink.rates
+        self._attitude = RateLimiter(rates.attitude)
+        self._global_position = RateLimiter(rates.global_position_int)
+        self._vfr_hud = RateLimiter(rates.vfr_hud)
+        self._gps_raw = RateLimiter(rates.gps_raw_int)
+        self._gps_keepalive = RateLimiter(
+            min(GPS_RAW_MIN_RATE, rates.gps_raw_int) if rates.gps_raw_int else 0.0
+        )
+        self._altitude = RateLimiter(rates.altitude)
+        self._quaternion = RateLimiter(rates.attitude_quaternion)
+        self._pressure = RateLimiter(rates.scaled_pressure)
+        self._heartbeat = RateLimiter(rates.heartbeat)
+        self._sys_status = RateLimiter(rates.sys_status)
+        self._system_time = RateLimiter(rates.system_time)
+
+        # The latest frame and what has been concluded from the frames so far.
+        self._frame: NavFrame | None = None
+        self._frames_seen = 0
+        self._last_frame_at: float | None = None
+        self._fix = 0  # gps_status of the latest frame, undocumented values as 0
+        self._state: int | None = None  # state byte of the previous frame
+        self._redundancy: int | None = None
+        self._has_fix: bool | None = None
+        self._position_valid = False
+        self._gps_trusted = False  # the clock fields mean something (see the docstring)
+        self._home_alt: float | None = None
+        self._gps_sent: tuple[Any, ...] | None = None  # the GPS part last sent in GPS_RAW_INT
+
+        # GPS time: the frame whose clock fields last changed, resolved lazily at 1 Hz.
+        self._time_ms: int | None = None
+        self._time_ss: int | None = None
+        self._time_pending: tuple[NavFrame, float, float] | None = None  # frame, now, unix_now
+        self._time_anchor: tuple[int, float] | None = None  # (UNIX µs, monotonic s)
+
+        # Link state.
+        self._now = boot_time  # the latest time we were given, for ``summary``
+        self._connected = True
+        self._silent = False
+        self._silence_reported = False
+        self._silence_ref = boot_time  # silence is counted from here or the last frame
+
+        # Frame rate over RATE_WINDOW, and the decoder counters at the previous SYS_STATUS.
+        self._window_start = boot_time
+        self._window_frames = 0
+        self._frame_rate = 0.0
+        self._prev_decoded = 0
+        self._prev_dropped = 0
+
+    # -----------------------------------------------------------------------------------------
+    # Per frame
+
+    def on_frame(self, frame: NavFrame, now: float, unix_now: float) -> list[MAVLinkMessage]:
+        """The messages ``frame``, received at ``now``, causes."""
+        out: list[MAVLinkMessage] = []
+        self._now = now
+        self._frame = frame
+        self._frames_seen += 1
+        self._last_frame_at = now
+        self._window_frames += 1
+        if now - self._window_start >= RATE_WINDOW:
+            self._close_rate_window(now)
+        if self._silent:
+            self._resume(out)
+
+        fix = frame.gps_status
+        if not 0 <= fix <= _MAX_FIX:
+            fix = 0
+        self._fix = fix
+        if frame.state != self._state:
+            self._on_state_change(frame.state, out)
+        if frame.redundancy != self._redundancy:
+            self._on_redundancy_change(frame.redundancy, out)
+        has_fix = fix >= FIX_FOR_POSITION
+        if has_fix is not self._has_fix:
+            self._on_fix_change(has_fix, fix, out)
+
+        if has_fix:
+            self._position_valid = True
+            self._gps_trusted = True
+        lat = frame.lat
+        lon = frame.lon
+        if self._position_valid and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0:
+            lat_e7 = round(lat * 1e7)
+            lon_e7 = round(lon * 1e7)
+        else:
+            lat_e7 = lon_e7 = 0
+        alt = frame.alt
+        home = self._home_alt
+        if home is None and fix >= FIX_FOR_HOME and -math.inf < alt < math.inf:
+            home = self._home_alt = alt
+        if self._gps_trusted and (frame.gps_ms != self._time_ms or frame.gps_ss != self._time_ss):
+            self._time_ms = frame.gps_ms
+            self._time_ss = frame.gps_ss
+            self._time_pending = (frame, now, unix_now)
+
+        boot_ms = self._boot_ms(now)
+        if self._attitude.ready(now):
+            out.append(
+                _Attitude(
+                    boot_ms,
+                    f32(frame.roll),
+                    f32(frame.pitch),
+                    wrap_pi(frame.yaw),
+                    f32(frame.roll_rate),
+                    f32(frame.pitch_rate),
+                    f32(frame.yaw_rate),
+                )
+            )
+        if self._global_position.ready(now):
+            out.append(self._global_position_int(frame, boot_ms, lat_e7, lon_e7, home))
+        if self._vfr_hud.ready(now):
+            out.append(
+                _VfrHud(
+                    0.0,
+                    f32(math.hypot(frame.velocity_n, frame.velocity_e)),
+                    wrap_deg(frame.yaw),
+                    0,
+                    f32(alt),
+                    f32(-frame.velocity_d),
+                )
+            )
+        if not self._gps_raw.never:
+            self._maybe_gps_raw_int(frame, now, unix_now, fix, lat_e7, lon_e7, out)
+        if self._altitude.ready(now):
+            rel = alt - home if home is not None else NAN
+            out.append(
+                _Altitude(
+                    self._boot_usec(now), f32(frame.alt_baro), f32(alt), NAN, f32(rel), NAN, NAN
+                )
+            )
+        if self._quaternion.ready(now):
+            q = euler_to_quaternion(frame.roll, frame.pitch, frame.yaw)
+            out.append(
+                _AttitudeQuaternion(
+                    boot_ms,
+                    q[0],
+                    q[1],
+                    q[2],
+                    q[3],
+                    f32(frame.roll_rate),
+                    f32(frame.pitch_rate),
+                    f32(frame.yaw_rate),
+                )
+            )
+        if self._pressure.ready(now):
+            temperature = clamp_int(frame.temperature * 100, INT16_MIN, INT16_MAX, 0)
+            out.append(_ScaledPressure(boot_ms, NAN, NAN, temperature, 0))
+        return out
+
+    def _global_position_int(
+        self, frame: NavFrame, boot_ms: int, lat_e7: int, lon_e7: int, home: float | None
+    ) -> MAVLinkMessage:
+        alt = frame.alt
+        relative = (
+            clamp_int((alt - home) * 1000.0, INT32_MIN, INT32_MAX, 0) if home is not None else 0
+        )
+        return _GlobalPositionInt(
+            boot_ms,
+            lat_e7,
+            lon_e7,
+            clamp_int(alt * 1000.0, INT32_MIN, INT32_MAX, 0),
+            relative,
+            clamp_int(frame.velocity_n * 100.0, INT16_MIN, INT16_MAX, 0),
+            clamp_int(frame.velocity_e * 100.0, INT16_MIN, INT16_MAX, 0),
+            clamp_int(frame.velocity_d * 100.0, INT16_MIN, INT16_MAX, 0),
+            wrap_cdeg(frame.yaw),
+        )
+
+    def _maybe_gps_raw_int(
+        self,
+        frame: NavFrame,
+        now: float,
+        unix_now: float,
+        fix: int,
+        lat_e7: int,
+        lon_e7: int,
+        out: list[MAVLinkMessage],
+    ) -> None:
+        """GPS_RAW_INT when the GPS part changed (rate permitting) or a keepalive is due."""
+        part = _gps_part(frame)
+        send = part != self._gps_sent and self._gps_raw.ready(now)
+        if send:
+            self._gps_keepalive.restart(now)
+        elif self._gps_keepalive.ready(now):
+            # Book the rate limiter too, so a change just after this one waits its turn.
+            self._gps_raw.restart(now)
+            send = True
+        if send:
+            self._gps_sent = part
+            out.append(self._gps_raw_int(frame, unix_now, fix, lat_e7, lon_e7))
+
+    def _gps_raw_int(
+        self, frame: NavFrame, unix_now: float, fix: int, lat_e7: int, lon_e7: int
+    ) -> MAVLinkMessage:
+        time_usec = 0
+        if self._gps_trusted:
+            t = frame_gps_time(
+                frame.gps_week,
+                frame.gps_day,
+                frame.gps_hh,
+                frame.gps_mm,
+                frame.gps_ss,
+                frame.gps_ms,
+                unix_now,
+            )
+            if t is not None and 0 <= t.unix_usec <= UINT64_MAX:
+                time_usec = t.unix_usec
+        yaw, hdg_acc = self._dual_antenna_heading(frame.HDT, frame.HDG_Dev)
+        return _GpsRawInt(
+            time_usec,
+            fix,
+            lat_e7,
+            lon_e7,
+            clamp_int(frame.alt_gps * 1000.0, INT32_MIN, INT32_MAX, 0),
+            clamp_int(frame.hdop * 100.0, 0, UINT16_MAX, UINT16_MAX),
+            clamp_int(frame.vdop * 100.0, 0, UINT16_MAX, UINT16_MAX),
+            clamp_int(
+                math.hypot(frame.GPS_vn, frame.GPS_ve) * 100.0, 0, UINT16_MAX - 1, UINT16_MAX
+            ),
+            wrap_cdeg(frame.yaw_gps),
+            clamp_int(frame.satellite_num, 0, UINT8_MAX, UINT8_MAX),
+            0,  # alt_ellipsoid: not reported
+            0,  # h_acc
+            0,  # v_acc
+            0,  # vel_acc
+            hdg_acc,
+            yaw,
+        )
+
+    def _dual_antenna_heading(self, hdt: float, dev: float) -> tuple[int, int]:
+        """GPS_RAW_INT (yaw, hdg_acc) from HDT and HDG_Dev; (0, 0) without a heading."""
+        if not (0.0 < hdt <= _FULL_CIRCLE or (hdt == 0.0 and self._dual_antenna)):
+            return 0, 0
+        hdg_acc = clamp_int(dev * _DEG_E5_PER_RAD, 0, UINT32_MAX, 0) if dev > 0.0 else 0
+        return cdeg_north_36000(hdt), hdg_acc
+
+    # -----------------------------------------------------------------------------------------
+    # Changes worth a STATUSTEXT
+
+    def _on_state_change(self, state: int, out: list[MAVLinkMessage]) -> None:
+        previous = self._state
+        self._state = state
+        # Problems present in the first frame are news, so the baseline is "no problems".
+        changed = (previous or 0) ^ state
+        text = self.statustext
+        if changed & STATE_COMPASS_NEEDS_CAL:
+            if state & STATE_COMPASS_NEEDS_CAL:
+                out.append(text("NAV: compass needs calibration", SEVERITY_WARNING))
+            else:
+                out.append(text("NAV: compass calibration OK", SEVERITY_INFO))
+        for bit, name in _FAULTS:
+            if changed & bit:
+                if state & bit:
+                    out.append(text(f"NAV: {name} fault", SEVERITY_CRITICAL))
+                else:
+                    out.append(text(f"NAV: {name} fault cleared", SEVERITY_NOTICE))
+        ahrs = _ahrs_class(state)
+        before = None if previous is None else _ahrs_class(previous)
+        if ahrs == before:
+            return
+        if ahrs == AhrsState.ERROR:
+            out.append(text("NAV: AHRS error", SEVERITY_CRITICAL))
+        elif before is None:
+            pass  # initialising or normal at start: nothing to report
+        elif ahrs == AhrsState.NORMAL:
+            if before == AhrsState.ERROR:
+                out.append(text("NAV: AHRS normal", SEVERITY_NOTICE))
+            else:
+                out.append(text("NAV: AHRS ready", SEVERITY_INFO))
+        else:
+            # Re-initialising: the filter's position is not one until the next fix.
+            self._position_valid = False
+            out.append(text("NAV: AHRS re-initialising", SEVERITY_WARNING))
+
+    def _on_redundancy_change(self, redundancy: int, out: list[MAVLinkMessage]) -> None:
+        previous = self._redundancy
+        self._redundancy = redundancy
+        if previous is None:
+            return  # the first frame's selection is the baseline
+        for shift, sensor, names in _REDUNDANCY:
+            source = (redundancy >> shift) & 0x03
+            if source != (previous >> shift) & 0x03:
+                name = names[source] if source < len(names) else f"source {source}"
+                out.append(self.statustext(f"NAV: {sensor} now {name}", SEVERITY_NOTICE))
+
+    def _on_fix_change(self, has_fix: bool, fix: int, out: list[MAVLinkMessage]) -> None:
+        previous = self._has_fix
+        self._has_fix = has_fix
+        if previous is None:
+            return  # the first frame's fix state is the baseline
+        if has_fix:
+            out.append(self.statustext(f"NAV: GPS {_FIX_NAMES[fix]} fix", SEVERITY_INFO))
+        else:
+            out.append(self.statustext("NAV: GPS fix lost", SEVERITY_WARNING))
+
+    def _resume(self, out: list[MAVLinkMessage]) -> None:
+        """The first frame after a silence (or after a reconnection)."""
+        self._silent = False
+        if self._silence_reported:
+            out.append(self.statustext("NAV: receiving device data", SEVERITY_NOTICE))
+        self._silence_reported = False
+
+    def _go_silent(self) -> None:
+        """No frames: what the device says next may come from a rebooted unit."""
+        self._silent = True
+        self._position_valid = False
+        self._gps_trusted = False
+        self._time_ms = self._time_ss = None
+
+    # -----------------------------------------------------------------------------------------
+    # Periodic
+
+    def tick(
+        self, now: float, unix_now: float, connected: bool, stats: DecoderStats
+    ) -> list[MAVLinkMessage]:
+        """The periodic messages due at ``now``, and STATUSTEXTs for link changes."""
+        out: list[MAVLinkMessage] = []
+        self._now = now
+        if now - self._window_start >= RATE_WINDOW:
+            self._close_rate_window(now)
+        if connected != self._connected:
+            self._on_connection_change(connected, now, out)
+        if connected and not self._silence_reported:
+            last = self._last_frame_at
+            since = max(self._silence_ref, last) if last is not None else self._silence_ref
+            if now - since >= self._silent_timeout:
+                self._silence_reported = True
+                if not self._silent:
+                    self._go_silent()
+                text = f"NAV: no data from device for {self._silent_timeout:g} s"
+                out.append(self.statustext(text, SEVERITY_CRITICAL))
+        if self._heartbeat.ready(now):
+            out.append(self.identity.heartbeat(self._system_status()))
+        if self._sys_status.ready(now):
+            out.append(self._sys_status_message(stats))
+        if self._system_time.ready(now):
+            out.append(_SystemTime(self._unix_usec(now), self._boot_ms(now)))
+        return out
+
+    def _on_connection_change(self, connected: bool, now: float, out: list[MAVLinkMessage]) -> None:
+        self._connected = connected
+        if connected:
+            # Give the device silent_timeout from now to start talking before calling it silent.
+            self._silence_ref = now
+            self._silence_reported = False
+            out.append(self.statustext("NAV: serial port open", SEVERITY_NOTICE))
+        else:
+            self._go_silent()
+            self._silence_reported = True  # the port's loss says it all
+            out.append(self.statustext("NAV: serial port lost", SEVERITY_CRITICAL))
+
+    def _system_status(self) -> int:
+        frame = self._frame
+        if frame is None or self._silent or not self._connected:
+            return _ml.MAV_STATE_CRITICAL
+        ahrs = _ahrs_class(frame.state)
+        if ahrs == AhrsState.INITIALISING:
+            return _ml.MAV_STATE_BOOT
+        if ahrs == AhrsState.NORMAL:
+            return _ml.MAV_STATE_ACTIVE
+        return _ml.MAV_STATE_CRITICAL
+
+    def _sensor_health(self) -> int:
+        frame = self._frame
+        if frame is None or self._silent or not self._connected:
+            return 0
+        state = frame.state
+        health = 0
+        if not state & STATE_GYRO_FAULT:
+            health |= _SENSOR_GYRO
+        if not state & STATE_ACCEL_FAULT:
+            health |= _SENSOR_ACCEL
+        if not state & (STATE_COMPASS_FAULT | STATE_COMPASS_NEEDS_CAL):
+            health |= _SENSOR_MAG
+        if not state & STATE_BARO_FAULT:
+            health |= _SENSOR_BARO
+        if self._fix >= FIX_FOR_HOME:
+            health |= _SENSOR_GPS
+        if _ahrs_class(state) == AhrsState.NORMAL:
+            health |= _SENSOR_AHRS
+        return health
+
+    def _sys_status_message(self, stats: DecoderStats) -> MAVLinkMessage:
+        present = SENSORS_PRESENT if self._frame is not None else 0
+        decoded = stats.frames_decoded
+        dropped = stats.frames_dropped
+        new_decoded = decoded - self._prev_decoded
+        new_dropped = dropped - self._prev_dropped
+        if new_decoded < 0 or new_dropped < 0:
+            # A fresh decoder (the port was reopened): its counters started again from zero.
+            new_decoded, new_dropped = decoded, dropped
+        self._prev_decoded, self._prev_dropped = decoded, dropped
+        seen = new_decoded + new_dropped
+        drop_rate = clamp_int(new_dropped * 10000 / seen, 0, 10000, 0) if seen > 0 else 0
+        return _SysStatus(
+            present,
+            present,
+            self._sensor_health() & present,
+            0,  # load: not measured
+            UINT16_MAX,  # voltage_battery: not sent
+            -1,  # current_battery: not sent
+            -1,  # battery_remaining: not sent
+            drop_rate,
+            min(dropped, UINT16_MAX),
+            min(stats.bad_checksum, UINT16_MAX),
+            min(stats.bad_length, UINT16_MAX),
+            min(stats.unknown_id, UINT16_MAX),
+            min(stats.odd_length, UINT16_MAX),
+        )
+
+    # -----------------------------------------------------------------------------------------
+    # Time
+
+    def _boot_ms(self, now: float) -> int:
+        """time_boot_ms: wraps after 49.7 days, as an autopilot's uint32 counter does."""
+        ms = (now - self._boot) * 1000.0
+        if not 0.0 <= ms < math.inf:
+            return 0
+        return int(ms + 0.5) & UINT32_MAX
+
+    def _boot_usec(self, now: float) -> int:
+        usec = (now - self._boot) * 1e6
+        if not 0.0 <= usec < UINT64_MAX:
+            return 0
+        return int(usec + 0.5)
+
+    def _unix_usec(self, now: float) -> int:
+        """The current UTC UNIX time in µs from the GPS clock, or 0 while it is not known."""
+        pending = self._time_pending
+        if pending is not None:
+            self._time_pending = None
+            frame, at, unix_at = pending
+            t = frame_gps_time(
+                frame.gps_week,
+                frame.gps_day,
+                frame.gps_hh,
+                frame.gps_mm,
+                frame.gps_ss,
+                frame.gps_ms,
+                unix_at,
+            )
+            if t is not None:
+                self._time_anchor = (t.unix_usec, at)
+        anchor = self._time_anchor
+        if anchor is None:
+            return 0
+        elapsed = (now - anchor[1]) * 1e6
+        if not -math.inf < elapsed < math.inf:
+            return 0
+        # Integer µs plus the elapsed time, so the anchor itself stays exact.
+        usec = anchor[0] + round(elapsed)
+        return usec if 0 <= usec <= UINT64_MAX else 0
+
+    # -----------------------------------------------------------------------------------------
+    # For others
+
+    def statustext(self, text: str, severity: int) -> MAVLinkMessage:
+        """A STATUSTEXT: ASCII (others become "?"), truncated to its 50 characters."""
+        data = text.encode("ascii", "replace")[:STATUSTEXT_MAX]
+        return _Statustext(min(max(int(severity), 0), 7), data)
+
+    def _close_rate_window(self, now: float) -> None:
+        self._frame_rate = self._window_frames / (now - self._window_start)
+        self._window_start = now
+        self._window_frames = 0
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        """The last known state, for status displays; ages are relative to the latest ``now``
+        given to ``on_frame`` or ``tick``."""
+        frame = self._frame
+        last = self._last_frame_at
+        ahrs: str | None = None
+        if frame is not None:
+            ahrs = AhrsState(_ahrs_class(frame.state)).name.lower()
+        return {
+            "connected": self._connected,
+            "silent": self._silent,
+            "frames": self._frames_seen,
+            "fix_type": self._fix if frame is not None else None,
+            "satellites": frame.satellite_num if frame is not None else None,
+            "frame_rate_hz": self._frame_rate,
+            "last_frame_age": None if last is None else max(self._now - last, 0.0),
+            "ahrs": ahrs,
+            "position_valid": self._position_valid,
+            "home_alt": self._home_alt,
+            "gps_time_known": self._time_anchor is not None,
+        }
