@@ -268,7 +268,8 @@ def test_commands_for_another_system_are_ignored(start_daemon, device, gcs):
 def test_start_mag_cal_reaches_the_device(start_daemon, device, gcs):
     conn, port = gcs
     run(start_daemon, device, port)
-    wait_for(conn, "HEARTBEAT")
+    stream(device, count=5)
+    wait_for(conn, "ATTITUDE")  # the port is open: commands can reach the device
     conn.mav.command_long_send(1, 0, 42424, 0, 0, 0, 1, 0, 0, 0, 0)
     ack = wait_for(conn, "COMMAND_ACK")
     assert ack.command == 42424 and ack.result == 0

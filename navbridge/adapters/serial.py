@@ -12,6 +12,7 @@ they are read by a thread that hands each chunk to the loop.
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import logging
 import urllib.parse
 from collections.abc import Callable
@@ -131,9 +132,11 @@ class SerialLink:
                     loop.call_soon_threadsafe(self._received, data)
             return "closed"
 
+        # One writer thread keeps the commands in order and off the event loop.
+        writer = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="serial-write")
+
         def write(data: bytes) -> None:
-            # The write lands in the port's own buffer (or socket) quickly; do it off the loop.
-            loop.run_in_executor(None, port.write, data)
+            writer.submit(port.write, data)
 
         self._write = write
         self._up()
@@ -142,6 +145,7 @@ class SerialLink:
         finally:
             stop = True
             self._down()
+            writer.shutdown(wait=False, cancel_futures=True)
             await loop.run_in_executor(None, port.close)
 
     def _up(self) -> None:
