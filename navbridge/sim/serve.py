@@ -15,6 +15,7 @@ import fcntl
 import math
 import os
 import signal
+import socket
 import sys
 import termios
 import time
@@ -32,6 +33,7 @@ from navbridge.sim.vehicle import Vehicle
 # Bytes the reader may fall behind by before output is dropped: about a second at 10 Hz.
 MAX_BACKLOG = 8192
 _READ_SIZE = 4096
+_TCP_SEND_BUFFER = 16384
 _MIN_TICK = 0.005  # s: at high rates, several frames per write rather than a wake-up per frame
 
 _BAUDS = {
@@ -227,6 +229,12 @@ async def serve_tcp(
             stats.max_backlog = max(stats.max_backlog, queued + len(data))
 
     async def handle(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        sock = writer.get_extra_info("socket")
+        if sock is not None:
+            # A serial line holds a few bytes, not the megabytes TCP autotuning allows: keep
+            # the kernel's share small, so a slow client sees drops rather than growing latency.
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, _TCP_SEND_BUFFER)
         clients.add(writer)
         stats.clients = len(clients)
         try:
