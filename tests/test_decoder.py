@@ -3,6 +3,7 @@ the same frames, and every byte is accounted for."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import random
 from collections.abc import Iterable, Sequence
@@ -418,3 +419,23 @@ def test_fuzz_accounting_and_chunking(pieces: list[bytes], cuts: list[int]) -> N
     assert split == whole
     assert d2.stats == d1.stats
     assert d1.stats.frames_decoded == len(whole)
+
+
+# ---------------------------------------------------------------------------------------------
+# Known defects in navbridge.nav
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="Layout.unpack multiplies by the decimal scale (raw * 0.01) instead of dividing by "
+    "its reciprocal (raw / 100), so 48828 cm decodes as 488.28000000000003 m and HDOP 9999 as "
+    "99.99000000000001; JSON/CSV/MQTT output shows the artefact",
+)
+def test_decimal_scaled_fields_decode_to_their_decimal_value() -> None:
+    decoder = FrameDecoder()
+    for raw in (48828, 9999, 49221, 12345678):
+        frame = dataclasses.replace(sample_nav(), alt=raw / 100, hdop=(raw % 65536) / 100)
+        (decoded,) = decoder.feed(encode_nav_frame(frame))
+        assert isinstance(decoded, NavFrame)
+        assert decoded.alt == raw / 100
+        assert decoded.hdop == (raw % 65536) / 100

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from navbridge.nav.frames import NAV_LENGTH_DEFAULT
 from navbridge.sim.calibration import CalibrationTiming
-from navbridge.sim.device import SimulatedDevice, max_rate_for_baud
+from navbridge.sim.device import SimulatedDevice, bits_per_frame, max_rate_for_baud
 from navbridge.sim.faults import FaultConfig, parse_faults
 from navbridge.sim.vehicle import Vehicle
 
@@ -166,7 +166,8 @@ async def serve_pty(
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
-                return  # EIO while no one has the slave open: nothing to read
+                # EIO means no one holds the slave open; we always do, so this is transient.
+                return
             stats.bytes_received += len(data)
             now = loop.time() - start
             device.receive(data, now)
@@ -353,17 +354,18 @@ async def run_simulator(options: SimulatorOptions) -> int:
         return 2
 
     limit = max_rate_for_baud(options.baud, device.frame_length)
-    if device.rate_hz > limit:
-        print(
-            f"navbridge simulate: warning: {device.rate_hz:g} Hz of {device.frame_length}-byte "
-            f"frames needs {device.rate_hz * 10 * device.frame_length:.0f} baud; {options.baud} "
-            f"baud carries at most {limit:.0f} frames/s",
-            file=sys.stderr,
-            flush=True,
-        )
 
     def on_ready(where: str) -> None:
         print(describe(device, where), flush=True)
+        # After the ready line, so that whoever reads the first line of 2>&1 finds the path.
+        if device.rate_hz > limit:
+            print(
+                f"navbridge simulate: warning: {device.rate_hz:g} Hz of {device.frame_length}-byte"
+                f" frames needs {device.rate_hz * bits_per_frame(device.frame_length):.0f} baud;"
+                f" {options.baud} baud carries at most {math.floor(limit)} frames/s",
+                file=sys.stderr,
+                flush=True,
+            )
 
     stats = OutputStats()
     if address is None:
