@@ -69,6 +69,20 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="HZ",
         help="frame rate of the simulated device (default 10)",
     )
+    run.add_argument(
+        "--sim-cal-duration",
+        type=_cal_duration,
+        default=20.0,
+        metavar="S",
+        help="seconds a simulated compass calibration takes (default 20)",
+    )
+    run.add_argument(
+        "--sim-fault",
+        action="append",
+        default=[],
+        metavar="FAULT",
+        help="a fault of the simulated device, as simulate --fault (e.g. magcal-fail=50)",
+    )
 
     check = sub.add_parser(
         "check-config", help="validate a configuration file", description="Validate FILE."
@@ -97,7 +111,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     sim.add_argument("--link", type=Path, metavar="PATH", help="a symlink to the pty, kept at PATH")
+
+    from navbridge.tools.magcal import DESCRIPTION, EXIT_HELP, add_arguments
+
+    magcal = sub.add_parser(
+        "magcal",
+        help="compass calibration of a running daemon (start, cancel, accept, status)",
+        description=DESCRIPTION,
+        epilog=EXIT_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_arguments(magcal)
     return parser
+
+
+def _cal_duration(text: str) -> float:
+    value = float(text)
+    # The simulated compass waits 1 s before it starts (sim.calibration.CalibrationTiming).
+    if not 1.0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"{text}: must be more than 1 s")
+    return value
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -140,7 +173,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.simulate:
         from navbridge.sim.serve import SimulatorOptions
 
-        simulate = SimulatorOptions(pty=True, rate=args.sim_rate, baud=config.serial.baud)
+        simulate = SimulatorOptions(
+            pty=True,
+            rate=args.sim_rate,
+            baud=config.serial.baud,
+            faults=args.sim_fault,
+            cal_duration=args.sim_cal_duration,
+        )
+        try:
+            simulate.fault_config()
+        except ValueError as exc:  # "--fault X: ...", which is --sim-fault here
+            print(f"navbridge: --sim-{str(exc).removeprefix('--')}", file=sys.stderr)
+            return EX_CONFIG
         try:
             simulate.device(0.0)
         except ValueError as exc:
@@ -158,6 +202,12 @@ def _cmd_check_config(args: argparse.Namespace) -> int:
     endpoints = ", ".join(config.mavlink.endpoints) or "none"
     print(f"{args.file}: valid ({config.serial.port} at {config.serial.baud} baud -> {endpoints})")
     return EX_OK
+
+
+def _cmd_magcal(args: argparse.Namespace) -> int:
+    from navbridge.tools.magcal import main as magcal_main
+
+    return magcal_main(args)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -185,7 +235,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return asyncio.run(run_simulator(options))
 
 
-COMMANDS = {"run": _cmd_run, "check-config": _cmd_check_config, "simulate": _cmd_simulate}
+COMMANDS = {
+    "run": _cmd_run,
+    "check-config": _cmd_check_config,
+    "simulate": _cmd_simulate,
+    "magcal": _cmd_magcal,
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
