@@ -877,6 +877,7 @@ def test_statustext_helper() -> None:
 def test_summary() -> None:
     t = translator()
     assert t.summary["last_frame_age"] is None
+    assert t.summary["silent"]
     assert t.summary["fix_type"] is None
     for i in range(100):  # two seconds at 50 Hz
         t.on_frame(wire(nav(satellite_num=11)), BOOT + i / 50, UNIX)
@@ -886,6 +887,8 @@ def test_summary() -> None:
     assert s["last_frame_age"] == pytest.approx(0.02)
     assert (s["connected"], s["silent"], s["fix_type"], s["satellites"]) == (True, False, 3, 11)
     assert s["ahrs"] == "normal"
+    assert s["position_valid"]
+    assert s["gps_time_known"]
     for i in range(30):
         t.tick(BOOT + 2.1 + i / 10, UNIX, True, stats())
     s = t.summary

@@ -66,7 +66,14 @@ STATUSTEXT, only when something changes, never per frame: compass calibration ne
 sensor fault appearing/clearing, a redundancy switch, GPS fix lost/regained, the AHRS entering or
 leaving error (and its re-initialisation), the device going silent/resuming, the serial port
 lost/regained. Problems already present in the first frame are announced once; the first
-frame's redundancy selection and fix state are the baseline and not announced.
+frame's redundancy selection and fix state are the baseline and not announced. What a frame
+reveals (including "receiving device data" after a silence) comes back from ``on_frame``, what
+the passage of time or the port reveals from ``tick``. While the port is lost, the device's
+silence is not announced separately; after the port reopens the device has
+``device.silent_timeout`` to start talking before it is.
+
+``summary`` describes the latest state for status displays; its ages are relative to the latest
+``now`` given to ``on_frame`` or ``tick``, since the translator never reads a clock.
 """
 
 from __future__ import annotations
@@ -635,23 +642,28 @@ class Translator:
             return 0
         return int(usec + 0.5)
 
+    def _resolve_pending_time(self) -> None:
+        """Resolve the latest new GPS clock reading: done here, at 1 Hz, not for every frame."""
+        pending = self._time_pending
+        if pending is None:
+            return
+        self._time_pending = None
+        frame, at, unix_at = pending
+        t = frame_gps_time(
+            frame.gps_week,
+            frame.gps_day,
+            frame.gps_hh,
+            frame.gps_mm,
+            frame.gps_ss,
+            frame.gps_ms,
+            unix_at,
+        )
+        if t is not None:
+            self._time_anchor = (t.unix_usec, at)
+
     def _unix_usec(self, now: float) -> int:
         """The current UTC UNIX time in µs from the GPS clock, or 0 while it is not known."""
-        pending = self._time_pending
-        if pending is not None:
-            self._time_pending = None
-            frame, at, unix_at = pending
-            t = frame_gps_time(
-                frame.gps_week,
-                frame.gps_day,
-                frame.gps_hh,
-                frame.gps_mm,
-                frame.gps_ss,
-                frame.gps_ms,
-                unix_at,
-            )
-            if t is not None:
-                self._time_anchor = (t.unix_usec, at)
+        self._resolve_pending_time()
         anchor = self._time_anchor
         if anchor is None:
             return 0
@@ -679,6 +691,7 @@ class Translator:
     def summary(self) -> dict[str, Any]:
         """The last known state, for status displays; ages are relative to the latest ``now``
         given to ``on_frame`` or ``tick``."""
+        self._resolve_pending_time()
         frame = self._frame
         last = self._last_frame_at
         ahrs: str | None = None
@@ -686,7 +699,7 @@ class Translator:
             ahrs = AhrsState(_ahrs_class(frame.state)).name.lower()
         return {
             "connected": self._connected,
-            "silent": self._silent,
+            "silent": self._silent or frame is None,  # a device never heard is silent too
             "frames": self._frames_seen,
             "fix_type": self._fix if frame is not None else None,
             "satellites": frame.satellite_num if frame is not None else None,
