@@ -7,12 +7,14 @@ listening on a real UDP socket.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 import tty
 from collections.abc import Callable, Iterable
@@ -143,6 +145,34 @@ class PtyDevice:
         self.link.unlink(missing_ok=True)
 
 
+class Streamer:
+    """Writes frames of the given values into a device at ``rate`` Hz from a thread.
+
+    ``with Streamer(device, roll=0.1): ...`` keeps the device alive (not silent) meanwhile.
+    """
+
+    def __init__(self, device: PtyDevice, rate: float = 50.0, length: int = 122, **fields: Any):
+        self.device = device
+        self.period = 1.0 / rate
+        self.frame = nav_bytes(length, **fields)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            with contextlib.suppress(OSError, AssertionError):
+                self.device.write(self.frame)
+            self._stop.wait(self.period)
+
+    def __enter__(self) -> Streamer:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
 class Daemon:
     """The real navbridge process."""
 
@@ -156,7 +186,8 @@ class Daemon:
 
     @property
     def log(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(errors="replace")
 
     def stop(self, sig: int = signal.SIGTERM, timeout: float = 10.0) -> int:
@@ -194,6 +225,21 @@ def wait_for(
             return msg
 
 
+def until_flowing(gcs: Any, device: PtyDevice, timeout: float = 10.0, **fields: Any) -> Any:
+    """Write frames until the daemon has opened the port and an ATTITUDE comes back.
+
+    Bytes written before the daemon opens the port are flushed by the open, as on a real UART.
+    """
+    frame = nav_bytes(**fields)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        device.write(frame)
+        msg = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.05)
+        if msg is not None:
+            return msg
+    raise AssertionError(f"no ATTITUDE within {timeout} s of streaming")
+
+
 def drain(gcs: Any, seconds: float) -> list[Any]:
     """Every message that arrives in the next ``seconds``."""
     out = []
@@ -203,6 +249,11 @@ def drain(gcs: Any, seconds: float) -> list[Any]:
         if msg is not None and msg.get_type() != "BAD_DATA":
             out.append(msg)
     return out
+
+
+def latest(messages: list[Any]) -> dict[str, Any]:
+    """The last message of each type."""
+    return {m.get_type(): m for m in messages}
 
 
 def isclose(a: float, b: float, tol: float = 1e-6) -> bool:

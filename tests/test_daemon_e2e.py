@@ -9,10 +9,20 @@ from __future__ import annotations
 import math
 import random
 import signal
+import threading
 import time
 
 import pytest
-from helpers import DEG, drain, isclose, nav_bytes, wait_for
+from helpers import (
+    DEG,
+    Streamer,
+    drain,
+    isclose,
+    latest,
+    nav_bytes,
+    until_flowing,
+    wait_for,
+)
 
 from navbridge.nav.frames import DECIDEG
 
@@ -57,31 +67,29 @@ def test_known_frame_becomes_mavlink_in_mapping_units(start_daemon, device, gcs)
         GPS_vn=3.0,
         GPS_ve=-4.0,
     )
-    for _ in range(30):
-        stream(device, **frame)
-        if conn.recv_match(type="VFR_HUD", blocking=False):
-            break
-    att = wait_for(conn, "ATTITUDE")
+    until_flowing(conn, device, **frame)
+    with Streamer(device, **frame):
+        got = latest(drain(conn, 1.5))
+    att = got["ATTITUDE"]
     assert isclose(att.roll, -0.1) and isclose(att.pitch, 0.05) and isclose(att.yaw, -2.5)
     assert isclose(att.rollspeed, -0.02) and isclose(att.yawspeed, 0.03)
-    stream(device, **frame)
-    gpi = wait_for(conn, "GLOBAL_POSITION_INT")
+    gpi = got["GLOBAL_POSITION_INT"]
     assert gpi.lat == -338567844 and gpi.lon == -1512152967
     assert gpi.alt == -12340  # mm, below sea level
     assert (gpi.vx, gpi.vy, gpi.vz) == (300, -400, 50)  # cm/s
     assert gpi.hdg == round(math.degrees(-2.5) % 360 * 100)  # cdeg 0..35999
-    stream(device, **frame)
-    hud = wait_for(conn, "VFR_HUD")
+    hud = got["VFR_HUD"]
     assert isclose(hud.groundspeed, 5.0, 1e-4) and isclose(hud.climb, -0.5, 1e-4)
     assert hud.heading == round(math.degrees(-2.5) % 360) % 360
     assert isclose(hud.alt, -12.34, 1e-3)
-    stream(device, count=10, **frame)
-    raw = wait_for(conn, "GPS_RAW_INT", condition=lambda m: m.fix_type == 3)
+    raw = got["GPS_RAW_INT"]
+    assert raw.fix_type == 3
     assert raw.lat == -338567844 and raw.lon == -1512152967
     assert raw.alt == -12500 and raw.eph == 87 and raw.epv == 123
     assert raw.vel == 500 and raw.cog == 19000 and raw.satellites_visible == 11
-    hb = wait_for(conn, "HEARTBEAT", condition=lambda m: m.get_srcComponent() == 1)
-    assert hb.get_srcSystem() == 1 and hb.autopilot == 0  # MAV_AUTOPILOT_GENERIC
+    hb = got["HEARTBEAT"]
+    assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
+    assert hb.autopilot == 0  # MAV_AUTOPILOT_GENERIC
     assert hb.system_status == MAV_STATE_ACTIVE
 
 
@@ -103,6 +111,7 @@ def test_each_fix_type_reaches_gps_raw_int(start_daemon, device, gcs, fix):
 def test_dual_antenna_heading_reaches_gps_raw_int_yaw(start_daemon, device, gcs):
     conn, port = gcs
     run(start_daemon, device, port)
+    until_flowing(conn, device)
     stream(device, count=20, HDT=123.4 * 10 * DECIDEG)
     raw = wait_for(conn, "GPS_RAW_INT", condition=lambda m: m.yaw != 0)
     assert raw.yaw == 12340
@@ -111,9 +120,11 @@ def test_dual_antenna_heading_reaches_gps_raw_int_yaw(start_daemon, device, gcs)
 def test_values_the_device_can_send_never_stop_the_daemon(start_daemon, device, gcs):
     conn, port = gcs
     d = run(start_daemon, device, port)
-    wait_for(conn, "HEARTBEAT")
+    until_flowing(conn, device)
     nasty = [math.nan, math.inf, -math.inf, 3.0e38, -3.0e38, 1e-45, 0.0]
     for value in nasty:
+        # yaw_gps is degrees on the wire: its largest float is 3e38 degrees, not radians.
+        course = value if not math.isfinite(value) else value / 1e3 * DEG
         stream(
             device,
             count=3,
@@ -123,7 +134,7 @@ def test_values_the_device_can_send_never_stop_the_daemon(start_daemon, device, 
             velocity_n=value,
             velocity_e=value,
             velocity_d=value,
-            yaw_gps=value,
+            yaw_gps=course,
             GPS_vn=value,
             GPS_ve=value,
         )
@@ -156,7 +167,7 @@ def test_every_intact_frame_passes_and_no_damaged_one(start_daemon, device, gcs)
     """
     conn, port = gcs
     run(start_daemon, device, port)
-    wait_for(conn, "HEARTBEAT")
+    until_flowing(conn, device, roll=0.5)
     rng = random.Random(7)
     sent: set[int] = set()
     chunks = bytearray()
@@ -176,24 +187,31 @@ def test_every_intact_frame_passes_and_no_damaged_one(start_daemon, device, gcs)
             chunks += bad
         chunks += good
         sent.add(k)
-    view = memoryview(bytes(chunks))
-    while view:
-        n = rng.randrange(1, 300)
-        device.write(view[:n])
-        view = view[n:]
-        time.sleep(0.002)
+
+    def write_in_pieces() -> None:
+        view = memoryview(bytes(chunks))
+        while view:
+            n = rng.randrange(1, 300)
+            device.write(view[:n])
+            view = view[n:]
+            time.sleep(0.005)
+
+    # Write from a thread while reading, so the ground station's socket never overflows.
+    writer = threading.Thread(target=write_in_pieces)
+    writer.start()
     got: set[int] = set()
-    for msg in drain(conn, 3.0):
+    for msg in drain(conn, 4.0):
         if msg.get_type() == "ATTITUDE":
             got.add(round(msg.roll * 1000))
+    writer.join()
+    got.discard(500)  # the frames that showed the port open
     assert got == sent
 
 
 def test_unplug_and_replug_through_a_symlink(start_daemon, device, gcs):
     conn, port = gcs
     d = run(start_daemon, device, port)
-    stream(device, count=10)
-    wait_for(conn, "ATTITUDE")
+    until_flowing(conn, device)
     device.unplug()
     # The daemon lives on, keeps its HEARTBEAT and shows the device missing.
     wait_for(
@@ -210,7 +228,8 @@ def test_unplug_and_replug_through_a_symlink(start_daemon, device, gcs):
             break
     else:
         pytest.fail("no ATTITUDE within 5 s of the device's return\n" + d.log)
-    wait_for(conn, "HEARTBEAT", condition=lambda m: m.system_status == MAV_STATE_ACTIVE)
+    with Streamer(device):
+        wait_for(conn, "HEARTBEAT", condition=lambda m: m.system_status == MAV_STATE_ACTIVE)
 
 
 def test_port_missing_at_start_is_waited_for(start_daemon, tmp_path, gcs):
@@ -268,8 +287,7 @@ def test_commands_for_another_system_are_ignored(start_daemon, device, gcs):
 def test_start_mag_cal_reaches_the_device(start_daemon, device, gcs):
     conn, port = gcs
     run(start_daemon, device, port)
-    stream(device, count=5)
-    wait_for(conn, "ATTITUDE")  # the port is open: commands can reach the device
+    until_flowing(conn, device)  # the port is open: commands can reach the device
     conn.mav.command_long_send(1, 0, 42424, 0, 0, 0, 1, 0, 0, 0, 0)
     ack = wait_for(conn, "COMMAND_ACK")
     assert ack.command == 42424 and ack.result == 0
@@ -287,7 +305,7 @@ def test_garbage_mavlink_is_ignored(start_daemon, device, gcs):
     d = run(start_daemon, device, port)
     hb = wait_for(conn, "HEARTBEAT")
     # Reply from a second socket to the daemon's own address, as any host on the link could.
-    daemon_addr = conn.last_address
+    daemon_addr = next(iter(conn.clients))
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rng = random.Random(3)
     for n in (0, 1, 7, 280, 1500, 65000):

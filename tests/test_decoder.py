@@ -53,7 +53,7 @@ def sample_nav(counter: int = 1, length: int = 122) -> NavFrame:
             values[f.name] = counter
         else:
             raw = _raw_value(f.spec.struct_code, i)
-            values[f.name] = raw if f.spec.scale == 1.0 else raw * f.spec.scale  # type: ignore[operator]
+            values[f.name] = f.spec.to_unit(raw)
     return NavFrame(**values)  # type: ignore[arg-type]
 
 
@@ -421,16 +421,6 @@ def test_fuzz_accounting_and_chunking(pieces: list[bytes], cuts: list[int]) -> N
     assert d1.stats.frames_decoded == len(whole)
 
 
-# ---------------------------------------------------------------------------------------------
-# Known defects in navbridge.nav
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="Layout.unpack multiplies by the decimal scale (raw * 0.01) instead of dividing by "
-    "its reciprocal (raw / 100), so 48828 cm decodes as 488.28000000000003 m and HDOP 9999 as "
-    "99.99000000000001; JSON/CSV/MQTT output shows the artefact",
-)
 def test_decimal_scaled_fields_decode_to_their_decimal_value() -> None:
     decoder = FrameDecoder()
     for raw in (48828, 9999, 49221, 12345678):

@@ -13,6 +13,7 @@ latitude and longitude, which stay in degrees as every consumer wants them.
 from __future__ import annotations
 
 import dataclasses
+import math
 import struct
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -54,6 +55,27 @@ class FieldSpec:
     @property
     def size(self) -> int:
         return struct.calcsize("<" + self.struct_code)
+
+    @property
+    def divisor(self) -> float | None:
+        """The exact reciprocal of a decimal scale (100 for 0.01, 1e7 for 1e-7), else None.
+
+        Dividing by it gives the decimal value: 48828 / 100 is 488.28, where 48828 * 0.01 is
+        488.28000000000003. Other scales (degrees to radians) multiply.
+        """
+        if self.scale == 1.0:
+            return None
+        reciprocal = round(1.0 / self.scale)
+        if reciprocal > 1 and math.isclose(reciprocal * self.scale, 1.0, rel_tol=1e-12):
+            return float(reciprocal)
+        return None
+
+    def to_unit(self, raw: Any) -> Any:
+        """The raw wire value in the declared unit (what decoding yields)."""
+        if self.scale == 1.0:
+            return raw
+        divisor = self.divisor
+        return raw / divisor if divisor is not None else raw * self.scale
 
 
 def spec(wire: str, unit: str = "", scale: float = 1.0, doc: str = "", since: int = 0) -> Any:
@@ -104,8 +126,10 @@ class Layout:
         """Raw wire values scaled to the declared units, for a frame of ``frame_length``."""
         plan = self._plan(frame_length)
         values = list(plan.struct.unpack_from(buf, offset))
-        for i, scale in plan.scaled:
+        for i, scale in plan.multiplied:
             values[i] *= scale
+        for i, divisor in plan.divided:
+            values[i] /= divisor
         return values
 
     def pack(self, obj: Any, frame_length: int) -> bytes:
@@ -124,7 +148,8 @@ class Layout:
             elif code == "f":
                 raw.append(float(value) / f.spec.scale)
             else:
-                raw.append(round(value / f.spec.scale))
+                divisor = f.spec.divisor
+                raw.append(round(value * divisor if divisor else value / f.spec.scale))
         return plan.struct.pack(*raw)
 
     def _plan(self, frame_length: int) -> _Plan:
@@ -154,13 +179,24 @@ class Layout:
 class _Plan:
     """Precomputed decoding for one frame length: the fields present and their struct."""
 
-    __slots__ = ("fields", "scaled", "size", "struct")
+    __slots__ = ("divided", "fields", "multiplied", "size", "struct")
 
     def __init__(self, fields: Sequence[LayoutField]) -> None:
         self.fields = tuple(fields)
         self.struct = struct.Struct("<" + "".join(f.spec.struct_code for f in fields))
         self.size = self.struct.size
-        self.scaled = tuple((i, f.spec.scale) for i, f in enumerate(fields) if f.spec.scale != 1.0)
+        multiplied: list[tuple[int, float]] = []
+        divided: list[tuple[int, float]] = []
+        for i, f in enumerate(fields):
+            if f.spec.scale == 1.0:
+                continue
+            divisor = f.spec.divisor
+            if divisor is not None:
+                divided.append((i, divisor))
+            else:
+                multiplied.append((i, f.spec.scale))
+        self.multiplied = tuple(multiplied)
+        self.divided = tuple(divided)
 
 
 def main() -> None:
