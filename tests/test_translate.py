@@ -310,6 +310,30 @@ def test_gps_raw_int_time_usec() -> None:
     assert raw.time_usec == round(expected.timestamp() * 1e6)
 
 
+@pytest.mark.parametrize(
+    "host",
+    [datetime(2019, 4, 6, 23, 0, tzinfo=UTC), datetime(2019, 4, 8, tzinfo=UTC)],
+)
+@pytest.mark.parametrize(
+    ("week10", "day", "hh", "expected"),
+    [
+        (1023, 6, 23, datetime(2019, 4, 6, 22, 59, 42, tzinfo=UTC)),  # week 2047
+        (0, 0, 0, datetime(2019, 4, 6, 23, 59, 42, tzinfo=UTC)),  # week 2048
+    ],
+)
+def test_gps_time_across_the_2019_rollover(
+    host: datetime, week10: int, day: int, hh: int, expected: datetime
+) -> None:
+    t = translator()
+    frame = nav(gps_week=week10, gps_day=day, gps_hh=hh)
+    raw = one(feed(t, frame, now=BOOT + 0.5, unix=host.timestamp()), "GPS_RAW_INT")
+    assert raw.time_usec == round(expected.timestamp() * 1e6)
+    system_time = one(
+        over_the_wire(t.tick(BOOT + 1.5, host.timestamp(), True, stats())), "SYSTEM_TIME"
+    )
+    assert system_time.time_unix_usec == raw.time_usec + 1_000_000
+
+
 def test_gps_raw_int_time_unknown_in_legacy_frames() -> None:
     t = translator()
     frame = t.on_frame(wire(nav(), NAV_LENGTH_LEGACY), BOOT + 1, UNIX)
