@@ -184,13 +184,39 @@ class MagcalConfig(_Model):
     """A calibration whose device has not answered a poll for this long ends as failed."""
 
 
+_LISTEN_RE = re.compile(r"^(\[[^\]]+\]|[^:\[\]]+):(\d+)$")
+
+
+def parse_listen(text: str) -> tuple[str, int]:
+    """HOST:PORT (or [IPv6]:PORT) to listen on: (host, port)."""
+    m = _LISTEN_RE.match(text.strip())
+    if not m or not 1 <= int(m.group(2)) <= 65535:
+        raise ValueError(f"{text!r} is not HOST:PORT (e.g. 127.0.0.1:9108)")
+    return m.group(1).strip("[]"), int(m.group(2))
+
+
+class MetricsConfig(_Model):
+    listen: str | None = None
+    """HOST:PORT of the Prometheus endpoint (/metrics); unset = no endpoint."""
+
+    @field_validator("listen")
+    @classmethod
+    def _check_listen(cls, value: str | None) -> str | None:
+        if value is not None:
+            parse_listen(value)
+        return value
+
+
 class Config(_Model):
     serial: SerialConfig = Field(default_factory=SerialConfig)
     device: DeviceConfig = Field(default_factory=DeviceConfig)
     mavlink: MavlinkConfig = Field(default_factory=MavlinkConfig)
     mqtt: MqttConfig = Field(default_factory=MqttConfig)
     magcal: MagcalConfig = Field(default_factory=MagcalConfig)
+    metrics: MetricsConfig = Field(default_factory=MetricsConfig)
     log_level: Literal["debug", "info", "warning", "error"] = "info"
+    summary_interval: Annotated[float, Field(ge=0)] = 60.0
+    """Seconds between the one-line summaries in the log; 0 = none."""
 
 
 # ---------------------------------------------------------------------------------------------
