@@ -23,6 +23,7 @@ from navbridge.adapters.notify import Notifier
 from navbridge.adapters.serial import SerialLink
 from navbridge.adapters.udp import Address, UdpEndpoint
 from navbridge.config import Config
+from navbridge.health import Health
 from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.magcal import MagCalMachine, MagCalOutput
@@ -32,6 +33,7 @@ from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalStatus, NavFrame
 
 if TYPE_CHECKING:
+    from navbridge.adapters.metrics import MetricsServer
     from navbridge.mqtt.service import MqttService
     from navbridge.sim.serve import SimulatorOptions
 
@@ -39,19 +41,8 @@ log = logging.getLogger("navbridge")
 
 # How often the periodic work runs: 1 Hz messages, calibration polls (5 Hz by default), silence.
 TICK_INTERVAL = 0.05
-# How often systemd's STATUS= line is refreshed, and how often the one-line summary is logged.
-STATUS_INTERVAL = 5.0
-SUMMARY_INTERVAL = 60.0
-
-_FIX_NAMES = {
-    0: "no GPS",
-    1: "no fix",
-    2: "2D fix",
-    3: "3D fix",
-    4: "DGPS fix",
-    5: "RTK float",
-    6: "RTK fixed",
-}
+# How often the state is looked at: STATUS= when it changed, a log line per change of state.
+HEALTH_INTERVAL = 1.0
 
 
 class StartupError(Exception):
@@ -107,6 +98,7 @@ class Bridge:
             from navbridge.mqtt.service import MqttService
 
             self.mqtt = MqttService(self)
+        self.health = Health(self)
 
     # -- device -> ground stations ------------------------------------------------------------
 
@@ -213,38 +205,39 @@ class Bridge:
 
     def status_text(self) -> str:
         """The live state in a few words, for systemd's STATUS= and the periodic summary."""
-        s = self.translator.summary
-        if not self.serial.connected:
-            return f"waiting for {self.serial.port}"
-        if s.get("silent", True):
-            return f"{self.serial.port} open, no frames"
-        rate = s.get("frame_rate_hz") or 0.0
-        fix = _FIX_NAMES.get(s.get("fix_type", 0), "unknown fix")
-        return f"device connected, {rate:.0f} Hz, {fix}, {s.get('satellites', 0)} satellites"
+        return self.health.status_text()
 
     def summary_line(self) -> str:
-        st = self.decoder.stats
-        clients = sum(len(ep.peers()) for ep in self.endpoints)
-        return (
-            f"{self.status_text()}; frames {st.frames_decoded}, dropped {st.frames_dropped} "
-            f"(checksum {st.bad_checksum}, length {st.bad_length}, unknown {st.unknown_id}), "
-            f"skipped {st.bytes_skipped} B; mavlink in {self.inbound.messages} "
-            f"(bad {self.inbound.bad}); {clients} client(s)"
-        )
+        return self.health.summary_line(self.clock())
+
+    async def _watchdog(self, notifier: Notifier, interval: float) -> None:
+        """WATCHDOG=1 every ``interval`` (half of WatchdogSec), on a drift-free schedule.
+
+        From the event loop on purpose: a wedged loop stops the pings and systemd restarts us.
+        """
+        due = self.clock()
+        while True:
+            notifier.watchdog()
+            due += interval
+            await asyncio.sleep(max(due - self.clock(), 0.0))
 
     async def _housekeeping(self, notifier: Notifier) -> None:
-        """systemd's watchdog and STATUS=, and the periodic one-line summary in the log."""
-        interval = min(notifier.watchdog_interval or STATUS_INTERVAL, STATUS_INTERVAL)
-        last_status = last_summary = self.clock()
+        """STATUS= when the state changed, a log line per change, the periodic summary."""
+        summary_interval = self.config.summary_interval
+        last_status = self.status_text()
+        last_summary = self.clock()
+        self.health.start(last_summary)
+        self.health.changes()  # the state to compare with; startup is logged elsewhere
         while True:
-            await asyncio.sleep(interval)
-            # Reaching this line at all is the proof that the event loop is healthy.
-            notifier.watchdog()
+            await asyncio.sleep(HEALTH_INTERVAL)
+            for level, line in self.health.changes():
+                log.log(level, "%s", line)
+            status = self.status_text()
+            if status != last_status:
+                notifier.status(status)
+                last_status = status
             now = self.clock()
-            if now - last_status >= STATUS_INTERVAL:
-                notifier.status(self.status_text())
-                last_status = now
-            if now - last_summary >= SUMMARY_INTERVAL:
+            if summary_interval and now - last_summary >= summary_interval:
                 log.info("%s", self.summary_line())
                 last_summary = now
 
@@ -257,10 +250,14 @@ class Bridge:
                 tg.create_task(self._ticker()),
                 tg.create_task(self._housekeeping(notifier)),
             ]
+            if notifier.watchdog_interval is not None:
+                tasks.append(tg.create_task(self._watchdog(notifier, notifier.watchdog_interval)))
             if self.mqtt is not None:
                 # Not cancelled below: stop() lets it publish status offline first (bounded).
                 tg.create_task(self.mqtt.run())
             await stop.wait()
+            # First: systemd then knows a slow MQTT goodbye below is a stop, not a hang.
+            notifier.stopping()
             if self.mqtt is not None:
                 self.mqtt.stop()
             for task in tasks:
@@ -291,6 +288,24 @@ async def start_simulator(options: SimulatorOptions) -> tuple[asyncio.Task[None]
     return task, await ready
 
 
+async def open_metrics(bridge: Bridge) -> MetricsServer | None:
+    """The Prometheus endpoint of ``[metrics] listen``, open; None when it is not set."""
+    listen = bridge.config.metrics.listen
+    if listen is None:
+        return None
+    # Imported here: prometheus_client is loaded only by those who asked for metrics.
+    from navbridge.adapters.metrics import MetricsServer, registry_for
+
+    server = MetricsServer(listen, registry_for(bridge))
+    try:
+        await server.open()
+    except OSError as exc:
+        reason = exc.strerror or exc
+        raise StartupError(f"metrics.listen: {listen}: cannot open: {reason}") from None
+    log.info("metrics on http://%s:%d/metrics", *(server.address or (server.host, server.port)))
+    return server
+
+
 async def run_daemon(config: Config, simulate: SimulatorOptions | None = None) -> int:
     """The whole daemon until SIGTERM/SIGINT; returns the exit status.
 
@@ -312,8 +327,10 @@ async def run_daemon(config: Config, simulate: SimulatorOptions | None = None) -
 
     bridge = Bridge(config)
     notifier = Notifier()
+    metrics: MetricsServer | None = None
     try:
         await bridge.open_endpoints()
+        metrics = await open_metrics(bridge)
         log.info(
             "navbridge up: %s at %d baud -> %d endpoint(s), system %d component %d (%s)",
             config.serial.port,
@@ -325,8 +342,9 @@ async def run_daemon(config: Config, simulate: SimulatorOptions | None = None) -
         )
         notifier.ready(bridge.status_text())
         await bridge.run(stop, notifier)
-        notifier.stopping()
     finally:
+        if metrics is not None:
+            metrics.close()
         bridge.close()
         notifier.close()
         if sim_task is not None:

@@ -56,6 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
         "(replaces the file's endpoints)",
     )
     run.add_argument("--mqtt", metavar="URL", help="MQTT broker mqtt://host[:port]")
+    run.add_argument(
+        "--metrics",
+        metavar="HOST:PORT",
+        help="serve Prometheus metrics at http://HOST:PORT/metrics",
+    )
     run.add_argument("--log-level", choices=["debug", "info", "warning", "error"])
     run.add_argument(
         "--simulate",
@@ -143,6 +148,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         out.setdefault("mavlink", {})["endpoints"] = args.out
     if args.mqtt is not None:
         out.setdefault("mqtt", {})["url"] = args.mqtt
+    if args.metrics is not None:
+        out.setdefault("metrics", {})["listen"] = args.metrics
     if args.log_level is not None:
         out["log_level"] = args.log_level
     return out
