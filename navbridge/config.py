@@ -8,6 +8,7 @@ the key; the CLI prints it and exits with status 78 (EX_CONFIG), which systemd d
 
 from __future__ import annotations
 
+import ipaddress
 import math
 import re
 import socket
@@ -16,7 +17,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 EX_CONFIG = 78
 
@@ -114,6 +124,65 @@ class RatesConfig(_Model):
     system_time: Rate = 1.0
 
 
+class EndpointLimit(_Model):
+    """Caps for one endpoint (Hz, 0 = never): a slow radio link can get less than the others.
+
+    A message not named here goes to the endpoint at the bridge's rate; one named goes at most
+    at this rate, whatever a ground station asks for."""
+
+    endpoint: str
+    """One of mavlink.endpoints, written the same way."""
+    attitude: Rate | None = None
+    global_position_int: Rate | None = None
+    vfr_hud: Rate | None = None
+    gps_raw_int: Rate | None = None
+    altitude: Rate | None = None
+    attitude_quaternion: Rate | None = None
+    scaled_pressure: Rate | None = None
+    heartbeat: Rate | None = None
+    sys_status: Rate | None = None
+    system_time: Rate | None = None
+    gps_input: Rate | None = None
+
+    @field_validator("endpoint")
+    @classmethod
+    def _check_endpoint(cls, value: str) -> str:
+        parse_endpoint(value)
+        return value
+
+    def caps(self) -> dict[str, float]:
+        """The capped messages by rate name (RatesConfig's field names, and gps_input)."""
+        return {k: v for k, v in self.model_dump(exclude={"endpoint"}).items() if v is not None}
+
+
+class GpsInputConfig(_Model):
+    enabled: bool = False
+    """Send GPS_INPUT (an autopilot's MAVLink GPS: ArduPilot GPS1_TYPE = 14)."""
+    rate: Annotated[float, Field(gt=0, le=50)] = 5.0
+    gps_id: Annotated[int, Field(ge=0, le=255)] = 0
+    endpoints: list[str] = Field(default_factory=list)
+    """The endpoints toward the autopilot (GPS_INPUT has no target field); empty = all."""
+
+    @field_validator("endpoints")
+    @classmethod
+    def _check_endpoints(cls, value: list[str]) -> list[str]:
+        for text in value:
+            parse_endpoint(text)
+        return value
+
+
+def _check_command_source(value: int | str) -> int | str:
+    if isinstance(value, int):
+        if not 1 <= value <= 255:
+            raise ValueError(f"system id {value} is not 1..255")
+        return value
+    try:
+        ipaddress.ip_network(value, strict=False)
+    except ValueError:
+        raise ValueError(f"{value!r} is neither a system id nor an IP network") from None
+    return value
+
+
 class MavlinkConfig(_Model):
     endpoints: list[str] = Field(default_factory=lambda: ["udp:127.0.0.1:14550"])
     identity: Literal["vehicle", "component"] = "vehicle"
@@ -126,6 +195,44 @@ class MavlinkConfig(_Model):
     peer_timeout: Annotated[float, Field(gt=0)] = 10.0
     """udpin endpoints stop sending to a peer not heard from for this many seconds."""
     rates: RatesConfig = Field(default_factory=RatesConfig)
+    endpoint_limits: list[EndpointLimit] = Field(default_factory=list)
+    signing_key_file: Path | None = None
+    """MAVLink 2 signing with this key: 32 bytes, raw or as 64 hex digits."""
+    signing_passphrase_file: Path | None = None
+    """MAVLink 2 signing with the SHA-256 of the passphrase in this file (MAVProxy's key)."""
+    allow_unsigned: bool | None = None
+    """Answer unsigned read-only requests when signing; default true without a key, false with.
+    Commands always need a good signature once a key is set."""
+    state_dir: Path = Path("/var/lib/navbridge")
+    """Where the signing timestamps are kept across restarts."""
+    command_sources: list[Annotated[int | str, AfterValidator(_check_command_source)]] = Field(
+        default_factory=list
+    )
+    """Who may command: system ids and IP networks; empty = anybody."""
+    gps_input: GpsInputConfig = Field(default_factory=GpsInputConfig)
+
+    @model_validator(mode="after")
+    def _check_references(self) -> MavlinkConfig:
+        if self.signing_key_file is not None and self.signing_passphrase_file is not None:
+            raise ValueError("signing_key_file and signing_passphrase_file: set one, not both")
+        own = set(self.parsed_endpoints())
+        for i, limit in enumerate(self.endpoint_limits):
+            if parse_endpoint(limit.endpoint) not in own:
+                raise ValueError(
+                    f"endpoint_limits[{i}].endpoint: {limit.endpoint} is not one of the endpoints"
+                )
+        for text in self.gps_input.endpoints:
+            if parse_endpoint(text) not in own:
+                raise ValueError(f"gps_input.endpoints: {text} is not one of the endpoints")
+        return self
+
+    @property
+    def signing(self) -> bool:
+        return self.signing_key_file is not None or self.signing_passphrase_file is not None
+
+    @property
+    def effective_allow_unsigned(self) -> bool:
+        return self.allow_unsigned if self.allow_unsigned is not None else not self.signing
 
     @field_validator("endpoints")
     @classmethod
