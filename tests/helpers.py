@@ -176,12 +176,19 @@ class Streamer:
 class Daemon:
     """The real navbridge process."""
 
-    def __init__(self, args: Iterable[str], log_path: Path) -> None:
+    def __init__(
+        self, args: Iterable[str], log_path: Path, env: dict[str, str] | None = None
+    ) -> None:
+        """``env``: variables set for the daemon on top of this process's environment."""
         self.log_path = log_path
         self._log = open(log_path, "wb")  # noqa: SIM115
         self.args = [sys.executable, "-m", "navbridge", *args]
         self.proc = subprocess.Popen(
-            self.args, stdout=self._log, stderr=subprocess.STDOUT, cwd=REPO
+            self.args,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            cwd=REPO,
+            env={**os.environ, **(env or {})},
         )
 
     @property
