@@ -281,6 +281,27 @@ class MagCalMachine:
         self._device_at: float | None = None
         self._reports: dict[int, dict[str, Any]] = {}  # the latest report per compass, ever
 
+    # Options a ground station may change (params.py); they apply from the next poll on.
+    @property
+    def poll_rate(self) -> float:
+        return 1.0 / self._period
+
+    @poll_rate.setter
+    def poll_rate(self, hz: float) -> None:
+        if not 0.0 < hz < math.inf:
+            raise ValueError(f"poll rate {hz} is not > 0")
+        self._period = 1.0 / hz
+
+    @property
+    def timeout(self) -> float:
+        return self._timeout
+
+    @timeout.setter
+    def timeout(self, seconds: float) -> None:
+        if not 0.0 < seconds < math.inf:
+            raise ValueError(f"timeout {seconds} is not > 0")
+        self._timeout = seconds
+
     @property
     def state(self) -> State:
         return self._state
