@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from navbridge.adapters.metrics import MetricsServer
     from navbridge.mqtt.service import MqttService
     from navbridge.sim.serve import SimulatorOptions
+    from navbridge.tools.attach import RunTools
 
 log = logging.getLogger("navbridge")
 
@@ -92,6 +93,8 @@ class Bridge:
         self.messages_out: dict[str, int] = {}
         # Extra consumers of every packed message (tlog writers, tests): (bytes, message).
         self.sinks: list[Callable[[bytes, MAVLinkMessage], None]] = []
+        # Extra consumers of the serial bytes as they arrive (the capture recorder).
+        self.serial_taps: list[Callable[[bytes], None]] = []
         # MQTT when configured (navbridge/mqtt/): fed from on_serial_data, run in run().
         self.mqtt: MqttService | None = None
         if config.mqtt.url:
@@ -103,6 +106,8 @@ class Bridge:
     # -- device -> ground stations ------------------------------------------------------------
 
     def on_serial_data(self, data: bytes) -> None:
+        for tap in self.serial_taps:
+            tap(data)
         frames = self.decoder.feed(data)
         if not frames:
             return
@@ -306,11 +311,15 @@ async def open_metrics(bridge: Bridge) -> MetricsServer | None:
     return server
 
 
-async def run_daemon(config: Config, simulate: SimulatorOptions | None = None) -> int:
+async def run_daemon(
+    config: Config, simulate: SimulatorOptions | None = None, tools: RunTools | None = None
+) -> int:
     """The whole daemon until SIGTERM/SIGINT; returns the exit status.
 
     ``simulate``: options for a built-in simulated device (navbridge.sim.serve), which then
-    takes the place of the serial port, on a real pseudo-terminal.
+    takes the place of the serial port, on a real pseudo-terminal. ``tools``: a recorder, a
+    tlog or a replayed capture as the serial source (navbridge.tools.attach); a replay stops
+    the daemon when the capture ends.
     """
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
@@ -325,7 +334,7 @@ async def run_daemon(config: Config, simulate: SimulatorOptions | None = None) -
         )
         log.info("simulated NAV device on %s", port)
 
-    bridge = Bridge(config)
+    bridge = tools.bridge(config, stop) if tools is not None else Bridge(config)
     notifier = Notifier()
     metrics: MetricsServer | None = None
     try:
@@ -333,8 +342,8 @@ async def run_daemon(config: Config, simulate: SimulatorOptions | None = None) -
         metrics = await open_metrics(bridge)
         log.info(
             "navbridge up: %s at %d baud -> %d endpoint(s), system %d component %d (%s)",
-            config.serial.port,
-            config.serial.baud,
+            bridge.serial.port,
+            bridge.serial.baud,
             len(bridge.endpoints),
             bridge.system_id,
             bridge.component_id,
@@ -346,6 +355,8 @@ async def run_daemon(config: Config, simulate: SimulatorOptions | None = None) -
         if metrics is not None:
             metrics.close()
         bridge.close()
+        if tools is not None:
+            tools.close()
         notifier.close()
         if sim_task is not None:
             sim_task.cancel()
