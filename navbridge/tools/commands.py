@@ -1,0 +1,113 @@
+"""The tools' command-line interface: ``record``, ``decode``, ``plot``, ``monitor`` and the
+``run`` flags ``--record``, ``--tlog``, ``--replay``. Imports nothing heavy: each command's module
+(and numpy, matplotlib) is loaded only when that command runs, so ``navbridge --help`` is quick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from pathlib import Path
+from typing import Any
+
+from navbridge.tools.inputs import ToolError
+
+EX_CONFIG = 78
+
+
+def _speed(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"{text}: must be a number more than 0, e.g. 0.5 or 10")
+    return value
+
+
+def add_run_arguments(run: argparse.ArgumentParser) -> None:
+    """``navbridge run``'s flags for recording, replay and telemetry logs."""
+    from navbridge.tools.record import add_rotation_argument
+
+    group = run.add_argument_group("recording and replay (see docs/tools.md)")
+    group.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE",
+        help="also write the serial bytes, time-stamped, to a capture FILE (never overwritten)",
+    )
+    add_rotation_argument(group, "--record-max-size")  # type: ignore[arg-type]
+    group.add_argument(
+        "--tlog",
+        type=Path,
+        metavar="FILE",
+        help="also write every MAVLink message sent to a telemetry log FILE (.tlog)",
+    )
+    group.add_argument(
+        "--replay",
+        type=Path,
+        metavar="FILE",
+        help="use a capture (or raw dump) as the serial source; stop at its end",
+    )
+    pace = group.add_mutually_exclusive_group()
+    pace.add_argument(
+        "--speed", type=_speed, metavar="X", help="replay X times as fast (default 1)"
+    )
+    pace.add_argument(
+        "--max-speed", action="store_true", help="replay as fast as possible, times kept"
+    )
+
+
+def run_tools(args: argparse.Namespace) -> Any:
+    """The RunTools the flags ask for, checked and loaded; None when there are none."""
+    replay = args.replay
+    if replay is None and (args.speed is not None or args.max_speed):
+        raise ToolError("--speed and --max-speed need --replay FILE", EX_CONFIG)
+    if replay is not None and (args.simulate or args.serial is not None):
+        other = "--simulate" if args.simulate else "--serial"
+        raise ToolError(f"--replay FILE is the serial source: drop {other}", EX_CONFIG)
+    if replay is None and args.record is None and args.tlog is None:
+        return None
+    from navbridge.tools.attach import RunTools
+
+    tools = RunTools(
+        record=args.record,
+        record_max_bytes=args.record_max_size,
+        replay=replay,
+        speed=None if args.max_speed else (args.speed or 1.0),
+        tlog=args.tlog,
+    )
+    tools.load()
+    return tools
+
+
+TOOL_NAMES = ("record", "decode")
+
+
+def run_tool(args: argparse.Namespace) -> int:
+    """Run the tool ``args.command`` (one of TOOL_NAMES)."""
+    module = importlib.import_module(f"navbridge.tools.{args.command}")
+    return int(module.main(args))
+
+
+def add_tool_commands(sub: Any) -> None:
+    """Add the tools' subcommands (TOOL_NAMES) to the subparsers ``sub``."""
+    from navbridge.tools import decode, record
+
+    raw = argparse.RawDescriptionHelpFormatter
+    record.add_arguments(
+        sub.add_parser(
+            "record",
+            help="record a NAV device's serial output to a capture file",
+            description=record.DESCRIPTION,
+            formatter_class=raw,
+        )
+    )
+    decode.add_arguments(
+        sub.add_parser(
+            "decode",
+            help="decode a capture or raw dump to CSV or JSONL",
+            description=decode.DESCRIPTION,
+            formatter_class=raw,
+        )
+    )

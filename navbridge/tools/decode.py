@@ -1,0 +1,169 @@
+"""``navbridge decode FILE... [--format csv|jsonl] [-o OUT]``: a capture or raw dump as rows.
+
+CSV: one row per 0xD1 navigation frame, the columns the declared field names in layout order
+(``NAV_LAYOUT``), values in the declared SI units (angles in rad, latitude/longitude in deg,
+lengths in m, speeds in m/s) exactly as the daemon decodes them; fields a shorter frame does not
+carry are empty. A first column ``time`` (UNIX seconds at which the frame's last byte arrived)
+is there when the input has arrival times, i.e. is a capture and not a raw dump.
+
+JSONL: one object per frame, navigation and compass calibration status alike, in stream order:
+``{"type": "NavFrame", ["time": ...,] "counter": ..., ...}`` or
+``{"type": "MagCalStatus", ["time": ...,] "compasses": [...]}``; byte arrays as hex, values that
+are not finite as null. For a raw dump this is the form of ``tests/data/*.jsonl``.
+
+Several files are decoded as one stream, in the order given (the parts of a rotated capture).
+At the end, the figures of the run and the decoder's counters of what was dropped go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+from navbridge.nav.decoder import FROM_DEVICE
+from navbridge.nav.frames import COMPASS_LAYOUT, MAGCAL_STATUS_ID, NAV_FRAME_ID, NAV_LAYOUT
+from navbridge.tools.capture import Capture
+from navbridge.tools.extras import require
+from navbridge.tools.inputs import EX_CANTCREAT, ToolError, read_capture
+
+FORMATS = ("csv", "jsonl")
+
+DESCRIPTION = """\
+Decode a capture (navbridge record / run --record) or a raw byte dump of the serial line into
+one row per frame: CSV of the navigation frames (columns: the declared field names, SI units)
+or JSONL of every frame. Throughput and the decoder's drop counters go to stderr."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("files", nargs="+", type=Path, metavar="FILE", help="capture or raw dump")
+    parser.add_argument(
+        "--format", choices=FORMATS, help="csv or jsonl (default: from OUT's suffix, else csv)"
+    )
+    parser.add_argument("-o", "--output", type=Path, metavar="OUT", help="default: stdout")
+
+
+def timed_chunks(captures: list[Capture]) -> Iterator[tuple[int | None, bytes]]:
+    """The chunks of several captures as one stream: (UNIX µs, or None if any is untimed)."""
+    timed = all(c.timed for c in captures)
+    for capture in captures:
+        start = capture.start_unix_us
+        for offset, chunk in capture.chunks:
+            if timed and start is not None and offset is not None:
+                yield start + offset, chunk
+            else:
+                yield None, chunk
+
+
+def _finite(value: Any) -> Any:
+    return value if not isinstance(value, float) or math.isfinite(value) else None
+
+
+def _hex(value: Any) -> Any:
+    return value.hex() if isinstance(value, bytes) else value
+
+
+def write_csv(out: IO[str], columns: dict[str, Any], times: Any) -> None:
+    names = list(NAV_LAYOUT.names)
+    lists = [columns[name].tolist() for name in names]
+    writer = csv.writer(out, lineterminator="\n")
+    if times is not None:
+        writer.writerow(["time", *names])
+        writer.writerows(zip(times.tolist(), *lists, strict=True))
+    else:
+        writer.writerow(names)
+        # csv writes None as an empty field and a float as repr(), which round-trips exactly.
+        writer.writerows(zip(*lists, strict=True))
+
+
+def jsonl_lines(located: Any, columns: dict[str, Any], times: Any) -> Iterator[str]:
+    names = NAV_LAYOUT.names
+    rows = zip(*(columns[name].tolist() for name in names), strict=True)
+    status = FROM_DEVICE[MAGCAL_STATUS_ID]
+    timed = times is not None
+    dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+    for fid, frame, t in zip(located.ids, located.frames, located.times_us, strict=True):
+        head: dict[str, Any] = {"type": "NavFrame" if fid == NAV_FRAME_ID else "MagCalStatus"}
+        if timed:
+            head["time"] = t / 1e6
+        if fid == NAV_FRAME_ID:
+            row = next(rows)
+            record = head | {k: _finite(v) for k, v in zip(names, row, strict=True)}
+        else:
+            decoded = status.decode(bytearray(frame), 4, len(frame))
+            record = head | {
+                "compasses": [
+                    {n: _finite(_hex(getattr(c, n))) for n in COMPASS_LAYOUT.names}
+                    for c in decoded.compasses  # type: ignore[union-attr]
+                ]
+            }
+        yield dumps(record)
+
+
+def summary(located: Any, captures: list[Capture], size: int, seconds: float) -> list[str]:
+    s = located.stats
+    nav = s.frames.get(NAV_FRAME_ID, 0)
+    total = s.frames_decoded
+    rate = total / seconds if seconds > 0 else math.inf
+    mbps = size / 1e6 / seconds if seconds > 0 else math.inf
+    lines = [
+        f"decoded {total} frames ({nav} navigation, {total - nav} calibration status) from "
+        f"{size} bytes in {seconds:.3f} s: {rate:,.0f} frames/s, {mbps:.1f} MB/s",
+        f"dropped {s.frames_dropped} frames (bad checksum {s.bad_checksum}, bad length "
+        f"{s.bad_length}, unknown id {s.unknown_id}); odd length {s.odd_length} (decoded); "
+        f"skipped {s.bytes_skipped} bytes; {located.incomplete} bytes of a frame cut short at "
+        "the end",
+    ]
+    truncated = sum(c.truncated for c in captures)
+    if truncated:
+        lines.append(f"{truncated} bytes of a capture record cut short at the end (ignored)")
+    return lines
+
+
+def decode(captures: list[Capture], fmt: str, out: IO[str]) -> Any:
+    """Decode ``captures`` as one stream into ``out``; returns the located frames."""
+    from navbridge.tools.framearray import locate, nav_table
+
+    located = locate(timed_chunks(captures))
+    columns, times = nav_table(located)
+    if fmt == "csv":
+        write_csv(out, columns, times)
+    else:
+        for line in jsonl_lines(located, columns, times):
+            out.write(line)
+            out.write("\n")
+    return located
+
+
+def main(args: argparse.Namespace) -> int:
+    require("numpy", "decode")
+    fmt = args.format
+    if fmt is None:
+        fmt = "jsonl" if args.output and args.output.suffix in (".jsonl", ".json") else "csv"
+    started = time.perf_counter()
+    captures = [read_capture(path) for path in args.files]
+    size = sum(c.data_bytes for c in captures)
+    if args.output is None:
+        try:
+            located = decode(captures, fmt, sys.stdout)
+            sys.stdout.flush()
+        except BrokenPipeError:  # `navbridge decode FILE | head`: the reader has had enough
+            sys.stdout = None  # type: ignore[assignment]  (no second error at exit)
+            return 0
+    else:
+        try:
+            out = open(args.output, "w", newline="")  # noqa: SIM115
+        except OSError as exc:
+            raise ToolError(f"{args.output}: {exc.strerror or exc}", EX_CANTCREAT) from None
+        with out:
+            located = decode(captures, fmt, out)
+    seconds = time.perf_counter() - started
+    for line in summary(located, captures, size, seconds):
+        print(f"navbridge decode: {line}", file=sys.stderr)
+    return 0

@@ -1,0 +1,36 @@
+"""Reading the tools' input files, with every failure a one-line :class:`ToolError`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from navbridge.tools.capture import Capture, CaptureError, parse
+
+# sysexits.h, as every navbridge command
+EX_DATAERR = 65
+EX_NOINPUT = 66
+EX_UNAVAILABLE = 69
+EX_CANTCREAT = 73
+
+
+class ToolError(Exception):
+    """What the user did cannot be done; ``str()`` is one line, ``status`` the exit status."""
+
+    def __init__(self, message: str, status: int) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+def read_bytes(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise ToolError(f"{path}: {exc.strerror or exc}", EX_NOINPUT) from None
+
+
+def read_capture(path: Path) -> Capture:
+    """A capture file, or a raw byte dump, as chunks."""
+    try:
+        return parse(read_bytes(path))
+    except CaptureError as exc:
+        raise ToolError(f"{path}: {exc}", EX_DATAERR) from None

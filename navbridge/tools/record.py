@@ -1,0 +1,191 @@
+"""Recording serial bytes into capture files (``capture.py``), with size-based rotation.
+
+:class:`Recorder` is what ``navbridge run --record FILE`` hangs on the bridge's serial input and
+what ``navbridge record`` runs on a port of its own. It never overwrites a file: it writes to the
+first free name of ``FILE``, ``STEM.1.SUFFIX``, ``STEM.2.SUFFIX``, ... and, when a file would grow
+past ``max_bytes``, closes it and goes on in the next free name. Each file is a complete capture
+with its own header, so any one of them can be replayed or decoded alone.
+
+Every chunk is written at once, unbuffered: a daemon that is killed loses nothing it had read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import logging
+import os
+import re
+import signal
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import BinaryIO
+
+from navbridge.tools.capture import HEADER_SIZE, pack_header, pack_records
+
+log = logging.getLogger("navbridge.record")
+
+DEFAULT_MAX_BYTES = 64 * 1024 * 1024  # about 15 h of 122-byte frames at 10 Hz
+_SIZE = re.compile(r"(\d+(?:\.\d+)?)\s*([kmg]?)i?b?", re.IGNORECASE)
+_UNITS = {"": 1, "k": 1024, "m": 1024**2, "g": 1024**3}
+
+
+def parse_size(text: str) -> int:
+    """ "64M", "500k", "1G", "4096" -> bytes; 0 means no rotation."""
+    match = _SIZE.fullmatch(text.strip())
+    if match is None:
+        raise ValueError(f"{text!r} is not a size (e.g. 64M, 500k, 1G; 0 for no rotation)")
+    size = int(float(match.group(1)) * _UNITS[match.group(2).lower()])
+    if 0 < size < HEADER_SIZE + 1024:
+        raise ValueError(f"{text!r} is too small for a capture file (at least 2k)")
+    return size
+
+
+def numbered(path: Path, n: int) -> Path:
+    """``flight.navcap`` -> ``flight.navcap`` (0), ``flight.1.navcap`` (1), ..."""
+    if n == 0:
+        return path
+    return path.with_name(f"{path.stem}.{n}{path.suffix}")
+
+
+class Recorder:
+    """Writes chunks of serial bytes, stamped on arrival, to capture files."""
+
+    def __init__(
+        self,
+        path: Path,
+        max_bytes: int = DEFAULT_MAX_BYTES,
+        baud: int = 0,
+        clock: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
+        self.path = path
+        self.max_bytes = max_bytes
+        self.baud = baud
+        self.clock = clock
+        self.wall_clock = wall_clock
+        self.files: list[Path] = []  # every file written, in order
+        self.bytes_recorded = 0
+        self._file: BinaryIO | None = None
+        self._size = 0
+        self._start = 0.0
+        self._next = 0  # the number to try next
+        self._open()
+
+    def _open(self) -> None:
+        while True:
+            path = numbered(self.path, self._next)
+            self._next += 1
+            try:
+                # "x": never overwrite a capture, e.g. the previous flight's after a restart.
+                file = open(path, "xb", buffering=0)  # noqa: SIM115 (closed in close/rotation)
+            except FileExistsError:
+                continue
+            break
+        self._start = self.clock()
+        file.write(pack_header(round(self.wall_clock() * 1e6), self.baud))
+        self._file = file
+        self._size = HEADER_SIZE
+        self.files.append(path)
+        log.info("recording to %s", path)
+
+    def write(self, data: bytes) -> None:
+        """Record ``data`` as arrived now."""
+        if not data or self._file is None:
+            return
+        offset = max(0, round((self.clock() - self._start) * 1e6))
+        records = pack_records(offset, data)
+        if self.max_bytes and self._size + len(records) > self.max_bytes:
+            self._file.close()
+            self._open()
+            records = pack_records(0, data)
+        self._file.write(records)
+        self._size += len(records)
+        self.bytes_recorded += len(data)
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+# -- navbridge record ---------------------------------------------------------------------------
+
+DESCRIPTION = """\
+Record a NAV device's serial output into a capture file (timestamps kept, for replay and decode).
+Runs until Ctrl-C or SIGTERM. The port must not be open in a running daemon: to record what a
+daemon reads, use `navbridge run --record FILE` instead."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--serial", required=True, metavar="PORT_OR_URL", help="device or URL")
+    parser.add_argument("--baud", type=int, default=115200, metavar="N", help="default 115200")
+    parser.add_argument("-o", "--output", required=True, type=Path, metavar="FILE")
+    add_rotation_argument(parser, "--max-size")
+    parser.add_argument(
+        "--duration", type=float, metavar="S", help="stop after S seconds (default: never)"
+    )
+
+
+def add_rotation_argument(parser: argparse.ArgumentParser, flag: str) -> None:
+    parser.add_argument(
+        flag,
+        type=_size_arg,
+        default=DEFAULT_MAX_BYTES,
+        metavar="SIZE",
+        help="start a new capture file (FILE.1, FILE.2, ...) when one reaches SIZE, "
+        "e.g. 500k, 64M, 1G; 0 = never (default 64M)",
+    )
+
+
+def _size_arg(text: str) -> int:
+    try:
+        return parse_size(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+async def record(
+    port: str, baud: int, recorder: Recorder, duration: float | None, stop: asyncio.Event
+) -> None:
+    from navbridge.adapters.serial import SerialLink
+
+    link = SerialLink(port, baud, on_data=recorder.write)
+    task = asyncio.create_task(link.run())
+    try:
+        if duration is None:
+            await stop.wait()
+        else:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), duration)
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+
+
+def main(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
+    try:
+        recorder = Recorder(args.output, args.max_size, args.baud)
+    except OSError as exc:
+        print(f"navbridge record: {args.output}: {exc.strerror or exc}", file=sys.stderr)
+        return 73  # EX_CANTCREAT
+
+    async def run() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.add_signal_handler(sig, stop.set)
+        await record(args.serial, args.baud, recorder, args.duration, stop)
+
+    try:
+        asyncio.run(run())
+    finally:
+        recorder.close()
+    files = ", ".join(os.fspath(p) for p in recorder.files)
+    print(f"recorded {recorder.bytes_recorded} bytes to {files}", file=sys.stderr)
+    return 0
