@@ -17,6 +17,14 @@ from typing import Any, NoReturn
 
 from navbridge import __version__
 from navbridge.config import EX_CONFIG, Config, ConfigError, load_config
+from navbridge.tools.commands import (
+    TOOL_NAMES,
+    ToolError,
+    add_run_arguments,
+    add_tool_commands,
+    run_tool,
+    run_tools,
+)
 
 EX_OK = 0
 EX_SOFTWARE = 70
@@ -88,6 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FAULT",
         help="a fault of the simulated device, as simulate --fault (e.g. magcal-fail=50)",
     )
+    add_run_arguments(run)
 
     check = sub.add_parser(
         "check-config", help="validate a configuration file", description="Validate FILE."
@@ -127,6 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_arguments(magcal)
+    add_tool_commands(sub)
     return parser
 
 
@@ -175,6 +185,7 @@ def setup_logging(level: str) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     config = _config_for_run(args)
+    tools = run_tools(args)  # the capture to replay is read (and checked) here
     from navbridge.app import StartupError, run_daemon
 
     setup_logging(config.log_level)
@@ -200,7 +211,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"navbridge: --sim-rate: {exc}", file=sys.stderr)
             return EX_CONFIG
     try:
-        return asyncio.run(run_daemon(config, simulate))
+        return asyncio.run(run_daemon(config, simulate, tools))
     except StartupError as exc:
         print(f"navbridge: {exc}", file=sys.stderr)
         return EX_CONFIG
@@ -249,6 +260,7 @@ COMMANDS = {
     "check-config": _cmd_check_config,
     "simulate": _cmd_simulate,
     "magcal": _cmd_magcal,
+    **dict.fromkeys(TOOL_NAMES, run_tool),
 }
 
 
@@ -264,6 +276,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"navbridge: config error: {exc}", file=sys.stderr)
         return EX_CONFIG
+    except ToolError as exc:  # a tool's input, output or missing extra, in one line
+        print(f"navbridge {args.command}: {exc}", file=sys.stderr)
+        return exc.status
     except KeyboardInterrupt:
         return 130
     except Exception as exc:
