@@ -24,9 +24,13 @@ from navbridge.adapters.serial import SerialLink
 from navbridge.adapters.udp import Address, UdpEndpoint
 from navbridge.config import Config
 from navbridge.health import Health
+from navbridge.mavlink.authority import Authority
 from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.magcal import MagCalMachine, MagCalOutput
+from navbridge.mavlink.params import bridge_params
+from navbridge.mavlink.streams import StreamControl
+from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
 from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
@@ -76,7 +80,19 @@ class Bridge:
         self.decoder = FrameDecoder()
         self.translator = Translator(mav, config.device, boot_time=clock())
         self.magcal = MagCalMachine(config.magcal)
-        self.commands = CommandHandler(self.system_id, self.component_id, self.magcal)
+        gps_input = mav.gps_input.enabled
+        self.params = bridge_params(self.translator, self.magcal, self.translator.identity, gps_input)
+        self.streams = StreamControl(self.translator, lambda: self.decoder.stats, gps_input)
+        self.authority = Authority(mav.command_sources, signed_only=mav.signing)
+        self.commands = CommandHandler(
+            self.system_id,
+            self.component_id,
+            self.magcal,
+            self.params,
+            self.streams,
+            self.authority,
+        )
+        self.requests = RequestLimiter()
         self.encoder = mavlink.MAVLink(None, self.system_id, self.component_id)
         self.serial = SerialLink(
             config.serial.port,
@@ -174,8 +190,12 @@ class Bridge:
             ):
                 self.inbound.own += 1
                 continue
+            if is_request_for(msg, self.system_id, self.component_id) and not (
+                self.requests.allow(addr, now)
+            ):
+                continue  # over the limit: dropped (and counted) as if never received
             try:
-                answer = self.commands.handle(msg, now)
+                answer = self.commands.handle(msg, now, self.wall_clock(), addr[0])
             except Exception:
                 log.exception("could not handle %s", msg.get_type())
                 continue
