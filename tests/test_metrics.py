@@ -1,0 +1,222 @@
+"""The Prometheus endpoint of the real daemon, scraped over real HTTP while frames flow.
+
+Frames go into a real pty, MAVLink comes out to pymavlink on real UDP, and the scrape is parsed
+with prometheus_client's own parser, as Prometheus would read it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import http.client
+import os
+import socket
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from helpers import Streamer, nav_bytes, until_flowing, wait_for
+from prometheus_client.parser import text_string_to_metric_families
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def get(port: int, path: str = "/metrics", method: str = "GET") -> http.client.HTTPResponse:
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+    conn.request(method, path)
+    response = conn.getresponse()
+    response.body = response.read()  # type: ignore[attr-defined]
+    conn.close()
+    return response
+
+
+def scrape(port: int) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
+    """Every sample: (name, sorted labels) -> value."""
+    response = get(port)
+    assert response.status == 200
+    text = response.body.decode()  # type: ignore[attr-defined]
+    return {
+        (s.name, tuple(sorted(s.labels.items()))): s.value
+        for family in text_string_to_metric_families(text)
+        for s in family.samples
+    }
+
+
+def value(samples: dict, name: str, **labels: str) -> float:
+    return samples[(name, tuple(sorted(labels.items())))]
+
+
+def wait_for_metrics(port: int, daemon: Any, timeout: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            get(port)
+            return
+        except OSError:
+            assert daemon.proc.poll() is None, daemon.log
+            time.sleep(0.1)
+    raise AssertionError(f"no metrics endpoint within {timeout} s")
+
+
+@pytest.fixture
+def bridge(start_daemon, device, gcs):
+    conn, udp_port = gcs
+    port = free_tcp_port()
+    daemon = start_daemon(
+        "run",
+        "--serial",
+        device.path,
+        "--out",
+        f"udp:127.0.0.1:{udp_port}",
+        "--metrics",
+        f"127.0.0.1:{port}",
+    )
+    wait_for_metrics(port, daemon)
+    return daemon, port, conn
+
+
+def test_counters_move_while_frames_flow(bridge, device):
+    _daemon, port, conn = bridge
+    before = scrape(port)
+    assert value(before, "navbridge_device_silent") == 1.0  # nothing heard yet
+    assert value(before, "navbridge_frames_decoded_total", frame="nav") == 0
+
+    until_flowing(conn, device)
+    with Streamer(device, rate=50.0):
+        wait_for(conn, "ATTITUDE")
+        time.sleep(1.0)
+        first = scrape(port)
+        time.sleep(1.0)
+        second = scrape(port)
+
+    nav = "navbridge_frames_decoded_total"
+    assert 0 < value(first, nav, frame="nav") < value(second, nav, frame="nav")
+    sent = "navbridge_mavlink_messages_sent_total"
+    assert 0 < value(first, sent, type="ATTITUDE") < value(second, sent, type="ATTITUDE")
+    assert value(second, sent, type="HEARTBEAT") >= 1
+    assert value(first, "navbridge_serial_bytes_received_total") < value(
+        second, "navbridge_serial_bytes_received_total"
+    )
+    assert value(second, "navbridge_serial_connected") == 1.0
+    assert value(second, "navbridge_device_silent") == 0.0
+    assert value(second, "navbridge_device_last_frame_age_seconds") < 1.0
+    assert value(second, "navbridge_device_frame_rate_hz") > 0
+    assert value(second, "navbridge_gps_fix_type") == 3  # GPS_FIX_TYPE_3D_FIX
+    assert value(second, "navbridge_gps_satellites") == 14
+    assert value(second, "navbridge_magcal_state", navbridge_magcal_state="idle") == 1
+    assert value(second, "navbridge_magcal_state", navbridge_magcal_state="running") == 0
+    assert value(second, "navbridge_build_info", version=_version()) == 1
+    assert value(second, "process_resident_memory_bytes") > 0
+
+    # Once the frames stop, the age grows and the device goes silent.
+    time.sleep(1.5)
+    after = scrape(port)
+    assert value(after, "navbridge_device_last_frame_age_seconds") > 1.0
+    assert value(after, "navbridge_device_silent") == 1.0
+
+
+def test_drops_by_reason_and_mavlink_in(bridge, device):
+    _daemon, port, conn = bridge
+    until_flowing(conn, device)
+    frame = bytearray(nav_bytes())
+    frame[-1] ^= 0xFF  # the checksum
+    for _ in range(3):
+        device.write(bytes(frame))
+    device.write(nav_bytes())
+
+    # An unsupported command, and a packet with a bad CRC, from the ground station.
+    conn.mav.command_long_send(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0)
+    wait_for(conn, "COMMAND_ACK")
+    packet = bytearray(conn.mav.heartbeat_encode(6, 8, 0, 0, 0).pack(conn.mav))
+    packet[-1] ^= 0xFF
+    conn.write(bytes(packet))  # to every client heard: the daemon
+    deadline = time.monotonic() + 10
+    while True:
+        samples = scrape(port)
+        dropped = value(samples, "navbridge_frames_dropped_total", reason="checksum")
+        bad = value(samples, "navbridge_mavlink_bad_total")
+        if (dropped >= 3 and bad >= 1) or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    assert dropped == 3
+    assert value(samples, "navbridge_frames_dropped_total", reason="length") == 0
+    assert bad >= 1
+    assert value(samples, "navbridge_mavlink_commands_total", result="unsupported") == 1
+    assert value(samples, "navbridge_mavlink_messages_received_total") >= 1
+    assert value(samples, "navbridge_serial_bytes_skipped_total") >= 3 * len(frame)
+
+
+def test_other_paths_and_methods(bridge):
+    _daemon, port, _conn = bridge
+    assert get(port, "/nothing").status == 404
+    head = get(port, "/metrics", method="HEAD")
+    assert head.status == 200 and head.body == b""  # type: ignore[attr-defined]
+    assert get(port, "/metrics", method="POST").status == 405
+    assert b"/metrics" in get(port, "/").body  # type: ignore[attr-defined]
+
+
+def test_metrics_port_in_use_is_a_one_line_config_error(start_daemon, gcs):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        daemon = start_daemon(
+            "run", "--serial", "/nonexistent", "--out", "udp:127.0.0.1:9", "--metrics",
+            f"127.0.0.1:{port}",
+        )  # fmt: skip
+        assert daemon.proc.wait(30) == 78
+    last = daemon.log.strip().splitlines()[-1]
+    assert last.startswith(f"navbridge: metrics.listen: 127.0.0.1:{port}: cannot open: ")
+    assert "Traceback" not in daemon.log
+
+
+def test_bad_metrics_flag_is_a_one_line_config_error(start_daemon):
+    daemon = start_daemon("run", "--metrics", "9108")
+    assert daemon.proc.wait(30) == 78
+    assert daemon.log.strip() == (
+        "navbridge: config error: command line: metrics.listen: '9108' is not HOST:PORT "
+        "(e.g. 127.0.0.1:9108)"
+    )
+
+
+def _version() -> str:
+    from navbridge import __version__
+
+    return __version__
+
+
+def listening_tcp_sockets(pid: int) -> set[int]:
+    """Inodes of the TCP sockets process ``pid`` listens on, from /proc."""
+    listening = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as f:
+            for row in f.readlines()[1:]:
+                fields = row.split()
+                if fields[3] == "0A":  # TCP_LISTEN
+                    listening.add(int(fields[9]))
+    fds = Path(f"/proc/{pid}/fd")
+    inodes = set()
+    for fd in fds.iterdir():
+        with contextlib.suppress(OSError):
+            target = os.readlink(fd)
+            if target.startswith("socket:["):
+                inodes.add(int(target[8:-1]))
+    return listening & inodes
+
+
+def test_metrics_off_by_default(start_daemon, device, gcs):
+    conn, udp_port = gcs
+    daemon = start_daemon("run", "--serial", device.path, "--out", f"udp:127.0.0.1:{udp_port}")
+    wait_for(conn, "HEARTBEAT")
+    assert listening_tcp_sockets(daemon.proc.pid) == set()
+    assert "metrics on" not in daemon.log
+
+
+def test_listening_sockets_are_seen(bridge):
+    # The check above can fail: with --metrics the same look finds the endpoint's socket.
+    daemon, _port, _conn = bridge
+    assert len(listening_tcp_sockets(daemon.proc.pid)) == 1
