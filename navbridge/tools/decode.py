@@ -142,7 +142,7 @@ def decode(captures: list[Capture], fmt: str, out: IO[str]) -> Any:
 
 
 def main(args: argparse.Namespace) -> int:
-    require("numpy", "decode")
+    require("numpy")
     fmt = args.format
     if fmt is None:
         fmt = "jsonl" if args.output and args.output.suffix in (".jsonl", ".json") else "csv"

@@ -21,12 +21,10 @@ class MissingExtra(ToolError):
         super().__init__(message, EX_UNAVAILABLE)
 
 
-def require(module: str, tool: str) -> ModuleType:
-    """``import module``, or MissingExtra naming ``tool`` and how to install what it needs."""
+def require(module: str) -> ModuleType:
+    """``import module``, or MissingExtra saying how to install it."""
     try:
         return importlib.import_module(module)
     except ImportError:
         package = module.partition(".")[0]
-        raise MissingExtra(
-            f"navbridge {tool} needs {package}, which is not installed: {INSTALL_HINT}"
-        ) from None
+        raise MissingExtra(f"{package} is not installed: {INSTALL_HINT}") from None

@@ -1,0 +1,273 @@
+"""The capture container, the recorder and ``navbridge decode``, on the golden captures.
+
+The expected output is FrameDecoder's: tests/data/NAME.jsonl, which test_golden.py checks
+against FrameDecoder character for character. ``navbridge decode`` must give the same values,
+through its own (vectorised) path, as CSV and as JSONL, and the same drop counters.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from navbridge.cli import main
+from navbridge.nav.frames import NAV_LAYOUT
+from navbridge.tools.capture import (
+    HEADER_SIZE,
+    CaptureError,
+    pack_header,
+    pack_records,
+    parse,
+)
+from navbridge.tools.record import Recorder, numbered, parse_size
+
+DATA = Path(__file__).resolve().parent / "data"
+DEVICE_CAPTURES = sorted(p.stem for p in DATA.glob("*.bin") if not p.stem.startswith("host-"))
+START_US = 1_600_000_000_000_000  # 2020-09-13
+
+
+def golden(name: str) -> tuple[list[dict], dict]:
+    lines = (DATA / f"{name}.jsonl").read_text().splitlines()
+    return [json.loads(line) for line in lines[:-1]], json.loads(lines[-1])["stats"]
+
+
+def cell(value: object) -> str:
+    # What a CSV cell of FrameDecoder's value reads: repr() for floats (the golden JSON holds
+    # them at repr precision, so they load back exactly), empty for a field the frame lacks.
+    return "" if value is None else str(value)
+
+
+def expected_csv(name: str, times: list[float] | None = None) -> str:
+    records = [r for r in golden(name)[0] if r["type"] == "NavFrame"]
+    header = list(NAV_LAYOUT.names)
+    rows = [[cell(r[n]) for n in header] for r in records]
+    if times is not None:
+        header = ["time", *header]
+        rows = [[repr(t), *row] for t, row in zip(times, rows, strict=True)]
+    return "".join(",".join(row) + "\n" for row in [header, *rows])
+
+
+def stderr_counters(text: str) -> dict[str, int]:
+    line = next(x for x in text.splitlines() if "dropped" in x)
+    return {
+        "bad_checksum": int(line.split("bad checksum ")[1].split(",")[0]),
+        "bad_length": int(line.split("bad length ")[1].split(",")[0]),
+        "unknown_id": int(line.split("unknown id ")[1].split(")")[0]),
+        "odd_length": int(line.split("odd length ")[1].split(" ")[0]),
+        "bytes_skipped": int(line.split("skipped ")[1].split(" ")[0]),
+    }
+
+
+def as_capture(data: bytes, seed: int) -> tuple[bytes, list[tuple[int, bytes]]]:
+    """``data`` cut at random points into records 10 ms apart, as a recorder would write it."""
+    rng = random.Random(seed)
+    cuts = sorted({rng.randrange(1, len(data)) for _ in range(len(data) // 40)})
+    bounds = [0, *cuts, len(data)]
+    chunks = [(10_000 * (i + 1), data[a:b]) for i, (a, b) in enumerate(itertools.pairwise(bounds))]
+    body = b"".join(pack_records(t, c) for t, c in chunks)
+    return pack_header(START_US, 115200) + body, chunks
+
+
+# -- the container ------------------------------------------------------------------------------
+
+
+def test_a_capture_reads_back_its_chunks_times_and_header() -> None:
+    data, chunks = as_capture(bytes(range(256)) * 4, seed=1)
+    capture = parse(data)
+    assert capture.timed and capture.kind == "capture"
+    assert (capture.start_unix_us, capture.baud, capture.truncated) == (START_US, 115200, 0)
+    assert capture.chunks == chunks
+
+
+def test_a_record_cut_short_at_the_end_is_counted_not_fatal() -> None:
+    data, chunks = as_capture(bytes(range(256)), seed=2)
+    capture = parse(data[:-3])
+    assert capture.chunks == chunks[:-1]
+    assert capture.truncated == 10 + len(chunks[-1][1]) - 3
+
+
+def test_anything_without_the_magic_is_a_raw_dump() -> None:
+    raw = (DATA / "clean-122.bin").read_bytes()
+    capture = parse(raw)
+    assert capture.kind == "raw" and not capture.timed
+    assert capture.chunks == [(None, raw)]
+
+
+def test_a_chunk_longer_than_a_record_holds_is_split() -> None:
+    data = bytes(70_000)
+    chunks = parse(pack_header(0) + pack_records(5, data)).chunks
+    assert [len(c) for _, c in chunks] == [65535, 70_000 - 65535]
+    assert all(t == 5 for t, _ in chunks)
+
+
+def test_an_unknown_version_is_a_one_line_error() -> None:
+    header = bytearray(pack_header(0))
+    header[8] = 9
+    with pytest.raises(CaptureError, match="version 9"):
+        parse(bytes(header))
+
+
+# -- the recorder -------------------------------------------------------------------------------
+
+
+class FakeClock:
+    """Time passed in by the test: the recorder's stamps must be these, not the host's."""
+
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_the_recorder_stamps_chunks_on_its_clock(tmp_path: Path) -> None:
+    clock = FakeClock()
+    rec = Recorder(tmp_path / "c.navcap", clock=clock, wall_clock=lambda: 1_600_000_000.25)
+    for i in range(5):
+        clock.now += 0.1
+        rec.write(bytes([i]) * 10)
+    rec.close()
+    capture = parse((tmp_path / "c.navcap").read_bytes())
+    assert capture.start_unix_us == 1_600_000_000_250_000
+    assert [t for t, _ in capture.chunks] == [100_000, 200_000, 300_000, 400_000, 500_000]
+
+
+def test_the_recorder_rotates_by_size_and_never_overwrites(tmp_path: Path) -> None:
+    path = tmp_path / "flight.navcap"
+    path.write_bytes(b"the previous flight")
+    clock = FakeClock()
+    rec = Recorder(path, max_bytes=2048, clock=clock)
+    chunks = [bytes([i]) * 100 for i in range(60)]
+    for chunk in chunks:
+        clock.now += 0.01
+        rec.write(chunk)
+    rec.close()
+    assert path.read_bytes() == b"the previous flight"
+    assert rec.files[0] == numbered(path, 1) == tmp_path / "flight.1.navcap"
+    assert len(rec.files) >= 3
+    back = []
+    for f in rec.files:
+        assert HEADER_SIZE < f.stat().st_size <= 2048
+        back += [c for _, c in parse(f.read_bytes()).chunks]
+    assert back == chunks
+
+
+def test_sizes_read_as_people_write_them() -> None:
+    assert parse_size("64M") == 64 * 1024**2
+    assert parse_size("500k") == 500 * 1024
+    assert parse_size("0") == 0
+    for bad in ("-1", "lots", "10"):
+        with pytest.raises(ValueError):
+            parse_size(bad)
+
+
+# -- navbridge decode ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", DEVICE_CAPTURES)
+def test_decode_csv_equals_the_frame_decoders_output(name, tmp_path, capsys) -> None:
+    out = tmp_path / "out.csv"
+    assert main(["decode", str(DATA / f"{name}.bin"), "-o", str(out)]) == 0
+    assert out.read_text() == expected_csv(name)
+    _, stats = golden(name)
+    counters = stderr_counters(capsys.readouterr().err)
+    assert counters == {k: stats[k] for k in counters}
+
+
+@pytest.mark.parametrize("name", DEVICE_CAPTURES)
+def test_decode_jsonl_of_a_raw_dump_is_the_golden_decoding(name, tmp_path) -> None:
+    out = tmp_path / "out.jsonl"
+    assert main(["decode", str(DATA / f"{name}.bin"), "-o", str(out)]) == 0
+    want = (DATA / f"{name}.jsonl").read_text().splitlines()[:-1]
+    assert out.read_text().splitlines() == want
+
+
+@pytest.mark.parametrize("name", ["clean-122", "faults", "odd-lengths"])
+def test_decode_of_a_capture_adds_each_frames_arrival_time(name, tmp_path) -> None:
+    raw = (DATA / f"{name}.bin").read_bytes()
+    data, chunks = as_capture(raw, seed=3)
+    path = tmp_path / "c.navcap"
+    path.write_bytes(data)
+    # A frame arrives with the chunk that holds its last byte; FrameDecoder says which.
+    from navbridge.nav.decoder import FrameDecoder
+    from navbridge.nav.frames import NavFrame
+
+    decoder = FrameDecoder()
+    times = []
+    for t, chunk in chunks:
+        found = decoder.feed(chunk)
+        times += [(START_US + t) / 1e6 for f in found if isinstance(f, NavFrame)]
+    out = tmp_path / "out.csv"
+    assert main(["decode", str(path), "-o", str(out), "--format", "csv"]) == 0
+    assert out.read_text() == expected_csv(name, times)
+
+
+def test_decode_reads_the_parts_of_a_rotated_capture_as_one_stream(tmp_path) -> None:
+    raw = (DATA / "clean-122.bin").read_bytes()
+    clock = FakeClock()
+    rec = Recorder(tmp_path / "r.navcap", max_bytes=2048, clock=clock)
+    for i in range(0, len(raw), 50):  # frames split across files
+        clock.now += 0.01
+        rec.write(raw[i : i + 50])
+    rec.close()
+    assert len(rec.files) > 1
+    out = tmp_path / "out.jsonl"
+    assert main(["decode", *map(str, rec.files), "-o", str(out)]) == 0
+    got = [json.loads(line) for line in out.read_text().splitlines()]
+    want, _ = golden("clean-122")
+    assert [{k: v for k, v in r.items() if k != "time"} for r in got] == want
+
+
+def test_decode_prints_its_throughput_and_counters_to_stderr_only() -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "navbridge", "decode", str(DATA / "faults.bin")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[0].startswith("counter,state,pitch,roll,yaw")
+    figures, counters = proc.stderr.splitlines()
+    assert "frames/s" in figures and "MB/s" in figures
+    assert "bad checksum" in counters and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("content", "status", "words"),
+    [
+        (None, 66, "No such file"),
+        (pack_header(0)[:10], 65, "cut short"),
+    ],
+)
+def test_bad_input_is_one_line_and_a_sysexits_status(tmp_path, content, status, words) -> None:
+    path = tmp_path / "in.navcap"
+    if content is not None:
+        path.write_bytes(content)
+    proc = subprocess.run(
+        [sys.executable, "-m", "navbridge", "decode", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == status
+    assert len(proc.stderr.splitlines()) == 1 and words in proc.stderr, proc.stderr
+
+
+def test_without_numpy_decode_says_how_to_install_it(tmp_path) -> None:
+    # numpy is installed here; sys.modules[name] = None is Python's own way to make an import
+    # fail, as it does where the extra is not installed.
+    code = (
+        "import sys; sys.modules['numpy'] = None; from navbridge.cli import main; "
+        f"sys.exit(main(['decode', {str(DATA / 'clean-122.bin')!r}]))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 69
+    assert proc.stderr.strip() == (
+        "navbridge decode: numpy is not installed: pip install 'navbridge[tools]'"
+    )
