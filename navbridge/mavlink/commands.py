@@ -1,24 +1,55 @@
 """MAVLink in: which messages concern us, and the answers they get. No I/O.
 
-A COMMAND_LONG or COMMAND_INT is ours when its target system is our system id or 0 (broadcast)
-and its target component is our component id or 0. Every command that is ours gets exactly one
-COMMAND_ACK: compass-calibration commands from the calibration state machine, everything else
-MAV_RESULT_UNSUPPORTED. Commands for anybody else are ignored without an answer, as a component
-on a shared link must. MISSION_REQUEST_LIST is answered with MISSION_COUNT 0 (the bridge has no
-mission), which ground stations ask for while connecting.
+A message with a target is ours when its target system is our system id or 0 (broadcast) and
+its target component is our component id or 0; messages for anybody else are ignored without an
+answer (and counted), as a component on a shared link must.
+
+- COMMAND_LONG / COMMAND_INT that are ours get exactly one COMMAND_ACK, first: DENIED when the
+  sender may not command (authority.py), else the result of compass calibration (magcal.py),
+  stream control (streams.py), or UNSUPPORTED for every other command.
+- PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET: params.py. A PARAM_SET from a sender
+  that may not command changes nothing and is answered with the unchanged PARAM_VALUE.
+- REQUEST_DATA_STREAM: streams.py; from a sender that may not command, ignored.
+- MISSION_REQUEST_LIST: MISSION_COUNT 0 of the type asked for (the bridge has no mission, fence
+  or rally points), which ground stations ask for while connecting.
+- TIMESYNC requests (tc1 = 0): answered with tc1 = our clock in ns, ts1 echoed.
+- SETUP_SIGNING: ignored and counted. The key comes from the configuration only; a ground
+  station cannot change it (MAVProxy's ``signing setup`` still works, since it also keeps the
+  key locally).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from navbridge.mavlink import streams as _streams
+from navbridge.mavlink.authority import COMMAND_MESSAGES, Authority
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.magcal import MagCalMachine
+from navbridge.mavlink.params import ParamSet
+from navbridge.mavlink.streams import StreamControl
 from navbridge.nav.frames import MagCalAction
 
 _COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG
 _COMMAND_INT = mavlink.MAVLINK_MSG_ID_COMMAND_INT
 _MISSION_REQUEST_LIST = mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST
+_PARAM_REQUEST_LIST = mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST
+_PARAM_REQUEST_READ = mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ
+_PARAM_SET = mavlink.MAVLINK_MSG_ID_PARAM_SET
+_REQUEST_DATA_STREAM = mavlink.MAVLINK_MSG_ID_REQUEST_DATA_STREAM
+_TIMESYNC = mavlink.MAVLINK_MSG_ID_TIMESYNC
+_SETUP_SIGNING = mavlink.MAVLINK_MSG_ID_SETUP_SIGNING
+
+_TARGETED = frozenset(
+    (
+        _MISSION_REQUEST_LIST,
+        _PARAM_REQUEST_LIST,
+        _PARAM_REQUEST_READ,
+        _PARAM_SET,
+        _REQUEST_DATA_STREAM,
+        _SETUP_SIGNING,
+    )
+)
 
 
 @dataclass(slots=True)
@@ -31,31 +62,64 @@ class Answer:
 
 @dataclass(slots=True)
 class CommandStats:
-    commands: int = 0  # addressed to us and answered
+    commands: int = 0  # COMMAND_LONG/INT addressed to us and answered
     unsupported: int = 0
+    denied: int = 0  # commands (of any kind) refused for their sender or signature
     not_for_us: int = 0
+    setup_signing: int = 0  # ignored: the key comes from the configuration
 
 
 class CommandHandler:
     """Routes incoming MAVLink messages to the parts of the bridge that answer them."""
 
-    def __init__(self, system_id: int, component_id: int, magcal: MagCalMachine) -> None:
+    def __init__(
+        self,
+        system_id: int,
+        component_id: int,
+        magcal: MagCalMachine,
+        params: ParamSet | None = None,
+        streams: StreamControl | None = None,
+        authority: Authority | None = None,
+    ) -> None:
         self.system_id = system_id
         self.component_id = component_id
         self.magcal = magcal
+        self.params = params if params is not None else ParamSet(())
+        self.streams = streams
+        self.authority = authority if authority is not None else Authority()
         self.stats = CommandStats()
 
     def _is_ours(self, target_system: int, target_component: int) -> bool:
         return target_system in (0, self.system_id) and target_component in (0, self.component_id)
 
-    def handle(self, msg: MAVLinkMessage, now: float) -> Answer | None:
-        """The answer to ``msg``, or None when it asks nothing of us."""
+    def handle(
+        self, msg: MAVLinkMessage, now: float, unix_now: float = 0.0, host: str | None = None
+    ) -> Answer | None:
+        """The answer to ``msg`` (from ``host``), or None when it asks nothing of us."""
         msg_id = msg.get_msgId()
         if msg_id in (_COMMAND_LONG, _COMMAND_INT):
-            return self._command(msg, now)
-        if msg_id == _MISSION_REQUEST_LIST and self._is_ours(
-            msg.target_system, msg.target_component
-        ):
+            return self._command(msg, now, unix_now, host)
+        if msg_id == _TIMESYNC:
+            if msg.tc1 != 0:
+                return None  # an answer to somebody's request, not a request
+            return Answer([mavlink.MAVLink_timesync_message(round(now * 1e9), msg.ts1)])
+        if msg_id not in _TARGETED:
+            return None
+        if not self._is_ours(msg.target_system, msg.target_component):
+            self.stats.not_for_us += 1
+            return None
+        refused = msg_id in COMMAND_MESSAGES and self.authority.refusal(msg, host) is not None
+        if refused:
+            self.stats.denied += 1
+        if msg_id == _PARAM_REQUEST_LIST:
+            return Answer(self.params.request_list())
+        if msg_id == _PARAM_REQUEST_READ:
+            return Answer(self.params.request_read(msg.param_id, msg.param_index))
+        if msg_id == _PARAM_SET:
+            if refused:
+                return Answer(self.params.request_read(msg.param_id, -1))
+            return Answer(self.params.set(msg.param_id, msg.param_value))
+        if msg_id == _MISSION_REQUEST_LIST:
             return Answer(
                 [
                     mavlink.MAVLink_mission_count_message(
@@ -66,9 +130,19 @@ class CommandHandler:
                     )
                 ]
             )
+        if msg_id == _REQUEST_DATA_STREAM:
+            if not refused and self.streams is not None:
+                self.streams.request_data_stream(
+                    msg.req_stream_id, msg.req_message_rate, bool(msg.start_stop)
+                )
+            return None
+        # SETUP_SIGNING
+        self.stats.setup_signing += 1
         return None
 
-    def _command(self, msg: MAVLinkMessage, now: float) -> Answer | None:
+    def _command(
+        self, msg: MAVLinkMessage, now: float, unix_now: float, host: str | None
+    ) -> Answer | None:
         if not self._is_ours(msg.target_system, msg.target_component):
             self.stats.not_for_us += 1
             return None
@@ -96,10 +170,16 @@ class CommandHandler:
                 msg.z,
             )
         answer = Answer()
-        if command in MagCalMachine.HANDLED:
+        if self.authority.refusal(msg, host) is not None:
+            self.stats.denied += 1
+            result = mavlink.MAV_RESULT_DENIED
+        elif command in MagCalMachine.HANDLED:
             result, out = self.magcal.command(command, params, now)
             answer.messages.extend(out.messages)
             answer.device.extend(out.device)
+        elif command in _streams.HANDLED and self.streams is not None:
+            result, messages = self.streams.command(command, params, now, unix_now)
+            answer.messages.extend(messages)
         else:
             self.stats.unsupported += 1
             result = mavlink.MAV_RESULT_UNSUPPORTED

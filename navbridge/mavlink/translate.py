@@ -85,6 +85,7 @@ from typing import Any
 from navbridge.config import DeviceConfig, MavlinkConfig
 from navbridge.mavlink.dialect import MAVLinkMessage
 from navbridge.mavlink.dialect import mavlink as _ml
+from navbridge.mavlink.gps_input import gps_input_message
 from navbridge.mavlink.gpstime import frame_gps_time
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.rates import RateLimiter
@@ -153,6 +154,21 @@ FIX_FOR_POSITION = GpsStatus.FIX_2D
 FIX_FOR_HOME = GpsStatus.FIX_3D
 _MAX_FIX = GpsStatus.RTK_FIXED
 
+# The attribute holding each rate's limiter (read on the hot path without a dict lookup).
+_LIMITER_ATTRS = {
+    "attitude": "_attitude",
+    "global_position_int": "_global_position",
+    "vfr_hud": "_vfr_hud",
+    "gps_raw_int": "_gps_raw",
+    "altitude": "_altitude",
+    "attitude_quaternion": "_quaternion",
+    "scaled_pressure": "_pressure",
+    "heartbeat": "_heartbeat",
+    "sys_status": "_sys_status",
+    "system_time": "_system_time",
+    "gps_input": "_gps_input",
+}
+
 # "At least once a second" for GPS_RAW_INT, whatever changes.
 GPS_RAW_MIN_RATE = 1.0
 
@@ -216,20 +232,14 @@ class Translator:
         self._dual_antenna = device.dual_antenna
         self._silent_timeout = device.silent_timeout
 
-        rates = mavlink.rates
-        self._attitude = RateLimiter(rates.attitude)
-        self._global_position = RateLimiter(rates.global_position_int)
-        self._vfr_hud = RateLimiter(rates.vfr_hud)
-        self._gps_raw = RateLimiter(rates.gps_raw_int)
-        self._gps_keepalive = RateLimiter(
-            min(GPS_RAW_MIN_RATE, rates.gps_raw_int) if rates.gps_raw_int else 0.0
-        )
-        self._altitude = RateLimiter(rates.altitude)
-        self._quaternion = RateLimiter(rates.attitude_quaternion)
-        self._pressure = RateLimiter(rates.scaled_pressure)
-        self._heartbeat = RateLimiter(rates.heartbeat)
-        self._sys_status = RateLimiter(rates.sys_status)
-        self._system_time = RateLimiter(rates.system_time)
+        # One limiter per rate name (RatesConfig's fields), replaced whole by ``set_rate``.
+        self._configured: dict[str, float] = dict(mavlink.rates.model_dump())
+        gps_input = mavlink.gps_input
+        self._gps_id = gps_input.gps_id
+        self._configured["gps_input"] = gps_input.rate if gps_input.enabled else 0.0
+        self._limiters: dict[str, RateLimiter] = {}
+        for name, hz in self._configured.items():
+            self.set_rate(name, hz)
 
         # The latest frame and what has been concluded from the frames so far.
         self._frame: NavFrame | None = None
@@ -243,6 +253,7 @@ class Translator:
         self._gps_trusted = False  # the clock fields mean something (see the docstring)
         self._home_alt: float | None = None
         self._gps_sent: tuple[Any, ...] | None = None  # the GPS part last sent in GPS_RAW_INT
+        self._lat_e7 = self._lon_e7 = 0  # the position last sent (0/0: none)
 
         # GPS time: the frame whose clock fields last changed, resolved lazily at 1 Hz.
         self._time_ms: int | None = None
@@ -263,6 +274,54 @@ class Translator:
         self._frame_rate = 0.0
         self._prev_decoded = 0
         self._prev_dropped = 0
+
+    # -----------------------------------------------------------------------------------------
+    # Rates, changed live by the ground station (streams.py, params.py)
+
+    @property
+    def rate_names(self) -> tuple[str, ...]:
+        return tuple(self._configured)
+
+    def rate(self, name: str) -> float:
+        """The current rate of ``name`` (a RatesConfig field or "gps_input") in Hz."""
+        return self._limiters[name].rate_hz
+
+    def configured_rate(self, name: str) -> float:
+        """The rate the configuration gave ``name``: what "default" restores."""
+        return self._configured[name]
+
+    def set_rate(self, name: str, hz: float) -> None:
+        """Change a message's rate from now on; raises KeyError/ValueError for a bad one."""
+        if name not in self._configured:
+            raise KeyError(name)
+        limiter = RateLimiter(hz)
+        self._limiters[name] = limiter
+        setattr(self, _LIMITER_ATTRS[name], limiter)
+        if name == "gps_raw_int":
+            self._gps_keepalive = RateLimiter(min(GPS_RAW_MIN_RATE, hz) if hz else 0.0)
+
+    @property
+    def dual_antenna(self) -> bool:
+        return self._dual_antenna
+
+    @dual_antenna.setter
+    def dual_antenna(self, value: bool) -> None:
+        self._dual_antenna = bool(value)
+
+    @property
+    def silent_timeout(self) -> float:
+        return self._silent_timeout
+
+    @silent_timeout.setter
+    def silent_timeout(self, seconds: float) -> None:
+        if not 0.0 < seconds < math.inf:
+            raise ValueError(f"silent timeout {seconds} is not > 0")
+        self._silent_timeout = seconds
+
+    @property
+    def frame_rate(self) -> float:
+        """Frames per second over the latest RATE_WINDOW."""
+        return self._frame_rate
 
     # -----------------------------------------------------------------------------------------
     # Per frame
@@ -311,59 +370,122 @@ class Translator:
             self._time_ss = frame.gps_ss
             self._time_pending = (frame, now, unix_now)
 
+        self._lat_e7, self._lon_e7 = lat_e7, lon_e7
         boot_ms = self._boot_ms(now)
         if self._attitude.ready(now):
-            out.append(
-                _Attitude(
-                    boot_ms,
-                    f32(frame.roll),
-                    f32(frame.pitch),
-                    wrap_pi(frame.yaw),
-                    f32(frame.roll_rate),
-                    f32(frame.pitch_rate),
-                    f32(frame.yaw_rate),
-                )
-            )
+            out.append(self._attitude_message(frame, boot_ms))
         if self._global_position.ready(now):
             out.append(self._global_position_int(frame, boot_ms, lat_e7, lon_e7, home))
         if self._vfr_hud.ready(now):
-            out.append(
-                _VfrHud(
-                    0.0,
-                    f32(math.hypot(frame.velocity_n, frame.velocity_e)),
-                    wrap_deg(frame.yaw),
-                    0,
-                    f32(alt),
-                    f32(-frame.velocity_d),
-                )
-            )
+            out.append(self._vfr_hud_message(frame))
         if not self._gps_raw.never:
             self._maybe_gps_raw_int(frame, now, unix_now, fix, lat_e7, lon_e7, out)
         if self._altitude.ready(now):
-            rel = alt - home if home is not None else NAN
-            out.append(
-                _Altitude(
-                    self._boot_usec(now), f32(frame.alt_baro), f32(alt), NAN, f32(rel), NAN, NAN
-                )
-            )
+            out.append(self._altitude_message(frame, now, home))
         if self._quaternion.ready(now):
-            q = euler_to_quaternion(frame.roll, frame.pitch, frame.yaw)
-            out.append(
-                _AttitudeQuaternion(
-                    boot_ms,
-                    q[0],
-                    q[1],
-                    q[2],
-                    q[3],
-                    f32(frame.roll_rate),
-                    f32(frame.pitch_rate),
-                    f32(frame.yaw_rate),
-                )
-            )
+            out.append(self._quaternion_message(frame, boot_ms))
         if self._pressure.ready(now):
-            temperature = clamp_int(frame.temperature * 100, INT16_MIN, INT16_MAX, 0)
-            out.append(_ScaledPressure(boot_ms, NAN, NAN, temperature, 0))
+            out.append(self._pressure_message(frame, boot_ms))
+        if self._gps_input.ready(now):
+            out.append(self._gps_input_message(frame, unix_now, fix, lat_e7, lon_e7))
         return out
+
+    def message(
+        self, name: str, now: float, unix_now: float, stats: DecoderStats
+    ) -> MAVLinkMessage | None:
+        """The message of rate ``name`` as it would be sent now (MAV_CMD_REQUEST_MESSAGE), or
+        None while there is nothing to put in it (no frame yet)."""
+        self._now = now
+        if name == "heartbeat":
+            return self.identity.heartbeat(self._system_status())
+        if name == "sys_status":
+            return self._sys_status_message(stats)
+        if name == "system_time":
+            return _SystemTime(self._unix_usec(now), self._boot_ms(now))
+        frame = self._frame
+        if frame is None:
+            return None
+        boot_ms = self._boot_ms(now)
+        lat_e7, lon_e7, home = self._lat_e7, self._lon_e7, self._home_alt
+        if name == "attitude":
+            return self._attitude_message(frame, boot_ms)
+        if name == "global_position_int":
+            return self._global_position_int(frame, boot_ms, lat_e7, lon_e7, home)
+        if name == "vfr_hud":
+            return self._vfr_hud_message(frame)
+        if name == "gps_raw_int":
+            return self._gps_raw_int(frame, unix_now, self._fix, lat_e7, lon_e7)
+        if name == "altitude":
+            return self._altitude_message(frame, now, home)
+        if name == "attitude_quaternion":
+            return self._quaternion_message(frame, boot_ms)
+        if name == "scaled_pressure":
+            return self._pressure_message(frame, boot_ms)
+        if name == "gps_input":
+            return self._gps_input_message(frame, unix_now, self._fix, lat_e7, lon_e7)
+        raise KeyError(name)
+
+    def _attitude_message(self, frame: NavFrame, boot_ms: int) -> MAVLinkMessage:
+        return _Attitude(
+            boot_ms,
+            f32(frame.roll),
+            f32(frame.pitch),
+            wrap_pi(frame.yaw),
+            f32(frame.roll_rate),
+            f32(frame.pitch_rate),
+            f32(frame.yaw_rate),
+        )
+
+    def _vfr_hud_message(self, frame: NavFrame) -> MAVLinkMessage:
+        return _VfrHud(
+            0.0,
+            f32(math.hypot(frame.velocity_n, frame.velocity_e)),
+            wrap_deg(frame.yaw),
+            0,
+            f32(frame.alt),
+            f32(-frame.velocity_d),
+        )
+
+    def _altitude_message(self, frame: NavFrame, now: float, home: float | None) -> MAVLinkMessage:
+        alt = frame.alt
+        rel = alt - home if home is not None else NAN
+        return _Altitude(
+            self._boot_usec(now), f32(frame.alt_baro), f32(alt), NAN, f32(rel), NAN, NAN
+        )
+
+    def _quaternion_message(self, frame: NavFrame, boot_ms: int) -> MAVLinkMessage:
+        q = euler_to_quaternion(frame.roll, frame.pitch, frame.yaw)
+        return _AttitudeQuaternion(
+            boot_ms,
+            q[0],
+            q[1],
+            q[2],
+            q[3],
+            f32(frame.roll_rate),
+            f32(frame.pitch_rate),
+            f32(frame.yaw_rate),
+        )
+
+    def _pressure_message(self, frame: NavFrame, boot_ms: int) -> MAVLinkMessage:
+        temperature = clamp_int(frame.temperature * 100, INT16_MIN, INT16_MAX, 0)
+        return _ScaledPressure(boot_ms, NAN, NAN, temperature, 0)
+
+    def _gps_input_message(
+        self, frame: NavFrame, unix_now: float, fix: int, lat_e7: int, lon_e7: int
+    ) -> MAVLinkMessage:
+        gps_time = None
+        if self._gps_trusted:
+            gps_time = frame_gps_time(
+                frame.gps_week,
+                frame.gps_day,
+                frame.gps_hh,
+                frame.gps_mm,
+                frame.gps_ss,
+                frame.gps_ms,
+                unix_now,
+            )
+        yaw, _ = self._dual_antenna_heading(frame.HDT, frame.HDG_Dev)
+        return gps_input_message(frame, self._gps_id, fix, lat_e7, lon_e7, gps_time, yaw)
 
     def _global_position_int(
         self, frame: NavFrame, boot_ms: int, lat_e7: int, lon_e7: int, home: float | None

@@ -1,0 +1,222 @@
+"""Stream control: what a ground station may ask of the messages the bridge emits. No I/O.
+
+- MAV_CMD_SET_MESSAGE_INTERVAL (511): p1 message id, p2 interval µs (-1 off, 0 the configured
+  rate, > 0 that interval). Changes the bridge's rate for every endpoint at once (the per-endpoint
+  caps of [[mavlink.endpoint_limits]] still apply on top). ACCEPTED and a MESSAGE_INTERVAL with
+  the rate now in force; UNSUPPORTED for a message we never emit; DENIED for turning HEARTBEAT off
+  (a router forgets a component it stops hearing).
+- MAV_CMD_GET_MESSAGE_INTERVAL (510): ACCEPTED and a MESSAGE_INTERVAL: -1 off, the interval in
+  µs, for "with every frame" the measured frame interval, 0 ("not available") for a message
+  we do not emit or before the first frame.
+- MAV_CMD_REQUEST_MESSAGE (512, and the older MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES 520):
+  ACCEPTED and the message once, for AUTOPILOT_VERSION and every message we stream;
+  TEMPORARILY_REJECTED for a frame-based message before the first frame; UNSUPPORTED for others
+  (PROTOCOL_VERSION, COMPONENT_INFORMATION... which ground stations try and can do without).
+- REQUEST_DATA_STREAM (the legacy way, which MAVProxy sends at connection for its streamrate):
+  sets the rate of a group of messages as ArduPilot groups them; HEARTBEAT and GPS_INPUT are in
+  no group.
+
+AUTOPILOT_VERSION: capabilities MAVLINK2 | PARAM_FLOAT | PARAM_ENCODE_BYTEWISE (how params.py
+encodes integers) | COMMAND_INT | COMPASS_CALIBRATION; no mission protocol (MISSION_COUNT 0),
+so no fence or rally either. flight_sw_version is navbridge's version.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from navbridge import __version__
+from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.translate import Translator
+from navbridge.nav.decoder import DecoderStats
+
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+DENIED = mavlink.MAV_RESULT_DENIED
+UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
+TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+
+CMD_GET_MESSAGE_INTERVAL = mavlink.MAV_CMD_GET_MESSAGE_INTERVAL
+CMD_SET_MESSAGE_INTERVAL = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+CMD_REQUEST_MESSAGE = mavlink.MAV_CMD_REQUEST_MESSAGE
+CMD_REQUEST_AUTOPILOT_CAPABILITIES = mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+HANDLED = frozenset(
+    (
+        CMD_GET_MESSAGE_INTERVAL,
+        CMD_SET_MESSAGE_INTERVAL,
+        CMD_REQUEST_MESSAGE,
+        CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+    )
+)
+
+AUTOPILOT_VERSION_ID = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION
+)
+
+# Every message we stream, by id, with the name of its rate (RatesConfig's fields).
+MESSAGE_RATES: dict[int, str] = {
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: "attitude",
+    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "global_position_int",
+    mavlink.MAVLINK_MSG_ID_VFR_HUD: "vfr_hud",
+    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: "gps_raw_int",
+    mavlink.MAVLINK_MSG_ID_ALTITUDE: "altitude",
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "attitude_quaternion",
+    mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE: "scaled_pressure",
+    mavlink.MAVLINK_MSG_ID_HEARTBEAT: "heartbeat",
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: "sys_status",
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: "system_time",
+    mavlink.MAVLINK_MSG_ID_GPS_INPUT: "gps_input",
+}
+RATE_MESSAGE_IDS = {name: msg_id for msg_id, name in MESSAGE_RATES.items()}
+
+# REQUEST_DATA_STREAM groups, as ArduPilot fills them (of the messages we have).
+DATA_STREAMS: dict[int, tuple[str, ...]] = {
+    mavlink.MAV_DATA_STREAM_RAW_SENSORS: ("scaled_pressure",),
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("sys_status", "gps_raw_int"),
+    mavlink.MAV_DATA_STREAM_POSITION: ("global_position_int",),
+    mavlink.MAV_DATA_STREAM_EXTRA1: ("attitude",),
+    mavlink.MAV_DATA_STREAM_EXTRA2: ("vfr_hud",),
+    mavlink.MAV_DATA_STREAM_EXTRA3: ("altitude", "system_time"),
+}
+DATA_STREAMS[mavlink.MAV_DATA_STREAM_ALL] = tuple(
+    name for group in list(DATA_STREAMS.values()) for name in group
+)
+
+_USEC = 1e6
+
+
+def software_version(version: str = __version__) -> int:
+    """AUTOPILOT_VERSION.flight_sw_version: major, minor, patch, FIRMWARE_VERSION_TYPE."""
+    parts = [int(p) if p.isdigit() else 0 for p in version.split(".")[:3]]
+    major, minor, patch = [*parts, 0, 0, 0][:3]
+    return (
+        (major & 0xFF) << 24
+        | (minor & 0xFF) << 16
+        | (patch & 0xFF) << 8
+        | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
+    )
+
+
+class StreamControl:
+    """Message intervals, one-off message requests and legacy data streams."""
+
+    def __init__(
+        self,
+        translator: Translator,
+        stats: Callable[[], DecoderStats],
+        gps_input: bool,
+    ) -> None:
+        self._translator = translator
+        self._stats = stats
+        self._emitted = {
+            msg_id: name
+            for msg_id, name in MESSAGE_RATES.items()
+            if name != "gps_input" or gps_input
+        }
+
+    def emits(self, msg_id: int) -> bool:
+        return msg_id in self._emitted
+
+    def interval_us(self, msg_id: int) -> int:
+        """MESSAGE_INTERVAL.interval_us for ``msg_id``."""
+        name = self._emitted.get(msg_id)
+        if name is None:
+            return 0
+        hz = self._translator.rate(name)
+        if hz == 0:
+            return -1
+        if math.isinf(hz):
+            hz = self._translator.frame_rate
+            if not hz > 0:
+                return 0
+        return max(1, round(_USEC / hz))
+
+    def _interval_message(self, msg_id: int) -> MAVLinkMessage:
+        return mavlink.MAVLink_message_interval_message(msg_id, self.interval_us(msg_id))
+
+    def command(
+        self, command: int, params: tuple[float, ...], now: float, unix_now: float
+    ) -> tuple[int, list[MAVLinkMessage]]:
+        """One of HANDLED: its MAV_RESULT and the messages that follow its ACK."""
+        if command == CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return ACCEPTED, [self.autopilot_version()]
+        msg_id = _msg_id(params[0])
+        if msg_id is None:
+            return DENIED, []
+        if command == CMD_GET_MESSAGE_INTERVAL:
+            return ACCEPTED, [self._interval_message(msg_id)]
+        if command == CMD_SET_MESSAGE_INTERVAL:
+            return self._set_interval(msg_id, params[1])
+        return self._request(msg_id, now, unix_now)
+
+    def _set_interval(self, msg_id: int, interval: float) -> tuple[int, list[MAVLinkMessage]]:
+        name = self._emitted.get(msg_id)
+        if name is None:
+            return UNSUPPORTED, []
+        if not math.isfinite(interval) or interval < -1:
+            return DENIED, []
+        if interval == -1:
+            hz = 0.0
+        elif interval == 0:
+            hz = self._translator.configured_rate(name)
+        else:
+            hz = _USEC / interval
+        if name == "heartbeat" and hz == 0:
+            return DENIED, []
+        self._translator.set_rate(name, hz)
+        return ACCEPTED, [self._interval_message(msg_id)]
+
+    def _request(
+        self, msg_id: int, now: float, unix_now: float
+    ) -> tuple[int, list[MAVLinkMessage]]:
+        if msg_id == AUTOPILOT_VERSION_ID:
+            return ACCEPTED, [self.autopilot_version()]
+        name = self._emitted.get(msg_id)
+        if name is None:
+            return UNSUPPORTED, []
+        msg = self._translator.message(name, now, unix_now, self._stats())
+        if msg is None:
+            return TEMPORARILY_REJECTED, []
+        return ACCEPTED, [msg]
+
+    def request_data_stream(self, stream_id: int, rate_hz: int, start: bool) -> bool:
+        """REQUEST_DATA_STREAM; False for a stream id we do not know."""
+        group = DATA_STREAMS.get(stream_id)
+        if group is None:
+            return False
+        for name in group:
+            if not start:
+                hz = 0.0
+            elif rate_hz <= 0:
+                hz = self._translator.configured_rate(name)
+            else:
+                hz = float(rate_hz)
+            self._translator.set_rate(name, hz)
+        return True
+
+    def autopilot_version(self) -> MAVLinkMessage:
+        return mavlink.MAVLink_autopilot_version_message(
+            CAPABILITIES,
+            software_version(),
+            0,  # middleware_sw_version
+            0,  # os_sw_version
+            0,  # board_version
+            [0] * 8,  # flight_custom_version
+            [0] * 8,
+            [0] * 8,
+            0,  # vendor_id
+            0,  # product_id
+            0,  # uid: none
+        )
+
+
+def _msg_id(value: float) -> int | None:
+    """A command's message id parameter, or None when it is not one."""
+    if not math.isfinite(value) or value != int(value) or not 0 <= value <= 0xFFFFFF:
+        return None
+    return int(value)
