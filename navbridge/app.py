@@ -29,8 +29,8 @@ from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.magcal import MagCalMachine, MagCalOutput
 from navbridge.mavlink.params import bridge_params
-from navbridge.mavlink.streams import StreamControl
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
+from navbridge.mavlink.streams import StreamControl
 from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
@@ -81,7 +81,8 @@ class Bridge:
         self.translator = Translator(mav, config.device, boot_time=clock())
         self.magcal = MagCalMachine(config.magcal)
         gps_input = mav.gps_input.enabled
-        self.params = bridge_params(self.translator, self.magcal, self.translator.identity, gps_input)
+        identity = self.translator.identity
+        self.params = bridge_params(self.translator, self.magcal, identity, gps_input)
         self.streams = StreamControl(self.translator, lambda: self.decoder.stats, gps_input)
         self.authority = Authority(mav.command_sources, signed_only=mav.signing)
         self.commands = CommandHandler(
