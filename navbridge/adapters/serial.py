@@ -7,6 +7,11 @@ start is the same case. Reading never waits on writing: writes go to the transpo
 Device paths and ``socket://`` URLs go through pyserial-asyncio-fast, which reads on the event
 loop. Other pyserial URLs (``rfc2217://``, ``loop://``...) have no file descriptor to watch, so
 they are read by a thread that hands each chunk to the loop.
+
+Writes are bounded: a device that does not read its input (a wedged unit, a half-open adapter)
+would otherwise grow the transport's buffer without limit, one command at a time. Beyond
+:data:`MAX_PENDING_WRITE` bytes queued, a write is dropped and counted (``writes_overflowed``);
+the ground station gets no answer from the device and retries, as over a lossy link.
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ log = logging.getLogger("navbridge.serial")
 
 # How much one read may return; a 200 Hz stream of 134-byte frames is ~27 kB/s.
 _READ_SIZE = 4096
+# Bytes queued for the device beyond what the kernel took: ~580 7-byte commands.
+MAX_PENDING_WRITE = 4096
 
 
 class _Protocol(asyncio.Protocol):
@@ -55,21 +62,34 @@ class SerialLink:
         self.reconnect_interval = reconnect_interval
         self._on_data = on_data
         self._on_connected = on_connected
-        self._write: Callable[[bytes], None] | None = None
+        self._write: Callable[[bytes], bool] | None = None
+        self._apply_baud: Callable[[int], None] | None = None
         self.connected = False
         self.connects = 0  # successful opens, for status displays
         self.bytes_read = 0
         self.bytes_written = 0
         self.writes_dropped = 0  # commands that found no device to go to
+        self.writes_overflowed = 0  # commands dropped because the device does not read
 
     def write(self, data: bytes) -> bool:
         """Queue ``data`` for the device without blocking; False when no device is open."""
         if self._write is None:
             self.writes_dropped += 1
             return False
-        self._write(data)
+        if not self._write(data):
+            self.writes_overflowed += 1
+            return False
         self.bytes_written += len(data)
         return True
+
+    def set_baud(self, baud: int) -> None:
+        """Use ``baud`` from now on: on the open port at once, and for every later open."""
+        self.baud = baud
+        if self._apply_baud is not None:
+            try:
+                self._apply_baud(baud)
+            except (serial.SerialException, OSError, ValueError) as exc:
+                log.warning("%s: cannot set %d baud: %s", self.port, baud, _reason(exc))
 
     def _received(self, data: bytes) -> None:
         self.bytes_read += len(data)
@@ -106,7 +126,18 @@ class SerialLink:
             loop, lambda: _Protocol(self), self.port, baudrate=self.baud, timeout=0
         )
         assert isinstance(protocol, _Protocol)
-        self._write = transport.write
+
+        def write(data: bytes) -> bool:
+            if transport.get_write_buffer_size() + len(data) > MAX_PENDING_WRITE:
+                return False
+            transport.write(data)
+            return True
+
+        def apply_baud(baud: int) -> None:
+            transport.serial.baudrate = baud
+
+        self._write = write
+        self._apply_baud = apply_baud
         self._up()
         try:
             exc = await protocol.lost
@@ -134,11 +165,29 @@ class SerialLink:
 
         # One writer thread keeps the commands in order and off the event loop.
         writer = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="serial-write")
+        pending = [0]  # bytes submitted and not yet written; changed on the loop thread only
 
-        def write(data: bytes) -> None:
-            writer.submit(port.write, data)
+        def written(size: int) -> None:
+            pending[0] -= size
+
+        def write_out(data: bytes) -> None:
+            try:
+                port.write(data)
+            finally:
+                loop.call_soon_threadsafe(written, len(data))
+
+        def write(data: bytes) -> bool:
+            if pending[0] + len(data) > MAX_PENDING_WRITE:
+                return False
+            pending[0] += len(data)
+            writer.submit(write_out, data)
+            return True
+
+        def apply_baud(baud: int) -> None:
+            port.baudrate = baud
 
         self._write = write
+        self._apply_baud = apply_baud
         self._up()
         try:
             return await loop.run_in_executor(None, reader)
@@ -156,6 +205,7 @@ class SerialLink:
 
     def _down(self) -> None:
         self._write = None
+        self._apply_baud = None
         if self.connected:
             self.connected = False
             self._on_connected(False)
