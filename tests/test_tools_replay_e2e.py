@@ -1,0 +1,191 @@
+"""Record, replay and tlog round trips with the real daemon, a real pty and pymavlink.
+
+The live run records what it reads (``--record``) and logs what it sends (``--tlog``); a replay of
+the capture must send the same ATTITUDE and GLOBAL_POSITION_INT messages, with the same values,
+in the same order, at the recorded times, and pymavlink's own tlog reader must read the logs.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from helpers import REPO, drain, nav_bytes, until_flowing
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil
+
+from navbridge.tools.capture import HEADER_SIZE, parse
+
+DATA = Path(__file__).resolve().parent / "data"
+COMPARED = ("ATTITUDE", "GLOBAL_POSITION_INT")
+
+
+def values(msg: Any) -> tuple:
+    if msg.get_type() == "ATTITUDE":
+        return ("ATTITUDE", msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.yawspeed)
+    return ("GLOBAL_POSITION_INT", msg.lat, msg.lon, msg.alt, msg.vx, msg.vy, msg.vz, msg.hdg)
+
+
+def read_tlog(path: Path) -> list[Any]:
+    """Every message of a tlog, through pymavlink's own reader."""
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    out = []
+    while (msg := log.recv_match()) is not None:
+        if msg.get_type() != "BAD_DATA":
+            out.append(msg)
+    log.close()
+    return out
+
+
+def compared(messages: list[Any]) -> list[tuple]:
+    return [values(m) for m in messages if m.get_type() in COMPARED]
+
+
+def wait_exit(daemon: Any, timeout: float = 60.0) -> int:
+    return daemon.proc.wait(timeout)
+
+
+@pytest.fixture
+def live_run(start_daemon, device, gcs, tmp_path) -> dict[str, Any]:
+    """A live run fed 40 distinct frames at 20 Hz, recorded and logged."""
+    conn, port = gcs
+    capture, tlog = tmp_path / "live.navcap", tmp_path / "live.tlog"
+    daemon = start_daemon(
+        "run", "--serial", device.path, "--out", f"udp:127.0.0.1:{port}",
+        "--record", str(capture), "--tlog", str(tlog),
+    )  # fmt: skip
+    until_flowing(conn, device)
+    for i in range(40):
+        device.write(nav_bytes(counter=100 + i, roll=0.01 * i, lat=47.39 + 1e-5 * i, gps_ss=i))
+        time.sleep(0.05)
+    received = drain(conn, 1.0)
+    assert daemon.stop() == 0
+    return {"capture": capture, "tlog": tlog, "received": received, "log": daemon.log}
+
+
+def test_the_tlog_is_what_the_ground_station_received(live_run) -> None:
+    logged = read_tlog(live_run["tlog"])
+    sent = compared(logged)
+    assert len(sent) >= 80 + 2  # the 40 distinct frames and the ones that started the flow
+    # The ground station's socket was there before the daemon started: it got every message.
+    got = compared(live_run["received"])
+    assert got == sent[len(sent) - len(got) :]
+    times = [m._timestamp for m in logged]
+    assert times == sorted(times)
+    # Stamped with the host's UNIX time while the run went on.
+    assert time.time() - 120 < times[0] <= times[-1] <= time.time()
+
+
+def test_a_replay_sends_what_the_live_run_sent(live_run, start_daemon, gcs) -> None:
+    conn, port = gcs
+    replay = start_daemon(
+        "run", "--replay", str(live_run["capture"]), "--out", f"udp:127.0.0.1:{port}"
+    )
+    received = []
+    deadline = time.monotonic() + 60
+    while replay.proc.poll() is None and time.monotonic() < deadline:
+        received += drain(conn, 0.5)
+    received += drain(conn, 0.5)
+    assert wait_exit(replay) == 0, replay.log
+    assert "replay finished" in replay.log
+    live = compared(read_tlog(live_run["tlog"]))
+    assert compared(received) == live
+    distinct = [v for v in live if v[0] == "ATTITUDE"][-40:]
+    assert [round(v[1], 4) for v in distinct] == [round(0.01 * i, 4) for i in range(40)]
+
+
+def test_a_max_speed_replay_keeps_the_recorded_times(live_run, start_daemon, tmp_path) -> None:
+    tlog = tmp_path / "replay.tlog"
+    replay = start_daemon(
+        "run", "--replay", str(live_run["capture"]), "--max-speed", "--out", "udp:127.0.0.1:9",
+        "--tlog", str(tlog),
+    )  # fmt: skip
+    assert wait_exit(replay) == 0, replay.log
+    live, again = read_tlog(live_run["tlog"]), read_tlog(tlog)
+    assert compared(again) == compared(live)
+    # Each ATTITUDE carries the arrival time of the chunk that completed its frame.
+    capture = parse(live_run["capture"].read_bytes())
+    arrivals = {capture.unix_time(t) for t, _ in capture.chunks}
+    stamps = [m._timestamp for m in again if m.get_type() == "ATTITUDE"]
+    assert all(min(abs(s - a) for a in arrivals) < 2e-6 for s in stamps)
+    # ... and time_boot_ms counts from the start of the recording, as it did live.
+    boot = [m.time_boot_ms for m in again if m.get_type() == "ATTITUDE"]
+    assert boot == sorted(boot) and boot[-1] < 1000 * (capture.duration + 1)
+
+
+def test_a_raw_dump_replays_at_the_baud_rate(start_daemon, tmp_path) -> None:
+    tlog = tmp_path / "raw.tlog"
+    replay = start_daemon(
+        "run", "--replay", str(DATA / "clean-122.bin"), "--max-speed",
+        "--out", "udp:127.0.0.1:9", "--tlog", str(tlog),
+    )  # fmt: skip
+    assert wait_exit(replay) == 0, replay.log
+    attitude = [m for m in read_tlog(tlog) if m.get_type() == "ATTITUDE"]
+    golden = (DATA / "clean-122.jsonl").read_text().splitlines()[:-1]
+    assert len(attitude) == len(golden) == 31  # every frame of the capture
+    # 122-byte frames at 115200 baud, 10 bits a byte: one every 10.6 ms on the wire.
+    span = attitude[-1]._timestamp - attitude[0]._timestamp
+    assert span == pytest.approx(30 * 122 * 10 / 115200, abs=0.01)
+
+
+def test_navbridge_record_captures_a_port_with_rotation(device, tmp_path) -> None:
+    out = tmp_path / "rec.navcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "navbridge", "record", "--serial", device.path,
+         "-o", str(out), "--max-size", "2k"],
+        cwd=REPO, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    frames = [nav_bytes(counter=i, roll=0.001 * i) for i in range(60)]
+    marker = nav_bytes(counter=9999)
+    try:
+        # Bytes written before the port is open are flushed by the open, as on a real UART:
+        # write a marker until the recorder has some, then the frames that must all be there.
+        deadline = time.monotonic() + 20
+        while sum(f.stat().st_size for f in tmp_path.glob("rec*.navcap")) <= HEADER_SIZE:
+            assert time.monotonic() < deadline, "the recorder never read the port"
+            device.write(marker)
+            time.sleep(0.05)
+        for frame in frames:
+            device.write(frame)
+            time.sleep(0.01)
+        time.sleep(0.5)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    files = sorted(tmp_path.glob("rec*.navcap"), key=lambda p: p.stat().st_mtime_ns)
+    assert len(files) > 1 and f"to {out}" in err
+    data = b"".join(c for f in files for _, c in parse(f.read_bytes()).chunks)
+    lead, sep, rest = data.partition(b"".join(frames))
+    assert sep and not rest and lead == marker * (len(lead) // len(marker))
+
+
+@pytest.mark.parametrize(
+    ("args", "status", "words"),
+    [
+        (["--replay", "nothing.navcap"], 66, "nothing.navcap: No such file"),
+        (["--speed", "2"], 78, "--speed and --max-speed need --replay"),
+        (["--replay", str(DATA / "clean-122.bin"), "--simulate"], 78, "drop --simulate"),
+        (["--replay", str(DATA / "clean-122.bin"), "--speed", "0"], 78, "more than 0"),
+        (["--simulate", "--record", "/nonexistent/dir/c.navcap"], 73, "No such file"),
+    ],
+)
+def test_bad_run_tool_flags_are_one_line(tmp_path, args, status, words) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "navbridge", "run", "--out", "udp:127.0.0.1:9", *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == status, proc.stderr
+    errors = [line for line in proc.stderr.splitlines() if not line.startswith("INFO")]
+    assert len(errors) == 1 and words in errors[0], proc.stderr
+    assert "Traceback" not in proc.stderr
