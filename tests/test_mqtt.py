@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import DEG, PtyDevice, nav_bytes, nav_frame, wait_for
+from helpers import DEG, Daemon, PtyDevice, nav_bytes, nav_frame, wait_for
 from mqtt_broker import Broker, Received, Subscriber, free_port, mosquitto_binary
 
 from navbridge.config import ConfigError, MqttConfig, load_config
@@ -109,6 +109,13 @@ async def read_device_until(device: PtyDevice, wanted: bytes, timeout: float = 2
         device.read_available()
         await asyncio.sleep(0.02)
     return bytes(device.received)
+
+
+async def wait_for_log(d: Daemon, text: str, timeout: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout
+    while text not in d.log:
+        assert time.monotonic() < deadline, f"{text!r} never in the log:\n{d.log}"
+        await asyncio.sleep(0.05)
 
 
 def online(r: Received) -> bool:
@@ -303,14 +310,15 @@ async def test_garbage_on_the_command_topic_is_ignored(
         b"{",
     ]
     async with Subscriber(broker.port, f"{BASE}/#") as sub:
-        await sub.wait_for(STATUS, online)
+        # The retained start reaches the daemon as it subscribes: once it has been ignored,
+        # the daemon is listening.
+        await wait_for_log(d, "mqtt: ignored a retained command")
         for payload in garbage:
             await sub.publish(CMD, payload)
         # One sender's messages on one topic arrive in order: once this cancel's 0xCC 02 is
         # on the device, every message before it has been handled.
         await sub.publish(CMD, "cancel")
         received = await read_device_until(device, CANCEL_FRAME)
-        await sub.publish(CMD, b"", retain=True)  # clear the retained message
     assert received == CANCEL_FRAME  # nothing but the cancel reached the device
     assert d.proc.poll() is None
     log = d.log
@@ -353,10 +361,7 @@ async def test_a_broker_absent_at_start_is_waited_for(
         # MAVLink is served without the broker.
         await asyncio.to_thread(wait_for, conn, "ATTITUDE", 20)
         await asyncio.to_thread(wait_for, conn, "HEARTBEAT", 20)
-        deadline = time.monotonic() + 20
-        while "mqtt: cannot reach" not in d.log:
-            assert time.monotonic() < deadline, d.log
-            await asyncio.sleep(0.1)
+        await wait_for_log(d, "mqtt: cannot reach")
         absent_broker.start()
         async with Subscriber(absent_broker.port, f"{BASE}/#") as sub:
             await sub.wait_for(STATUS, online, timeout=45)

@@ -215,6 +215,7 @@ class MqttLink:
     def stop(self) -> None:
         """Ask ``run()`` to say offline, disconnect and return."""
         self._stop.set()
+        self._wake.set()
 
     # -- the connection -----------------------------------------------------------------------
 
@@ -228,9 +229,7 @@ class MqttLink:
                 # The loop says goodbye to the broker itself; give it a moment, not forever.
                 await asyncio.wait({loop_task}, timeout=STOP_GRACE)
         finally:
-            for task in (loop_task, stop_task):
-                task.cancel()
-            await asyncio.gather(loop_task, stop_task, return_exceptions=True)
+            await _cancel_all([loop_task, stop_task])
             self.connected = False
 
     async def _loop(self) -> None:
@@ -306,9 +305,7 @@ class MqttLink:
         try:
             done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         finally:
-            for task in tasks:
-                task.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
+            await _cancel_all(tasks)
         for task in done:
             if not task.cancelled() and (exc := task.exception()) is not None:
                 raise exc
@@ -320,13 +317,15 @@ class MqttLink:
             self.stats.published += 1
 
     async def _status_loop(self, client: aiomqtt.Client) -> None:
-        while True:
+        while not self._stop.is_set():
             await asyncio.sleep(STATUS_INTERVAL)
             await self._publish_status(client)
 
     async def _drain(self, client: aiomqtt.Client) -> None:
         outbox = self.outbox
-        while True:
+        # Checked each turn because Python 3.11's wait_for (inside aiomqtt's publish) can
+        # swallow a cancellation that coincides with the broker's PUBACK.
+        while not self._stop.is_set():
             magcal = self._magcal
             if magcal is not None:
                 self._magcal = None
@@ -363,3 +362,20 @@ class MqttLink:
                 self._on_command(bytes(payload), bool(message.retain))
             except Exception as exc:  # a command must never end the session
                 log.error("mqtt: command failed: %s: %s", type(exc).__name__, exc)
+
+
+async def _cancel_all(tasks: list[asyncio.Future[Any]]) -> None:
+    """Cancel ``tasks`` and wait for them, cancelling again any that ignored it.
+
+    A task can survive one cancel() when the cancellation is swallowed by asyncio.wait_for on
+    Python 3.11 (the awaited operation finished at the same moment); it then runs on until it
+    next awaits, where the repeated cancel() reaches it.
+    """
+    pending = {t for t in tasks if not t.done()}
+    while pending:
+        for task in pending:
+            task.cancel()
+        _, pending = await asyncio.wait(pending, timeout=0.1)
+    for task in tasks:
+        if not task.cancelled():
+            task.exception()  # retrieved, so asyncio does not log it as never retrieved
