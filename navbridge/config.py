@@ -97,11 +97,32 @@ def _parse_rate(value: Any) -> Any:
 Rate = Annotated[float, BeforeValidator(_parse_rate), Field(ge=0)]
 
 
+def _parse_baud(value: Any) -> int | str:
+    # One message for every wrong value (pydantic's union errors name int and literal apart).
+    if isinstance(value, str) and value.strip().lower() == "auto":
+        return "auto"
+    if isinstance(value, str) and value.strip().isdigit():
+        value = int(value)
+    if isinstance(value, int) and not isinstance(value, bool) and 50 <= value <= 4_000_000:
+        return value
+    raise ValueError(f'{value!r} is not a baud rate (a number such as 115200, or "auto")')
+
+
+# A baud rate, or "auto": search the usual rates until frames decode (navbridge/nav/baud.py).
+Baud = Annotated[int | Literal["auto"], BeforeValidator(_parse_baud)]
+FACTORY_BAUD = 115200
+
+
 class SerialConfig(_Model):
     port: str = Field("/dev/ttyUSB0", min_length=1)
     """A device path (prefer /dev/serial/by-id/...) or a pyserial URL (socket://, rfc2217://)."""
-    baud: Annotated[int, Field(ge=50, le=4_000_000)] = 115200
+    baud: Baud = FACTORY_BAUD
     reconnect_interval: Annotated[float, Field(gt=0, le=60)] = 1.0
+
+    @property
+    def start_baud(self) -> int:
+        """The rate to open the port at: the configured one, or the factory default for "auto"."""
+        return FACTORY_BAUD if self.baud == "auto" else int(self.baud)
 
 
 class DeviceConfig(_Model):
