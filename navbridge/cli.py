@@ -55,7 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"TOML configuration (default: {DEFAULT_CONFIG} if it exists)",
     )
     run.add_argument("--serial", metavar="PORT_OR_URL", help="device path or pyserial URL")
-    run.add_argument("--baud", metavar="N", help="serial baud rate")
+    run.add_argument(
+        "--baud", metavar="N|auto", help='serial baud rate, or "auto" to search for it'
+    )
     run.add_argument(
         "--out",
         action="append",
@@ -196,7 +198,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         simulate = SimulatorOptions(
             pty=True,
             rate=args.sim_rate,
-            baud=config.serial.baud,
+            baud=config.serial.start_baud,
             faults=args.sim_fault,
             cal_duration=args.sim_cal_duration,
         )
