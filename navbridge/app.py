@@ -32,6 +32,7 @@ from navbridge.mavlink.params import bridge_params
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
 from navbridge.mavlink.streams import StreamControl
 from navbridge.mavlink.translate import Translator
+from navbridge.nav.baud import BaudHunter, WrongBaudDetector
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalStatus, NavFrame
@@ -95,9 +96,15 @@ class Bridge:
         )
         self.requests = RequestLimiter()
         self.encoder = mavlink.MAVLink(None, self.system_id, self.component_id)
+        # A fixed rate is watched for garbage; "auto" is searched for (navbridge/nav/baud.py).
+        self.line: BaudHunter | WrongBaudDetector = (
+            BaudHunter()
+            if config.serial.baud == "auto"
+            else WrongBaudDetector(config.serial.start_baud)
+        )
         self.serial = SerialLink(
             config.serial.port,
-            config.serial.baud,
+            self.line.baud,
             on_data=self.on_serial_data,
             reconnect_interval=config.serial.reconnect_interval,
         )
@@ -165,6 +172,17 @@ class Bridge:
             self.translator.tick(now, self.wall_clock(), self.serial.connected, self.decoder.stats)
         )
         self._apply(self.magcal.tick(now))
+        self._watch_line(now)
+
+    def _watch_line(self, now: float) -> None:
+        note = self.line.tick(now, self.decoder.stats, self.serial.connected)
+        if note is not None:
+            level = logging.WARNING if note.warning else logging.INFO
+            log.log(level, "%s: %s", self.serial.port, note.message)
+        # A replayed capture (tools/replay.py) stands in for the port and has no rate to set.
+        set_baud = getattr(self.serial, "set_baud", None)
+        if self.line.baud != self.serial.baud and set_baud is not None:
+            set_baud(self.line.baud)
 
     # -- ground stations -> device ------------------------------------------------------------
 
