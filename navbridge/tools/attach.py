@@ -53,7 +53,7 @@ class RunTools:
                 self._capture,
                 str(self.replay),
                 self.speed,
-                config.serial.baud,
+                config.serial.start_baud,
                 tick_interval=TICK_INTERVAL,
             )
             bridge = Bridge(config, clock=link.clock, wall_clock=link.wall_clock)
