@@ -81,7 +81,7 @@ def run_tools(args: argparse.Namespace) -> Any:
     return tools
 
 
-TOOL_NAMES = ("record", "decode")
+TOOL_NAMES = ("record", "decode", "plot")
 
 
 def run_tool(args: argparse.Namespace) -> int:
@@ -92,7 +92,7 @@ def run_tool(args: argparse.Namespace) -> int:
 
 def add_tool_commands(sub: Any) -> None:
     """Add the tools' subcommands (TOOL_NAMES) to the subparsers ``sub``."""
-    from navbridge.tools import decode, record
+    from navbridge.tools import decode, plot, record
 
     raw = argparse.RawDescriptionHelpFormatter
     record.add_arguments(
@@ -108,6 +108,14 @@ def add_tool_commands(sub: Any) -> None:
             "decode",
             help="decode a capture or raw dump to CSV or JSONL",
             description=decode.DESCRIPTION,
+            formatter_class=raw,
+        )
+    )
+    plot.add_arguments(
+        sub.add_parser(
+            "plot",
+            help="plot a capture or a tlog on one page (PNG, PDF, SVG)",
+            description=plot.DESCRIPTION,
             formatter_class=raw,
         )
     )
