@@ -177,7 +177,8 @@ class SignedParser(mavlink.MAVLink):
 
     floor_state: SigningState | None = None
 
-    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:  # noqa: N803 - pymavlink's names
+    # pymavlink's signature, names included.
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
         signing = self.signing
         key = signing.secret_key
         assert key is not None
