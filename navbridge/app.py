@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 
 from navbridge.adapters.notify import Notifier
 from navbridge.adapters.serial import SerialLink
+from navbridge.adapters.signing_files import SigningService
 from navbridge.adapters.udp import Address, UdpEndpoint
 from navbridge.config import Config
 from navbridge.health import Health
@@ -30,6 +31,7 @@ from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.magcal import MagCalMachine, MagCalOutput
 from navbridge.mavlink.params import bridge_params
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
+from navbridge.mavlink.signing import SignedParser
 from navbridge.mavlink.streams import StreamControl
 from navbridge.mavlink.translate import Translator
 from navbridge.nav.baud import BaudHunter, WrongBaudDetector
@@ -96,6 +98,13 @@ class Bridge:
         )
         self.requests = RequestLimiter()
         self.encoder = mavlink.MAVLink(None, self.system_id, self.component_id)
+        # MAVLink 2 signing (mavlink/signing.py): one state for the packer and every parser.
+        self.signing: SigningService | None = None
+        if mav.signing:
+            self.signing = SigningService(
+                mav, self.system_id, self.component_id, clock(), wall_clock()
+            )
+            self.signing.state.attach(self.encoder)
         # A fixed rate is watched for garbage; "auto" is searched for (navbridge/nav/baud.py).
         self.line: BaudHunter | WrongBaudDetector = (
             BaudHunter()
@@ -113,6 +122,9 @@ class Bridge:
             for ep in mav.parsed_endpoints()
         ]
         self._parsers = {id(ep): _parser() for ep in self.endpoints}
+        if self.signing is not None:
+            for parser in self._parsers.values():
+                self.signing.state.attach(parser)
         self.inbound = InboundStats()
         self.messages_out: dict[str, int] = {}
         # Extra consumers of every packed message (tlog writers, tests): (bytes, message).
@@ -173,6 +185,8 @@ class Bridge:
         )
         self._apply(self.magcal.tick(now))
         self._watch_line(now)
+        if self.signing is not None:
+            self.signing.tick(now, self.wall_clock())
 
     def _watch_line(self, now: float) -> None:
         note = self.line.tick(now, self.decoder.stats, self.serial.connected)
@@ -241,6 +255,8 @@ class Bridge:
     def close(self) -> None:
         for ep in self.endpoints:
             ep.close()
+        if self.signing is not None:
+            self.signing.save()
 
     async def _ticker(self) -> None:
         while True:
@@ -309,7 +325,7 @@ class Bridge:
 
 
 def _parser() -> mavlink.MAVLink:
-    parser = mavlink.MAVLink(None)
+    parser = SignedParser(None)
     parser.robust_parsing = True
     return parser
 
@@ -388,6 +404,9 @@ async def run_daemon(
             bridge.component_id,
             config.mavlink.identity,
         )
+        log.info("%s", bridge.authority.describe())
+        if bridge.signing is not None:
+            log.info("%s", bridge.signing.describe(config.mavlink))
         notifier.ready(bridge.status_text())
         await bridge.run(stop, notifier)
     finally:
