@@ -28,6 +28,7 @@ from navbridge.health import Health
 from navbridge.mavlink.authority import Authority
 from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.endpoint_limits import EndpointCaps, endpoint_caps
 from navbridge.mavlink.magcal import MagCalMachine, MagCalOutput
 from navbridge.mavlink.params import bridge_params
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
@@ -122,6 +123,12 @@ class Bridge:
             for ep in mav.parsed_endpoints()
         ]
         self._parsers = {id(ep): _parser() for ep in self.endpoints}
+        # Endpoints with caps ([[mavlink.endpoint_limits]]) apart, so the others pay nothing.
+        caps = endpoint_caps(mav)
+        self._uncapped = [ep for ep in self.endpoints if ep.endpoint not in caps]
+        self._capped: list[tuple[UdpEndpoint, EndpointCaps]] = [
+            (ep, caps[ep.endpoint]) for ep in self.endpoints if ep.endpoint in caps
+        ]
         if self.signing is not None:
             for parser in self._parsers.values():
                 self.signing.state.attach(parser)
@@ -160,10 +167,15 @@ class Bridge:
     def send(self, messages: list[MAVLinkMessage]) -> None:
         """Pack each message once and send the same bytes to every endpoint."""
         counts = self.messages_out
+        capped = self._capped
+        now = self.clock() if capped else 0.0
         for msg in messages:
             buf = msg.pack(self.encoder)
-            for ep in self.endpoints:
+            for ep in self._uncapped:
                 ep.send(buf)
+            for ep, limits in capped:
+                if limits.passes(msg.id, now):
+                    ep.send(buf)
             name = msg.get_type()
             counts[name] = counts.get(name, 0) + 1
             for sink in self.sinks:
