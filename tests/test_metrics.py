@@ -220,3 +220,23 @@ def test_listening_sockets_are_seen(bridge):
     # The check above can fail: with --metrics the same look finds the endpoint's socket.
     daemon, _port, _conn = bridge
     assert len(listening_tcp_sockets(daemon.proc.pid)) == 1
+
+
+def test_scrape_cost_benchmark():
+    """Prints what one scrape costs the event loop (collect and encode), in-process."""
+    from prometheus_client.exposition import generate_latest
+
+    from navbridge.adapters.metrics import registry_for
+    from navbridge.app import Bridge
+    from navbridge.config import Config
+
+    bridge = Bridge(Config())
+    bridge.on_serial_data(nav_bytes() * 50)
+    registry = registry_for(bridge)
+    rounds = 200
+    start = time.perf_counter()
+    for _ in range(rounds):
+        body = generate_latest(registry)
+    per_scrape = (time.perf_counter() - start) / rounds
+    assert b'navbridge_frames_decoded_total{frame="nav"} 50.0' in body
+    print(f"\none scrape: {per_scrape * 1e3:.2f} ms, {len(body)} bytes")
