@@ -2,14 +2,15 @@
 
 An unplugged USB adapter is normal life, not an error: the link retries the same path every
 ``reconnect_interval`` seconds for as long as the daemon runs, and a port that does not exist at
-start is the same case. Reading never waits on writing: writes go to the transport's buffer.
+start is the same case. Reading never waits on writing: writes go out without blocking, and
+what the device does not take at once waits in a buffer (``_FdWriter``) until it does.
 
 Device paths and ``socket://`` URLs go through pyserial-asyncio-fast, which reads on the event
 loop. Other pyserial URLs (``rfc2217://``, ``loop://``...) have no file descriptor to watch, so
 they are read by a thread that hands each chunk to the loop.
 
 Writes are bounded: a device that does not read its input (a wedged unit, a half-open adapter)
-would otherwise grow the transport's buffer without limit, one command at a time. Beyond
+would otherwise grow that buffer without limit, one command at a time. Beyond
 :data:`MAX_PENDING_WRITE` bytes queued, a write is dropped and counted (``writes_overflowed``);
 the ground station gets no answer from the device and retries, as over a lossy link.
 """
@@ -19,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import logging
+import os
 import urllib.parse
 from collections.abc import Callable
 
@@ -44,6 +46,55 @@ class _Protocol(asyncio.Protocol):
     def connection_lost(self, exc: Exception | None) -> None:
         if not self.lost.done():
             self.lost.set_result(exc)
+
+
+class _FdWriter:
+    """Non-blocking writes to a device's file descriptor, through a bounded buffer of our own.
+
+    Not the serial transport's ``write``: it calls pyserial's, which with ``write_timeout=0``
+    retries EAGAIN in a tight loop (pyserial issue #280) -- so a device that stops taking input
+    (flow control, a stuck adapter) would freeze the event loop, and every read with it.
+    """
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, fd: int, limit: int) -> None:
+        self._loop = loop
+        self._fd = fd
+        self._limit = limit
+        self._buf = bytearray()
+
+    def write(self, data: bytes) -> bool:
+        """Write or queue ``data``; False (nothing queued) when the queue would pass the limit."""
+        if len(self._buf) + len(data) > self._limit:
+            return False
+        if self._buf:
+            self._buf += data  # behind what is waiting: order is kept
+            return True
+        try:
+            written = os.write(self._fd, data)
+        except (BlockingIOError, InterruptedError):
+            written = 0
+        except OSError:
+            return True  # the port is going away; the read side reports it
+        if written < len(data):
+            self._buf += data[written:]
+            self._loop.add_writer(self._fd, self._flush)
+        return True
+
+    def _flush(self) -> None:
+        try:
+            written = os.write(self._fd, self._buf)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            written = len(self._buf)  # as above: drop it, the read side reports the loss
+        del self._buf[:written]
+        if not self._buf:
+            self._loop.remove_writer(self._fd)
+
+    def close(self) -> None:
+        if self._buf:
+            self._loop.remove_writer(self._fd)
+            self._buf.clear()
 
 
 class SerialLink:
@@ -126,23 +177,32 @@ class SerialLink:
             loop, lambda: _Protocol(self), self.port, baudrate=self.baud, timeout=0
         )
         assert isinstance(protocol, _Protocol)
+        fd_writer: _FdWriter | None = None
+        if urllib.parse.urlparse(self.port).scheme == "":
+            fd_writer = _FdWriter(loop, transport.serial.fileno(), MAX_PENDING_WRITE)
+            self._write = fd_writer.write
+        else:
+            # socket://: asyncio's own socket transport, whose writes never block.
 
-        def write(data: bytes) -> bool:
-            if transport.get_write_buffer_size() + len(data) > MAX_PENDING_WRITE:
-                return False
-            transport.write(data)
-            return True
+            def write(data: bytes) -> bool:
+                if transport.get_write_buffer_size() + len(data) > MAX_PENDING_WRITE:
+                    return False
+                transport.write(data)
+                return True
+
+            self._write = write
 
         def apply_baud(baud: int) -> None:
             transport.serial.baudrate = baud
 
-        self._write = write
         self._apply_baud = apply_baud
         self._up()
         try:
             exc = await protocol.lost
         finally:
             self._down()
+            if fd_writer is not None:
+                fd_writer.close()
             transport.close()
         return _reason(exc) if exc else "closed"
 
