@@ -81,7 +81,7 @@ def run_tools(args: argparse.Namespace) -> Any:
     return tools
 
 
-TOOL_NAMES = ("record", "decode", "plot")
+TOOL_NAMES = ("record", "decode", "plot", "monitor")
 
 
 def run_tool(args: argparse.Namespace) -> int:
@@ -92,7 +92,7 @@ def run_tool(args: argparse.Namespace) -> int:
 
 def add_tool_commands(sub: Any) -> None:
     """Add the tools' subcommands (TOOL_NAMES) to the subparsers ``sub``."""
-    from navbridge.tools import decode, plot, record
+    from navbridge.tools import decode, monitor, plot, record
 
     raw = argparse.RawDescriptionHelpFormatter
     record.add_arguments(
@@ -116,6 +116,14 @@ def add_tool_commands(sub: Any) -> None:
             "plot",
             help="plot a capture or a tlog on one page (PNG, PDF, SVG)",
             description=plot.DESCRIPTION,
+            formatter_class=raw,
+        )
+    )
+    monitor.add_arguments(
+        sub.add_parser(
+            "monitor",
+            help="live terminal view of a running daemon",
+            description=monitor.DESCRIPTION,
             formatter_class=raw,
         )
     )
