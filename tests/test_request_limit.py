@@ -80,5 +80,6 @@ def test_what_counts_as_a_request_for_us() -> None:
     assert not is_request_for(long(2, 1), 1, 1)
     assert not is_request_for(long(1, 190), 1, 1)
     assert not is_request_for(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3), 1, 1)
-    # Parameter requests ask for answers too.
+    # Parameter requests ask for answers too, and so does a TIMESYNC, which has no target.
     assert is_request_for(mavlink.MAVLink_param_request_list_message(1, 1), 1, 1)
+    assert is_request_for(mavlink.MAVLink_timesync_message(0, 123), 1, 1)

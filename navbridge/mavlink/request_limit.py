@@ -2,11 +2,12 @@
 
 A request is any message addressed to us (a ``target_system`` of ours or 0, and a
 ``target_component`` of ours or 0 where it has one): COMMAND_LONG/INT, MISSION_REQUEST_LIST,
-parameter and stream requests. Each costs an answer on every endpoint and possibly a frame to
-the device, so a flood (a looping script, a hostile host) must not turn into unbounded work or an
-unbounded serial queue. A request over its limit is dropped without an answer, exactly as if the
-datagram had been lost: a ground station retries what it got no answer to. Messages that ask
-nothing of us (HEARTBEAT, anything for another system) are not limited; they cost no answer.
+parameter and stream requests; and TIMESYNC, which has no target but is answered. Each costs an
+answer on every endpoint and possibly a frame to the device, so a flood (a looping script, a
+hostile host) must not turn into unbounded work or an unbounded serial queue. A request over
+its limit is dropped without an answer, exactly as if the datagram had been lost: a ground
+station retries what it got no answer to. Messages that ask nothing of us (HEARTBEAT, anything
+for another system) are not limited; they cost no answer.
 
 - Per source (the UDP address it came from, so one host cannot starve another): a burst of
   :data:`SOURCE_BURST` requests, refilled at :data:`SOURCE_RATE` per second. QGroundControl's
@@ -23,6 +24,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from collections.abc import Hashable
 from dataclasses import dataclass
+from typing import Any
 
 # QGroundControl's connection (parameters, missions, REQUEST_MESSAGEs and the retries of any it
 # missed) is a burst of a few dozen requests; a calibration is a handful.
@@ -33,8 +35,15 @@ TOTAL_BURST = 200.0
 MAX_SOURCES = 64
 
 
-def is_request_for(msg: object, system_id: int, component_id: int) -> bool:
-    """Whether ``msg`` (a pymavlink message) is addressed to this system and component."""
+# Requests without a target that are answered all the same.
+_UNTARGETED_REQUESTS = frozenset(("TIMESYNC",))
+
+
+def is_request_for(msg: Any, system_id: int, component_id: int) -> bool:
+    """Whether ``msg`` (a pymavlink message) is addressed to this system and component, or is
+    a request answered whoever it is for (a TIMESYNC)."""
+    if msg.get_type() in _UNTARGETED_REQUESTS:
+        return True
     target_system = getattr(msg, "target_system", None)
     if target_system is None or target_system not in (0, system_id):
         return False
