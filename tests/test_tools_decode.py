@@ -271,3 +271,41 @@ def test_without_numpy_decode_says_how_to_install_it(tmp_path) -> None:
     assert proc.stderr.strip() == (
         "navbridge decode: numpy is not installed: pip install 'navbridge[tools]'"
     )
+
+
+def test_decode_throughput_benchmark(tmp_path) -> None:
+    """Prints frames/s and MB/s: locating + vectorised columns, the whole CSV, and FrameDecoder
+    building a NavFrame per frame (the daemon's path) for comparison; the values must agree."""
+    import io
+    import time
+
+    from navbridge.nav.decoder import FrameDecoder
+    from navbridge.tools.decode import decode
+    from navbridge.tools.framearray import locate, nav_table
+
+    data = ((DATA / "clean-122.bin").read_bytes() + (DATA / "faults.bin").read_bytes()) * 100
+    mb = len(data) / 1e6
+
+    start = time.perf_counter()
+    located = locate([(None, data)])
+    columns, _ = nav_table(located)
+    columnar = time.perf_counter() - start
+
+    start = time.perf_counter()
+    frames = FrameDecoder().feed(data)
+    per_frame = time.perf_counter() - start
+
+    start = time.perf_counter()
+    decode([parse(data)], "csv", io.StringIO())
+    whole_csv = time.perf_counter() - start
+
+    n = len(frames)
+    assert columns["roll"].tolist() == [f.roll for f in frames]  # type: ignore[union-attr]
+    assert columns["alt"].tolist() == [f.alt for f in frames]  # type: ignore[union-attr]
+    print(f"\n{n} frames, {mb:.2f} MB:")
+    for label, seconds in [
+        ("locate + numpy columns", columnar),
+        ("FrameDecoder, NavFrame per frame", per_frame),
+        ("decode to CSV (all of it)", whole_csv),
+    ]:
+        print(f"  {label:34s} {n / seconds:>10,.0f} frames/s {mb / seconds:6.1f} MB/s")
