@@ -148,14 +148,13 @@ def test_ready_watchdog_status_stopping(start_daemon, notify_socket, tmp_path):
 
 def test_bad_config_exits_78_without_ready(start_daemon, notify_socket, tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[serial]\nbaud = "fast"\n')
+    bad.write_text("[serial]\nspeed = 115200\n")
     daemon = start_daemon("run", "--config", str(bad), env={"NOTIFY_SOCKET": notify_socket.env})
     daemon.proc.wait(30)
     assert daemon.stop() == 78  # EX_CONFIG: the unit's RestartPreventExitStatus
     assert notify_socket.read(0.2) == []
     assert daemon.log.strip().splitlines() == [
-        f"navbridge: config error: {bad}: serial.baud: Input should be a valid integer, "
-        "unable to parse string as an integer"
+        f"navbridge: config error: {bad}: serial.speed: unknown key"
     ]
 
 
