@@ -240,3 +240,61 @@ def test_scrape_cost_benchmark():
     per_scrape = (time.perf_counter() - start) / rounds
     assert b'navbridge_frames_decoded_total{frame="nav"} 50.0' in body
     print(f"\none scrape: {per_scrape * 1e3:.2f} ms, {len(body)} bytes")
+
+
+def test_mqtt_counters_with_a_real_broker(start_daemon, device, gcs, tmp_path):
+    from mqtt_broker import Broker, mosquitto_binary
+
+    binary = mosquitto_binary()
+    if binary is None:
+        pytest.skip("mosquitto is not installed (apt-get install mosquitto): no broker to test")
+    broker = Broker(binary, tmp_path)
+    broker.start()
+    try:
+        conn, udp_port = gcs
+        port = free_tcp_port()
+        daemon = start_daemon(
+            "run", "--serial", device.path, "--out", f"udp:127.0.0.1:{udp_port}",
+            "--mqtt", broker.url, "--metrics", f"127.0.0.1:{port}",
+        )  # fmt: skip
+        wait_for_metrics(port, daemon)
+        until_flowing(conn, device)
+        with Streamer(device, rate=50.0):
+            deadline = time.monotonic() + 20
+            while True:
+                samples = scrape(port)
+                published = value(samples, "navbridge_mqtt_published_total")
+                if published >= 5 or time.monotonic() > deadline:
+                    break
+                time.sleep(0.2)
+        assert value(samples, "navbridge_mqtt_connected") == 1.0
+        assert value(samples, "navbridge_mqtt_connects_total") == 1
+        assert published >= 5
+        assert value(samples, "navbridge_mqtt_dropped_total") == 0
+    finally:
+        broker.stop()
+
+
+def test_mqtt_drops_while_the_broker_is_away(start_daemon, device, gcs, tmp_path):
+    conn, udp_port = gcs
+    port = free_tcp_port()
+    config = tmp_path / "navbridge.toml"
+    # Nobody listens on the broker's port; a queue of 2 overflows within a second.
+    config.write_text(f'[mqtt]\nurl = "mqtt://127.0.0.1:{free_tcp_port()}"\nqueue_size = 2\n')
+    daemon = start_daemon(
+        "run", "--config", str(config), "--serial", device.path,
+        "--out", f"udp:127.0.0.1:{udp_port}", "--metrics", f"127.0.0.1:{port}",
+    )  # fmt: skip
+    wait_for_metrics(port, daemon)
+    until_flowing(conn, device)
+    with Streamer(device, rate=50.0):
+        deadline = time.monotonic() + 20
+        while True:
+            samples = scrape(port)
+            dropped = value(samples, "navbridge_mqtt_dropped_total")
+            if dropped > 0 or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
+    assert dropped > 0
+    assert value(samples, "navbridge_mqtt_connected") == 0.0
+    assert value(samples, "navbridge_mqtt_queued") == 2
