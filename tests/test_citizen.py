@@ -1,0 +1,312 @@
+"""The sans-I/O parts of the MAVLink citizen: parameters, stream control, who may command,
+signing and its replay protection, per-endpoint caps. Messages are packed and parsed by
+pymavlink, as they are on the wire.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import struct
+
+import pytest
+from helpers import nav_frame
+
+from navbridge.config import DeviceConfig, MagcalConfig, MavlinkConfig
+from navbridge.mavlink.authority import Authority
+from navbridge.mavlink.commands import CommandHandler
+from navbridge.mavlink.dialect import mavlink
+from navbridge.mavlink.endpoint_limits import endpoint_caps
+from navbridge.mavlink.magcal import MagCalMachine
+from navbridge.mavlink.params import INT32, REAL32, bridge_params, decode_value, encode_value
+from navbridge.mavlink.signing import (
+    START_MARGIN,
+    SignedParser,
+    SigningKeyError,
+    SigningState,
+    key_from_key_file,
+    key_from_passphrase,
+    signing_timestamp,
+)
+from navbridge.mavlink.streams import StreamControl
+from navbridge.mavlink.translate import Translator
+from navbridge.nav.decoder import DecoderStats
+
+NOW = 1000.0
+UNIX = 1_790_000_000.0  # 2026
+KEY = hashlib.sha256(b"passphrase").digest()
+ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
+
+
+def bridge(cfg: MavlinkConfig | None = None, signed_only: bool = False, sources=()):
+    cfg = cfg or MavlinkConfig()
+    t = Translator(cfg, DeviceConfig(), boot_time=0.0)
+    magcal = MagCalMachine(MagcalConfig())
+    params = bridge_params(t, magcal, t.identity, cfg.gps_input.enabled)
+    streams = StreamControl(t, DecoderStats, cfg.gps_input.enabled)
+    handler = CommandHandler(1, 1, magcal, params, streams, Authority(sources, signed_only))
+    return t, handler
+
+
+def robust_parser() -> SignedParser:
+    """A parser as the bridge's: bad frames come back as BAD_DATA."""
+    parser = SignedParser(None)
+    parser.robust_parsing = True
+    return parser
+
+
+def wire(msg, src=(255, 190), signing: SigningState | None = None, parser=None):
+    """``msg`` as a ground station sends it and the bridge's parser reads it."""
+    sender = mavlink.MAVLink(None, *src)
+    if signing is not None:
+        signing.attach(sender)
+    data = msg.pack(sender)
+    parser = parser or robust_parser()
+    out = parser.parse_buffer(data)
+    assert out and len(out) == 1
+    return out[0]
+
+
+def command(cmd: int, *p: float):
+    p7 = [*p, 0, 0, 0, 0, 0, 0, 0][:7]
+    return mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p7)
+
+
+def ack_of(answer) -> int:
+    assert answer.messages[0].get_type() == "COMMAND_ACK"
+    return answer.messages[0].result
+
+
+# -- parameters ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", [0, 1, -1, 255, 2**31 - 1, -(2**31)])
+def test_int32_parameters_travel_bytewise(value: int) -> None:
+    wire_value = encode_value(INT32, value)
+    assert struct.pack("<f", wire_value) == struct.pack("<i", value)
+    assert decode_value(INT32, wire_value) == value
+
+
+def test_every_parameter_has_the_count_and_its_own_index() -> None:
+    _, h = bridge()
+    answer = h.handle(wire(mavlink.MAVLink_param_request_list_message(1, 0)), NOW)
+    values = answer.messages
+    assert [m.param_index for m in values] == list(range(len(values)))
+    assert {m.param_count for m in values} == {len(values)}
+    assert all(len(m.param_id) <= 16 for m in values)
+    assert "RATE_GPS_INPUT" not in {m.param_id for m in values}  # GPS_INPUT is off
+    kinds = {m.param_id: m.param_type for m in values}
+    assert kinds["RATE_ATTITUDE"] == REAL32 and kinds["SYSID_THISMAV"] == INT32
+
+
+def test_param_set_changes_the_rate_and_refusals_are_counted() -> None:
+    t, h = bridge()
+
+    def param_set(name: str, value: float) -> float:
+        msg = mavlink.MAVLink_param_set_message(1, 1, name.encode(), value, REAL32)
+        (echo,) = h.handle(wire(msg), NOW).messages
+        assert echo.param_id == name
+        return echo.param_value
+
+    assert param_set("RATE_ATTITUDE", 10.0) == 10.0 and t.rate("attitude") == 10.0
+    assert param_set("RATE_ATTITUDE", -1.0) == -1.0 and math.isinf(t.rate("attitude"))
+    assert param_set("RATE_ATTITUDE", -2.0) == -1.0  # out of range: unchanged
+    assert param_set("RATE_ATTITUDE", math.nan) == -1.0
+    assert param_set("RATE_HEARTBEAT", 0.0) == 1.0  # HEARTBEAT cannot be turned off
+    assert h.params.stats.sets == 2 and h.params.stats.refused == 3
+    h.handle(wire(mavlink.MAVLink_param_set_message(1, 1, b"NO_SUCH", 1.0, REAL32)), NOW)
+    assert h.params.stats.unknown == 1
+
+
+# -- streams ---------------------------------------------------------------------------------
+
+
+def test_message_interval_semantics() -> None:
+    t, h = bridge()
+    set_, get = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL
+    answer = h.handle(wire(command(set_, ATTITUDE, 250_000)), NOW)
+    assert ack_of(answer) == mavlink.MAV_RESULT_ACCEPTED and t.rate("attitude") == 4.0
+    assert answer.messages[1].interval_us == 250_000
+    h.handle(wire(command(set_, ATTITUDE, -1)), NOW)
+    assert t.rate("attitude") == 0
+    assert h.handle(wire(command(get, ATTITUDE)), NOW).messages[1].interval_us == -1
+    h.handle(wire(command(set_, ATTITUDE, 0)), NOW)
+    assert math.isinf(t.rate("attitude"))  # the configured "frame"
+    # Before any frame, "every frame" has no interval to tell: 0, not available.
+    assert h.handle(wire(command(get, ATTITUDE)), NOW).messages[1].interval_us == 0
+    assert h.handle(wire(command(get, 27)), NOW).messages[1].interval_us == 0  # RAW_IMU: never
+
+
+def test_request_message_before_and_after_the_first_frame() -> None:
+    t, h = bridge()
+    req = mavlink.MAV_CMD_REQUEST_MESSAGE
+    result = ack_of(h.handle(wire(command(req, ATTITUDE)), NOW))
+    assert result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    t.on_frame(nav_frame(), NOW, UNIX)
+    answer = h.handle(wire(command(req, ATTITUDE)), NOW)
+    assert ack_of(answer) == mavlink.MAV_RESULT_ACCEPTED
+    assert answer.messages[1].get_type() == "ATTITUDE"
+    assert math.isclose(answer.messages[1].roll, nav_frame().roll, abs_tol=1e-6)
+    answer = h.handle(wire(command(req, mavlink.MAVLINK_MSG_ID_SYS_STATUS)), NOW)
+    assert answer.messages[1].get_type() == "SYS_STATUS"
+    # The old way QGroundControl asked for AUTOPILOT_VERSION.
+    caps_cmd = mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+    answer = h.handle(wire(command(caps_cmd, 1)), NOW)
+    assert answer.messages[1].get_type() == "AUTOPILOT_VERSION"
+
+
+def test_request_data_stream_sets_a_group_and_stops_it() -> None:
+    t, h = bridge()
+    extended_status = mavlink.MAV_DATA_STREAM_EXTENDED_STATUS
+    h.handle(wire(mavlink.MAVLink_request_data_stream_message(1, 1, extended_status, 3, 1)), NOW)
+    assert t.rate("sys_status") == 3 and t.rate("gps_raw_int") == 3
+    assert math.isinf(t.rate("attitude"))  # another group: unchanged
+    h.handle(wire(mavlink.MAVLink_request_data_stream_message(1, 1, 0, 0, 0)), NOW)  # ALL, stop
+    assert t.rate("attitude") == 0 and t.rate("heartbeat") == 1.0  # HEARTBEAT is in no group
+
+
+def test_timesync_is_answered_and_answers_are_not() -> None:
+    _, h = bridge()
+    (reply,) = h.handle(wire(mavlink.MAVLink_timesync_message(0, 42)), NOW).messages
+    assert reply.tc1 == round(NOW * 1e9) and reply.ts1 == 42
+    assert h.handle(wire(mavlink.MAVLink_timesync_message(5, 42)), NOW) is None
+
+
+# -- who may command -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("sources", "src_system", "host", "allowed"),
+    [
+        ((), 255, "203.0.113.9", True),
+        ((255,), 255, "203.0.113.9", True),
+        ((42,), 255, "127.0.0.1", False),
+        (("127.0.0.0/8",), 255, "127.0.0.1", True),
+        (("127.0.0.0/8",), 255, "::ffff:127.0.0.1", True),  # a dual-stack socket's IPv4
+        (("10.0.0.0/8",), 255, "127.0.0.1", False),
+        ((255, "10.0.0.0/8"), 255, "127.0.0.1", False),  # both must hold
+        (("fd00::/8",), 255, "fd00::1%eth0", True),
+    ],
+)
+def test_command_sources(sources, src_system, host, allowed) -> None:
+    _, h = bridge(sources=sources)
+    msg = wire(command(mavlink.MAV_CMD_REQUEST_MESSAGE, 148), src=(src_system, 190))
+    result = ack_of(h.handle(msg, NOW, UNIX, host))
+    assert (result == mavlink.MAV_RESULT_ACCEPTED) is allowed
+    assert h.stats.denied == (0 if allowed else 1)
+    assert h.authority.stats.source == (0 if allowed else 1)
+
+
+def test_with_signing_an_unsigned_command_is_denied_even_if_it_got_through() -> None:
+    # The parser's callback keeps unsigned commands out; this is the second lock.
+    _, h = bridge(signed_only=True)
+    result = ack_of(h.handle(wire(command(42424, 0, 0, 1)), NOW, UNIX, "127.0.0.1"))
+    assert result == mavlink.MAV_RESULT_DENIED and h.authority.stats.unsigned == 1
+
+
+# -- signing ---------------------------------------------------------------------------------
+
+
+def test_keys() -> None:
+    assert key_from_passphrase(b"secret\n") == hashlib.sha256(b"secret").digest()
+    assert key_from_passphrase(b"secret\r\n") == hashlib.sha256(b"secret").digest()
+    assert key_from_key_file(KEY) == KEY
+    assert key_from_key_file(KEY.hex().encode() + b"\n") == KEY
+    for bad in (b"", b"short", b"z" * 64):
+        with pytest.raises(SigningKeyError):
+            key_from_key_file(bad)
+    with pytest.raises(SigningKeyError):
+        key_from_passphrase(b"\n")
+
+
+def signed_pair(unix: float = UNIX, allow_unsigned: bool = False):
+    bridge_state = SigningState(KEY, allow_unsigned, unix)
+    parser = robust_parser()
+    bridge_state.attach(parser)
+    gcs_state = SigningState(KEY, False, unix + 1)  # a ground station a second later
+    return bridge_state, parser, gcs_state
+
+
+def test_unsigned_and_forged_commands_never_get_through() -> None:
+    for allow_unsigned in (False, True):
+        _, parser, _ = signed_pair(allow_unsigned=allow_unsigned)
+        forger = SigningState(hashlib.sha256(b"guess").digest(), False, UNIX + 1)
+        for signing in (None, forger):
+            sender = mavlink.MAVLink(None, 255, 190)
+            if signing is not None:
+                signing.attach(sender)
+            out = parser.parse_buffer(command(42424).pack(sender))
+            assert out[0].get_type() == "BAD_DATA"
+        # A heartbeat is admitted unsigned; a parameter read only with allow_unsigned.
+        hb = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
+        assert not wire(hb, parser=parser).get_signed()
+        read = mavlink.MAVLink_param_request_list_message(1, 0)
+        out = parser.parse_buffer(read.pack(mavlink.MAVLink(None, 255, 190)))
+        assert (out[0].get_type() == "PARAM_REQUEST_LIST") is allow_unsigned
+
+
+def test_a_forged_frame_with_a_huge_timestamp_does_not_lock_the_sender_out() -> None:
+    _, parser, gcs = signed_pair()
+    forger = SigningState(hashlib.sha256(b"guess").digest(), False, UNIX + 10**6)
+    forger.signing.link_id = gcs.signing.link_id
+    bad = command(42424).pack(_sender(forger))
+    assert parser.parse_buffer(bad)[0].get_type() == "BAD_DATA"
+    assert wire(command(42424), signing=gcs, parser=parser).get_signed()
+
+
+def _sender(signing: SigningState) -> mavlink.MAVLink:
+    sender = mavlink.MAVLink(None, 255, 190)
+    signing.attach(sender)
+    return sender
+
+
+def test_a_saved_state_refuses_a_replay_even_when_the_clock_went_back() -> None:
+    state, parser, gcs = signed_pair()
+    packet = command(42424).pack(_sender(gcs))
+    assert parser.parse_buffer(packet)[0].get_signed()
+    assert parser.parse_buffer(packet)[0].get_type() == "BAD_DATA"  # the same bytes again
+    saved = state.dump()
+
+    # A restart whose clock is an hour behind (a board without a real-time clock).
+    def restarted(load: bool) -> SignedParser:
+        again = SigningState(KEY, False, UNIX - 3600)
+        if load:
+            again.load(saved)
+            assert again.signing.timestamp >= state.signing.timestamp + START_MARGIN
+        p = robust_parser()
+        again.attach(p)
+        return p
+
+    assert restarted(load=False).parse_buffer(packet)[0].get_signed()  # the window a save shuts
+    assert restarted(load=True).parse_buffer(packet)[0].get_type() == "BAD_DATA"
+    with pytest.raises(ValueError):
+        SigningState(KEY, False, UNIX).load(b"{not json")
+
+
+def test_the_outgoing_timestamp_follows_the_clock_and_never_goes_back() -> None:
+    state = SigningState(KEY, False, UNIX)
+    state.advance(UNIX + 60)
+    assert state.signing.timestamp == signing_timestamp(UNIX + 60)
+    state.advance(UNIX)
+    assert state.signing.timestamp == signing_timestamp(UNIX + 60)
+    assert signing_timestamp(0.0) == 0  # a clock before 2015
+
+
+# -- per-endpoint caps -----------------------------------------------------------------------
+
+
+def test_endpoint_caps_and_gps_input_endpoints() -> None:
+    cfg = MavlinkConfig(
+        endpoints=["udp:127.0.0.1:14550", "udpin:0.0.0.0:14551"],
+        endpoint_limits=[{"endpoint": "udpin:0.0.0.0:14551", "attitude": 2, "vfr_hud": 0}],
+        gps_input={"enabled": True, "endpoints": ["udp:127.0.0.1:14550"]},
+    )
+    caps = endpoint_caps(cfg)
+    radio, gcs = cfg.parsed_endpoints()[1], cfg.parsed_endpoints()[0]
+    assert gcs not in caps
+    limits = caps[radio]
+    gps_input = mavlink.MAVLINK_MSG_ID_GPS_INPUT
+    assert limits.caps == {ATTITUDE: 2.0, mavlink.MAVLINK_MSG_ID_VFR_HUD: 0.0, gps_input: 0.0}
+    sent = sum(limits.passes(ATTITUDE, 0.02 * i) for i in range(200))  # 50 Hz for 4 s
+    assert sent == 8
+    assert not limits.passes(gps_input, 0.0) and limits.passes(mavlink.MAVLINK_MSG_ID_SYS_STATUS, 0)
