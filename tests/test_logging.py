@@ -56,3 +56,16 @@ def test_no_summary_when_interval_is_zero(start_daemon, device, gcs, tmp_path):
         log_lines(daemon, r"device streaming")
         time.sleep(2.5)
     assert "; last " not in daemon.log
+
+
+def test_losing_the_fix_is_a_warning(start_daemon, device, gcs):
+    conn, port = gcs
+    daemon = start_daemon("run", "--serial", device.path, "--out", f"udp:127.0.0.1:{port}")
+    until_flowing(conn, device)
+    with Streamer(device, rate=50.0):
+        log_lines(daemon, r"device streaming: .*3D fix")
+    with Streamer(device, rate=50.0, gps_status=1, satellite_num=3):
+        lines = log_lines(daemon, r"WARNING navbridge: GPS: no fix, 3 satellites")
+    with Streamer(device, rate=50.0):
+        lines = log_lines(daemon, r"INFO navbridge: GPS: 3D fix, 14 satellites")
+    assert not any("device silent" in line for line in lines)  # the frames never stopped
