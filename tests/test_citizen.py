@@ -310,3 +310,18 @@ def test_endpoint_caps_and_gps_input_endpoints() -> None:
     sent = sum(limits.passes(ATTITUDE, 0.02 * i) for i in range(200))  # 50 Hz for 4 s
     assert sent == 8
     assert not limits.passes(gps_input, 0.0) and limits.passes(mavlink.MAVLINK_MSG_ID_SYS_STATUS, 0)
+
+
+def test_beside_an_autopilot_broadcasts_are_left_to_it_except_the_parameter_list() -> None:
+    cfg = MavlinkConfig(identity="component")
+    t = Translator(cfg, DeviceConfig(), boot_time=0.0)
+    magcal = MagCalMachine(MagcalConfig())
+    params = bridge_params(t, magcal, t.identity, False)
+    h = CommandHandler(1, 220, magcal, params, broadcast=False)
+    to_any = mavlink.MAVLink_command_long_message(1, 0, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # arm
+    assert h.handle(wire(to_any), NOW) is None and h.stats.not_for_us == 1
+    assert h.handle(wire(mavlink.MAVLink_mission_request_list_message(1, 0, 0)), NOW) is None
+    listing = h.handle(wire(mavlink.MAVLink_param_request_list_message(1, 0)), NOW)
+    assert len(listing.messages) == len(params)
+    to_us = mavlink.MAVLink_command_long_message(1, 220, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    assert ack_of(h.handle(wire(to_us), NOW)) == mavlink.MAV_RESULT_UNSUPPORTED

@@ -2,7 +2,11 @@
 
 A message with a target is ours when its target system is our system id or 0 (broadcast) and
 its target component is our component id or 0; messages for anybody else are ignored without an
-answer (and counted), as a component on a shared link must.
+answer (and counted), as a component on a shared link must. Beside an autopilot (the
+``component`` identity, ``broadcast=False``) a message for component 0 is the autopilot's to
+answer, so only PARAM_REQUEST_LIST (a ground station listing every component's parameters)
+treats 0 as us: otherwise a command for "any component" would get our UNSUPPORTED beside the
+autopilot's answer, and a mission download our MISSION_COUNT 0.
 
 - COMMAND_LONG / COMMAND_INT that are ours get exactly one COMMAND_ACK, first: DENIED when the
   sender may not command (authority.py), else the result of compass calibration (magcal.py),
@@ -80,8 +84,10 @@ class CommandHandler:
         params: ParamSet | None = None,
         streams: StreamControl | None = None,
         authority: Authority | None = None,
+        broadcast: bool = True,
     ) -> None:
         self.system_id = system_id
+        self.broadcast = broadcast  # component 0 means us too (the vehicle identity)
         self.component_id = component_id
         self.magcal = magcal
         self.params = params if params is not None else ParamSet(())
@@ -89,8 +95,12 @@ class CommandHandler:
         self.authority = authority if authority is not None else Authority()
         self.stats = CommandStats()
 
-    def _is_ours(self, target_system: int, target_component: int) -> bool:
-        return target_system in (0, self.system_id) and target_component in (0, self.component_id)
+    def _is_ours(self, target_system: int, target_component: int, listing: bool = False) -> bool:
+        if target_system not in (0, self.system_id):
+            return False
+        if target_component == self.component_id:
+            return True
+        return target_component == 0 and (self.broadcast or listing)
 
     def handle(
         self, msg: MAVLinkMessage, now: float, unix_now: float = 0.0, host: str | None = None
@@ -105,7 +115,9 @@ class CommandHandler:
             return Answer([mavlink.MAVLink_timesync_message(round(now * 1e9), msg.ts1)])
         if msg_id not in _TARGETED:
             return None
-        if not self._is_ours(msg.target_system, msg.target_component):
+        if not self._is_ours(
+            msg.target_system, msg.target_component, msg_id == _PARAM_REQUEST_LIST
+        ):
             self.stats.not_for_us += 1
             return None
         refused = msg_id in COMMAND_MESSAGES and self.authority.refusal(msg, host) is not None
