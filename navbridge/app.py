@@ -96,6 +96,7 @@ class Bridge:
             self.params,
             self.streams,
             self.authority,
+            broadcast=identity.is_vehicle,
         )
         self.requests = RequestLimiter()
         self.encoder = mavlink.MAVLink(None, self.system_id, self.component_id)
