@@ -33,6 +33,11 @@ Per frame, each at most at its configured rate (``RatesConfig``; ``inf`` = every
 - SCALED_PRESSURE: temperature cdegC ← temperature; press_abs and press_diff NaN, since the
   device reports no pressure (0 hPa would read as a vacuum); temperature_press_diff 0 ("not
   available" by the message's definition).
+- GPS_INPUT (``gps_input.py``), only with ``mavlink.gps_input.enabled``, at its rate.
+
+Rates change at run time (``set_rate``, from stream control and parameters: streams.py,
+params.py); ``configured_rate`` is what "default" restores. ``message`` builds any of these
+messages on request (MAV_CMD_REQUEST_MESSAGE) from the latest frame, outside the schedules.
 
 Position: the INS lat/lon are not a position until the device has reported a 2D or better fix
 (gps_status ≥ 2) since the translator started, since the device came back from silence, or
