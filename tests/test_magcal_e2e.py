@@ -427,3 +427,14 @@ def test_navbridge_magcal_without_a_daemon_is_one_line():
     assert done.returncode == 69
     assert done.stderr.count("\n") == 1 and "no HEARTBEAT" in done.stderr
     assert done.stdout == ""
+
+
+def test_navbridge_magcal_reaches_a_udpin_endpoint_with_udpout(start_daemon, device):
+    port = free_udp_port()
+    with ScriptedDevice(device) as dev:
+        start_daemon("run", "--serial", device.path, "--out", f"udpin:127.0.0.1:{port}")
+        # The daemon answers only once the tool's HEARTBEAT has made it a peer.
+        done = navbridge_magcal("cancel", "--connect", f"udpout:127.0.0.1:{port}")
+        assert done.returncode == 0, done.stdout + done.stderr
+        assert done.stdout == "cancel: ACCEPTED\n"
+        dev.wait(lambda: MagCalAction.CANCEL in dev.actions, "0x02")
