@@ -75,6 +75,7 @@ class DaemonLink:
                 source_component=SOURCE_COMPONENT,
                 dialect="ardupilotmega",
                 autoreconnect=False,
+                retries=0,  # a refused tcp: fails at once, without pymavlink's own prints
             )
         except OSError as exc:
             hint = ""
