@@ -187,9 +187,10 @@ class Bridge:
         self._apply(out)
 
     def _apply(self, out: MagCalOutput) -> None:
-        self.send(out.messages)
+        # The device first: a report that says "autosaved" follows the 0x03 that saved it.
         for action in out.device:
             self.serial.write(encode_magcal_command(action))
+        self.send(out.messages)
 
     def tick(self) -> None:
         now = self.clock()
@@ -247,9 +248,9 @@ class Bridge:
                 continue
             if answer is None:
                 continue
-            self.send(answer.messages)
             for action in answer.device:
                 self.serial.write(encode_magcal_command(action))
+            self.send(answer.messages)
 
     # -- running ------------------------------------------------------------------------------
 
