@@ -65,7 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="MAVLink endpoint udp:HOST:PORT or udpin:HOST:PORT; repeat for several "
         "(replaces the file's endpoints)",
     )
-    run.add_argument("--mqtt", metavar="URL", help="MQTT broker mqtt://host[:port]")
+    run.add_argument(
+        "--mqtt",
+        metavar="URL",
+        help="MQTT broker mqtt://[user@]host[:port] or mqtts://...; the password comes from "
+        "mqtt.password_file or NAVBRIDGE_MQTT_PASSWORD",
+    )
     run.add_argument(
         "--metrics",
         metavar="HOST:PORT",
