@@ -189,3 +189,35 @@ def test_bad_run_tool_flags_are_one_line(tmp_path, args, status, words) -> None:
     errors = [line for line in proc.stderr.splitlines() if not line.startswith("INFO")]
     assert len(errors) == 1 and words in errors[0], proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+# -- the replay link in-process: its clocks and its ticks, on a capture made here --------------
+
+
+async def test_the_replay_link_runs_the_bridge_on_the_captures_time_line() -> None:
+    from navbridge.tools.capture import pack_header, pack_records
+    from navbridge.tools.replay import ReplayLink
+
+    start_us = 1_500_000_000_000_000
+    offsets = [0, 120_000, 130_000, 1_000_000]  # µs; a long quiet gap before the last chunk
+    data = pack_header(start_us) + b"".join(
+        pack_records(t, b"x%d" % i) for i, t in enumerate(offsets)
+    )
+    link = ReplayLink(parse(data), "c.navcap", speed=None, tick_interval=0.05)
+    seen: list[tuple[str, float, float]] = []
+    link.on_data = lambda chunk: seen.append(("data", link.clock(), link.wall_clock()))
+    link.on_tick = lambda: seen.append(("tick", link.clock(), link.wall_clock()))
+    ended = []
+    link.on_end = lambda: ended.append(link.connected)
+    base = link.clock()
+    await link.run()
+    assert ended == [False] and link.bytes_read == 8
+    chunks = [(round((m - base) * 1e6), w) for kind, m, w in seen if kind == "data"]
+    assert chunks == [(t, (start_us + t) / 1e6) for t in offsets]
+    ticks = [round((m - base) * 1e6) for kind, m, _ in seen if kind == "tick"]
+    # Every 50 ms of capture time up to the last chunk, each before the chunks after it, and a
+    # last one at the end.
+    assert ticks[:-1] == list(range(0, 1_000_001, 50_000)) and ticks[-1] == 1_000_000
+    order = [kind for kind, _, _ in seen]
+    assert order[:4] == ["tick", "data", "tick", "tick"]
+    assert link.write(b"\xeb\x90") is False and link.writes_dropped == 1
