@@ -292,8 +292,10 @@ class Bridge:
         due = self.clock()
         while True:
             notifier.watchdog()
-            due += interval
-            await asyncio.sleep(max(due - self.clock(), 0.0))
+            now = self.clock()
+            # After a stall: one ping at once, not a burst for every slot that was missed.
+            due = max(due + interval, now)
+            await asyncio.sleep(due - now)
 
     async def _housekeeping(self, notifier: Notifier) -> None:
         """STATUS= when the state changed, a log line per change, the periodic summary."""
