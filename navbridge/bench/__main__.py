@@ -1,0 +1,111 @@
+"""``python -m navbridge.bench [--quick] [--out DIR]``: see docs/performance.md."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from navbridge.bench import core, daemon, report
+
+DEFAULT_RAMP = (1000.0, 2000.0, 5000.0, 10000.0, 20000.0, 50000.0)
+# A load average above this many runnable tasks per core means others were using the machine.
+SHARED_LOAD = 0.5
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="python -m navbridge.bench",
+        description="Measure the daemon on a real pty and UDP, the core alone, and pymavlink.",
+    )
+    p.add_argument("--out", type=Path, default=Path("bench"), help="where results.* go")
+    p.add_argument("--quick", action="store_true", help="a second or two: checks, not figures")
+    p.add_argument("--rate", type=float, default=200.0, help="the device's rate (Hz)")
+    p.add_argument("--seconds", type=float, default=10.0, help="at --rate")
+    p.add_argument(
+        "--ramp",
+        default=",".join(f"{r:g}" for r in DEFAULT_RAMP),
+        help="rates tried in turn until frames are lost or the pty cannot take them",
+    )
+    p.add_argument("--ramp-seconds", type=float, default=2.0, help="at each rate of the ramp")
+    p.add_argument("--frames", type=int, default=20000, help="frames for the in-process loops")
+    p.add_argument("--repeat", type=int, default=5, help="in-process loops: the best of N")
+    args = p.parse_args(argv)
+    args.ramp = [float(r) for r in args.ramp.split(",") if r.strip()]
+    args.idle = 2.0
+    args.warmup = 1.0
+    args.paced_frames = round(args.rate * 5)
+    if args.quick:
+        args.seconds, args.ramp, args.ramp_seconds = 0.5, [1000.0], 0.3
+        args.frames, args.repeat, args.idle, args.warmup = 400, 1, 0.2, 0.2
+        args.paced_frames = 40
+    return args
+
+
+def _clean(value: Any) -> Any:
+    """NaN (no sample) as null: JSON has no NaN."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_clean(v) for v in value]
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    load_before = report.load_average()
+    print(f"navbridge bench: the daemon at {args.rate:g} Hz, then {args.ramp} Hz ...", flush=True)
+    with tempfile.TemporaryDirectory(prefix="navbridge-bench-") as tmp:
+        measured = daemon.run(
+            Path(tmp),
+            args.rate,
+            args.seconds,
+            args.ramp,
+            args.ramp_seconds,
+            args.idle,
+            args.warmup,
+        )
+    print("navbridge bench: the core alone and pymavlink ...", flush=True)
+    core_result = core.run(args.frames, args.repeat, args.rate, args.paced_frames)
+    load_after = report.load_average()
+    fig = report.figures(measured, core_result)
+    reached = any(s.rate_hz >= report.TARGET_LOSSLESS_HZ for s in measured.steps) and (
+        measured.max_lossless_hz >= report.TARGET_LOSSLESS_HZ
+    )
+    cores = max(1, len(os.sched_getaffinity(0)))
+    busiest = max([*load_before[:1], *load_after[:1]], default=0.0)
+    result = _clean(
+        {
+            "machine": report.machine(),
+            "settings": {
+                "rate_hz": args.rate,
+                "seconds": args.seconds,
+                "ramp_hz": args.ramp,
+                "ramp_seconds": args.ramp_seconds,
+                "frames": args.frames,
+                "repeat": args.repeat,
+                "quick": args.quick,
+            },
+            "load_before": load_before,
+            "load_after": load_after,
+            "shared": busiest / cores > SHARED_LOAD,
+            "figures": fig,
+            "targets": report.targets(fig, reached),
+            "daemon": measured.as_dict(),
+            "core": core_result.as_dict(),
+        }
+    )
+    json_path, md_path = report.write(result, args.out)
+    sys.stdout.write(report.markdown(result))
+    print(f"navbridge bench: wrote {json_path} and {md_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,245 @@
+"""The sans-I/O core alone, and the pymavlink baseline, in this process.
+
+Each loop is timed with ``time.thread_time_ns`` (this thread's CPU time), best of a few runs,
+on frames of the same stream the daemon is sent (``stream.py``).
+
+The baseline is pymavlink packing the very messages the bridge sends for those frames at its
+default rates (the Translator decides which: ATTITUDE, GLOBAL_POSITION_INT and VFR_HUD per frame,
+GPS_RAW_INT and ALTITUDE at 5 Hz, SCALED_PRESSURE and the 1 Hz HEARTBEAT, SYS_STATUS and
+SYSTEM_TIME from the ticks), measured three ways:
+
+- ``pack``: ``msg.pack(mav)`` of messages already built, in a tight loop (warm caches);
+- ``encode_pack``: building each message and packing it, what ``mav.<name>_send`` does without
+  the write, in a tight loop;
+- ``paced``: ``encode_pack`` at the daemon's rate (200 Hz), sleeping between frames as the
+  daemon does, counting this thread's whole CPU time (the wake-ups too). A process that wakes
+  200 times a second pays for cold caches at every wake-up; this is the like-for-like baseline
+  for the daemon's CPU per frame at 200 Hz, and the tight loops are for the high rates.
+"""
+
+from __future__ import annotations
+
+import io
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from navbridge.bench.stream import FrameStream
+from navbridge.config import Config
+from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.translate import Translator
+from navbridge.nav.decoder import DecoderStats, FrameDecoder
+
+TICK_INTERVAL = 0.05  # as the daemon's (app.TICK_INTERVAL)
+UNIX_START = 1_700_000_000.0
+
+
+@dataclass
+class CoreResult:
+    frames: int
+    messages_per_frame: float
+    baseline_pack_us: float  # pymavlink, per frame, messages built already, tight loop
+    baseline_encode_pack_us: float  # pymavlink, building and packing, tight loop
+    baseline_paced_us: float  # pymavlink, building and packing at 200 Hz with wake-ups
+    decode_frames_per_s: float  # FrameDecoder on one big buffer
+    decode_mb_per_s: float
+    decode_feed_us: float  # one feed per frame, as at 200 Hz
+    translate_us: float  # Translator.on_frame (+ its share of tick) per frame
+    bridge_us: float  # Bridge.on_serial_data per frame: decode, translate, pack; no sockets
+    bulk_frames_per_s: float | None  # navbridge decode's columnar path on a capture file
+    bulk_mb_per_s: float | None
+    bulk_csv_frames_per_s: float | None  # the whole `navbridge decode` to CSV
+    bulk_note: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _best(fn: Callable[[], int], repeat: int) -> float:
+    """The least CPU ns of ``repeat`` runs of ``fn`` (which returns its own count of items)."""
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.thread_time_ns()
+        fn()
+        best = min(best, time.thread_time_ns() - start)
+    return best
+
+
+def sent_messages(stream: FrameStream, count: int) -> list[list[MAVLinkMessage]]:
+    """For each of ``count`` frames, what the bridge sends for it at default rates, ticks
+    included (each tick's messages counted with the frame before it)."""
+    config = Config()
+    translator = Translator(config.mavlink, config.device, boot_time=0.0)
+    stats = DecoderStats()
+    per_frame: list[list[MAVLinkMessage]] = []
+    next_tick = 0.0
+    for k in range(count):
+        now = k / stream.rate
+        out = translator.on_frame(stream.nav_frame(k), now, UNIX_START + now)
+        if now >= next_tick:
+            out += translator.tick(now, UNIX_START + now, True, stats)
+            next_tick += TICK_INTERVAL
+        per_frame.append(out)
+    return per_frame
+
+
+def _arguments(msg: MAVLinkMessage) -> tuple[type, list[Any]]:
+    return type(msg), [getattr(msg, name) for name in msg.fieldnames]
+
+
+def baselines(
+    per_frame: list[list[MAVLinkMessage]], repeat: int, paced_rate: float, paced_frames: int
+) -> tuple[float, float, float]:
+    """pymavlink per frame in µs: (pack, encode + pack, encode + pack paced at ``paced_rate``)."""
+    mav = mavlink.MAVLink(None, 1, 1)
+    flat = [m for frame in per_frame for m in frame]
+    built = [[_arguments(m) for m in frame] for frame in per_frame]
+    n = len(per_frame)
+
+    def pack() -> int:
+        for m in flat:
+            m.pack(mav)
+        return len(flat)
+
+    def encode_pack() -> int:
+        for frame in built:
+            for cls, args in frame:
+                cls(*args).pack(mav)
+        return n
+
+    pack_ns = _best(pack, repeat) / n
+    encode_ns = _best(encode_pack, repeat) / n
+
+    period = 1.0 / paced_rate
+    frames = (built * (paced_frames // max(n, 1) + 1))[:paced_frames]
+    start_cpu = time.thread_time_ns()
+    due = time.monotonic()
+    for frame in frames:
+        for cls, args in frame:
+            cls(*args).pack(mav)
+        due += period
+        pause = due - time.monotonic()
+        if pause > 0:
+            time.sleep(pause)
+    paced_ns = (time.thread_time_ns() - start_cpu) / max(len(frames), 1)
+    return pack_ns / 1e3, encode_ns / 1e3, paced_ns / 1e3
+
+
+def decoding(stream: FrameStream, count: int, repeat: int) -> tuple[float, float, float]:
+    """(frames/s and MB/s of one big feed, µs per frame of one feed per frame)."""
+    frames = stream.frames(0, count)
+    data = b"".join(frames)
+
+    def bulk() -> int:
+        return len(FrameDecoder().feed(data))
+
+    bulk_ns = _best(bulk, repeat)
+
+    def single() -> int:
+        decoder = FrameDecoder()
+        for f in frames:
+            decoder.feed(f)
+        return count
+
+    single_ns = _best(single, repeat)
+    return count / (bulk_ns / 1e9), len(data) / 1e6 / (bulk_ns / 1e9), single_ns / count / 1e3
+
+
+def translating(stream: FrameStream, count: int, repeat: int) -> float:
+    """µs per frame of Translator.on_frame, with the ticks the daemon would make."""
+    frames = [stream.nav_frame(k) for k in range(count)]
+    config = Config()
+    stats = DecoderStats()
+
+    def run() -> int:
+        translator = Translator(config.mavlink, config.device, boot_time=0.0)
+        next_tick = 0.0
+        for k, frame in enumerate(frames):
+            now = k / stream.rate
+            translator.on_frame(frame, now, UNIX_START + now)
+            if now >= next_tick:
+                translator.tick(now, UNIX_START + now, True, stats)
+                next_tick += TICK_INTERVAL
+        return count
+
+    return _best(run, repeat) / count / 1e3
+
+
+def bridging(stream: FrameStream, count: int, repeat: int) -> float:
+    """µs per frame of Bridge.on_serial_data: everything but the sockets (none are open)."""
+    from navbridge.app import Bridge
+
+    frames = stream.frames(0, count)
+
+    def run() -> int:
+        bridge = Bridge(Config())
+        for f in frames:
+            bridge.on_serial_data(f)
+        return count
+
+    return _best(run, repeat) / count / 1e3
+
+
+def bulk_decoding(stream: FrameStream, count: int, repeat: int) -> tuple[Any, Any, Any, str]:
+    """``navbridge decode`` of a capture file: (columnar frames/s, MB/s, CSV frames/s, note)."""
+    try:
+        import numpy  # noqa: F401
+    except ImportError:
+        return None, None, None, "numpy is not installed (pip install 'navbridge[tools]')"
+    from navbridge.tools.capture import pack_header, pack_records
+    from navbridge.tools.decode import decode, timed_chunks
+    from navbridge.tools.framearray import locate, nav_table
+    from navbridge.tools.inputs import read_capture
+
+    frames = stream.frames(0, count)
+    body = b"".join(pack_records(round(k * 1e6 / stream.rate), f) for k, f in enumerate(frames))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.navcap"
+        path.write_bytes(pack_header(round(UNIX_START * 1e6), 921600) + body)
+        size = sum(len(f) for f in frames)
+
+        def columnar() -> int:
+            located = locate(timed_chunks([read_capture(path)]))
+            nav_table(located)
+            return count
+
+        def csv() -> int:
+            decode([read_capture(path)], "csv", io.StringIO())
+            return count
+
+        columnar_ns = _best(columnar, repeat)
+        csv_ns = _best(csv, repeat)
+    note = f"{count} frames in a capture file of {size / 1e6:.1f} MB"
+    return (
+        count / (columnar_ns / 1e9),
+        size / 1e6 / (columnar_ns / 1e9),
+        count / (csv_ns / 1e9),
+        note,
+    )
+
+
+def run(frames: int, repeat: int, paced_rate: float, paced_frames: int) -> CoreResult:
+    stream = FrameStream(paced_rate)
+    per_frame = sent_messages(stream, frames)
+    pack_us, encode_us, paced_us = baselines(per_frame, repeat, paced_rate, paced_frames)
+    decode_fps, decode_mbps, feed_us = decoding(stream, frames, repeat)
+    bulk_fps, bulk_mbps, csv_fps, note = bulk_decoding(stream, frames, repeat)
+    return CoreResult(
+        frames=frames,
+        messages_per_frame=sum(map(len, per_frame)) / len(per_frame),
+        baseline_pack_us=pack_us,
+        baseline_encode_pack_us=encode_us,
+        baseline_paced_us=paced_us,
+        decode_frames_per_s=decode_fps,
+        decode_mb_per_s=decode_mbps,
+        decode_feed_us=feed_us,
+        translate_us=translating(stream, frames, repeat),
+        bridge_us=bridging(stream, frames, repeat),
+        bulk_frames_per_s=bulk_fps,
+        bulk_mb_per_s=bulk_mbps,
+        bulk_csv_frames_per_s=csv_fps,
+        bulk_note=note,
+    )

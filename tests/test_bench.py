@@ -1,0 +1,61 @@
+"""The benchmark in its tiny mode: it runs the real daemon and writes every figure. No timing is
+asserted: the figures depend on the machine; this checks that they are all there."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from helpers import REPO
+
+from navbridge.bench.report import FIGURES
+
+STEP_FIELDS = (
+    "rate_hz",
+    "achieved_hz",
+    "sent",
+    "delivered",
+    "lost",
+    "cpu_us_per_frame",
+    "cpu_share",
+    "latency_ms_p50",
+    "latency_ms_p99",
+    "latency_ms_max",
+)
+
+
+def test_quick_benchmark_writes_every_figure(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "navbridge.bench", "--quick", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=180,
+    )
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads((tmp_path / "results.json").read_text())
+    figures = result["figures"]
+    missing = [name for name in FIGURES if figures.get(name) is None]
+    assert not missing, missing
+    assert set(result["targets"]) == {
+        "ratio",
+        "ratio_fast",
+        "latency_p99",
+        "cpu_share_200hz",
+        "lossless_to_5000hz",
+        "startup",
+        "rss",
+    }
+    steps = result["daemon"]["steps"]
+    assert [s["rate_hz"] for s in steps] == [200.0, 1000.0]
+    for step in steps:
+        assert all(step[name] is not None for name in STEP_FIELDS), step
+        assert step["sent"] == step["delivered"] + step["lost"]
+    # Every packet of the 200 Hz step was parsed by pymavlink, CRCs and all.
+    assert result["daemon"]["pymavlink_checked"] > 0
+    assert result["daemon"]["pymavlink_rejected"] == 0
+    table = (tmp_path / "results.md").read_text()
+    assert "| CPU per frame at 200 Hz (the whole daemon) |" in table
+    assert table in proc.stdout  # printed as written
