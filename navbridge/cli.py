@@ -226,6 +226,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_check_config(args: argparse.Namespace) -> int:
     config = load_config(args.file)
+    if config.mqtt.url:
+        # The broker settings are checked as the daemon will check them at start (password
+        # file readable, no password in the URL, a topic-safe device id).
+        from navbridge.adapters.mqtt import broker_settings, topic_base
+
+        broker_settings(config.mqtt)
+        topic_base(config.mqtt)
     endpoints = ", ".join(config.mavlink.endpoints) or "none"
     print(f"{args.file}: valid ({config.serial.port} at {config.serial.baud} baud -> {endpoints})")
     return EX_OK

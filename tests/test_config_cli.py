@@ -50,6 +50,8 @@ def test_version() -> None:
         ("[mqtt]\nurl = 'http://broker'\n", "mqtt.url"),
         ("[magcal]\npoll_rate = 0\n", "magcal.poll_rate"),
         ("[nonsense]\n", "nonsense: unknown key"),
+        ("[mqtt]\nurl = 'mqtt://u:secret@broker'\n", "mqtt.url: do not put the password"),
+        ("[mqtt]\nurl = 'mqtt://broker'\npassword_file = '/nonexistent'\n", "mqtt.password_file"),
         ("[serial\nport=1", "not valid TOML"),
     ],
 )
