@@ -130,3 +130,11 @@ def test_the_fault_capture_exercises_every_fault() -> None:
 def test_the_odd_length_capture_counts_each_kind() -> None:
     stats = json.loads(expected("odd-lengths")[-1])["stats"]
     assert (stats["odd_length"], stats["bad_length"], stats["unknown_id"]) == (4, 1, 1)
+
+
+def test_garbage_from_a_wrong_baud_rate_never_becomes_a_frame() -> None:
+    # 2 s read at the wrong rates, then 1 s at the right one: only that second's frames.
+    records = [json.loads(line) for line in expected("wrong-baud")[:-1]]
+    assert [r["counter"] for r in records] == list(range(21, 31))
+    stats = json.loads(expected("wrong-baud")[-1])["stats"]
+    assert stats["bytes_skipped"] > 0 and stats["frames_decoded"] == 10

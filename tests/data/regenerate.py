@@ -22,6 +22,7 @@ from typing import Any
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
+sys.path.insert(0, str(HERE.parent))  # tests/uart.py
 
 from navbridge.nav.decoder import FROM_DEVICE, FROM_HOST, FrameDecoder, FrameType  # noqa: E402
 from navbridge.nav.encoder import encode_magcal_command, encode_magcal_status  # noqa: E402
@@ -209,6 +210,22 @@ def odd_lengths() -> bytes:
     return b"".join(pieces)
 
 
+def wrong_baud() -> bytes:
+    """A NAV50 at 57600 baud read at 115200, then at 9600 (garbage), then at 57600 (frames).
+
+    The garbage is what a UART at the wrong rate makes of the bits (tests/uart.py): not one
+    frame may come of it; the frames of the last second all decode.
+    """
+    from uart import misread
+
+    device = SimulatedDevice(rate_hz=10, seed=6)
+    return (
+        misread(device.advance(1.0), 57600, 115200)
+        + misread(device.advance(2.0), 57600, 9600)
+        + device.advance(3.0)
+    )
+
+
 CAPTURES: dict[str, Callable[[], bytes]] = {
     "clean-122": clean_122,
     "length-116": length_116,
@@ -219,6 +236,7 @@ CAPTURES: dict[str, Callable[[], bytes]] = {
     "host-magcal": host_magcal,
     "magcal-fail": magcal_fail,
     "odd-lengths": odd_lengths,
+    "wrong-baud": wrong_baud,
 }
 
 
