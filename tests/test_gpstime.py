@@ -194,3 +194,48 @@ def test_host_clock_not_finite_is_unknown(host: float) -> None:
 def test_legacy_frame_has_no_time() -> None:
     assert frame_gps_time(None, None, 12, 0, 0, None, utc(2025, 1, 1)) is None
     assert frame_gps_time(0, 0, 0, 0, 0, 0, utc(2019, 4, 7)) is not None
+
+
+# Frames on the wire across both rollovers, the host clock a second either side of the instant
+# (2019-04-06T23:59:42Z and 2038-11-20T23:59:42Z, when GPS time reaches the new week): the
+# bytes a unit sends, decoded, then resolved as the translator does.
+ROLLOVERS = [
+    # (last full week, UNIX time of the rollover instant)
+    (2047, utc(2019, 4, 6, 23, 59, 42)),
+    (3071, utc(2038, 11, 20, 23, 59, 42)),
+]
+
+
+@pytest.mark.parametrize(("week", "instant"), ROLLOVERS)
+@pytest.mark.parametrize("host_offset", [-1.0, 1.0, -3600.0, 86400.0])
+@pytest.mark.parametrize("side", ["saturday", "sunday"])
+def test_frames_either_side_of_a_rollover(
+    week: int, instant: float, host_offset: float, side: str
+) -> None:
+    import dataclasses
+
+    from navbridge.nav.decoder import FrameDecoder
+    from navbridge.nav.encoder import encode_nav_frame
+    from navbridge.sim.device import SimulatedDevice
+
+    base = SimulatedDevice(rate_hz=10).frame_at(0.0)
+    if side == "saturday":  # the last second of the old week: 10-bit week 1023, day 6
+        fields = dict(gps_week=week % 1024, gps_day=6, gps_hh=23, gps_mm=59, gps_ss=59, gps_ms=0)
+        expected = instant - 1
+    else:  # the first second of the new one: 10-bit week 0, day 0
+        fields = dict(gps_week=(week + 1) % 1024, gps_day=0, gps_hh=0, gps_mm=0, gps_ss=0, gps_ms=0)
+        expected = instant
+    assert fields["gps_week"] == (1023 if side == "saturday" else 0)
+    (frame,) = FrameDecoder().feed(encode_nav_frame(dataclasses.replace(base, **fields)))
+    t = frame_gps_time(
+        frame.gps_week,
+        frame.gps_day,
+        frame.gps_hh,
+        frame.gps_mm,
+        frame.gps_ss,
+        frame.gps_ms,
+        unix_now=instant + host_offset,
+    )
+    assert t is not None
+    assert t.week == (week if side == "saturday" else week + 1)
+    assert t.unix_usec == round(expected * 1_000_000)
