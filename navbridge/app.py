@@ -30,6 +30,7 @@ from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.endpoint_limits import EndpointCaps, endpoint_caps
 from navbridge.mavlink.magcal import MagCalMachine, MagCalOutput
+from navbridge.mavlink.packer import Packer
 from navbridge.mavlink.params import bridge_params
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
 from navbridge.mavlink.signing import SignedParser
@@ -100,6 +101,8 @@ class Bridge:
         )
         self.requests = RequestLimiter()
         self.encoder = mavlink.MAVLink(None, self.system_id, self.component_id)
+        # pymavlink's bytes without its per-message objects (pymavlink itself when signing).
+        self.packer = Packer(self.encoder)
         # MAVLink 2 signing (mavlink/signing.py): one state for the packer and every parser.
         self.signing: SigningService | None = None
         if mav.signing:
@@ -171,7 +174,7 @@ class Bridge:
         capped = self._capped
         now = self.clock() if capped else 0.0
         for msg in messages:
-            buf = msg.pack(self.encoder)
+            buf = self.packer.pack(msg)
             for ep in self._uncapped:
                 ep.send(buf)
             for ep, limits in capped:

@@ -1,0 +1,128 @@
+"""MAVLink 2 packing, byte for byte what pymavlink's ``msg.pack(mav)`` produces, at a fraction
+of its cost. No I/O.
+
+pymavlink's ``pack`` builds a header object, a bytearray it copies three times, a CRC object and
+three ``struct.pack`` calls per message. This packer precompiles, once per message class and from
+pymavlink's own metadata, what it needs: the class's payload ``struct.Struct`` (its
+``unpacker``, the very struct pymavlink packs with), a getter of the fields in wire order, the
+message id and its ``crc_extra``. Per message it then packs the payload, drops its trailing zero
+bytes (MAVLink 2 truncation: pymavlink keeps at least one byte), packs the header with the
+packer's ``seq``, ``srcSystem`` and ``srcComponent`` exactly as pymavlink reads them (pymavlink's
+``pack`` does not advance ``seq``; ``MAVLink.send`` would), and adds the X.25 (MCRF4XX) checksum
+over header, payload and ``crc_extra``, computed by fastcrc, the C implementation pymavlink
+itself uses.
+
+Falls back to pymavlink's own ``pack`` whenever the shortcut could differ: when the packer signs
+(``mav.signing.sign_outgoing``: signatures, timestamps and link ids stay pymavlink's business),
+when fastcrc is not there, and for a class whose struct format this module does not read.
+
+Unlike pymavlink's ``pack``, this one leaves the message untouched (pymavlink stores the header,
+payload, CRC and bytes it made on the message); nothing in the bridge reads those back from a
+message it sent. ``tests/test_packer.py`` proves the bytes equal over every message of the dialect.
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+from collections.abc import Callable
+from operator import attrgetter
+from typing import Any
+
+from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+
+_crc: Callable[[Any, int], int] | None = getattr(mavlink, "mcrf4xx", None)
+
+# After the 0xFD magic: len, incompat_flags, compat_flags, seq, sysid, compid, msgid (24 bits,
+# little-endian). The magic is left out because the checksum starts after it.
+_HEADER = struct.Struct("<BBBBBBHB")
+_CRC = struct.Struct("<H")
+_MAGIC_V2 = b"\xfd"
+_TOKEN = re.compile(r"(\d*)([a-zA-Z?])")
+
+
+class _Plan:
+    """What packing one message class needs, computed once."""
+
+    __slots__ = ("extra", "id_hi", "id_lo", "pack_payload", "values")
+
+    def __init__(self, cls: type[MAVLinkMessage], values: Callable[[Any], tuple[Any, ...]]) -> None:
+        self.pack_payload = cls.unpacker.pack
+        self.values = values
+        self.extra = bytes((cls.crc_extra,))
+        self.id_lo = cls.id & 0xFFFF
+        self.id_hi = cls.id >> 16
+
+
+def _plan(cls: type[MAVLinkMessage]) -> _Plan | None:
+    """The plan of ``cls``, or None when its format is not one this module reads."""
+    fmt = cls.unpacker.format
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode()
+    if not fmt.startswith("<"):
+        return None
+    tokens = _TOKEN.findall(fmt[1:])
+    names = list(cls.ordered_fieldnames)
+    if "".join(n + c for n, c in tokens) != fmt[1:] or len(tokens) != len(names):
+        return None
+    # A field is one struct item, except arrays of numbers, whose elements are items each, as
+    # pymavlink's generated pack passes them (self.q[0], self.q[1], ...). A char array is one
+    # 's' item, which pymavlink packs from the bytes it was given (``_<name>_raw``; the
+    # attribute itself is the decoded text).
+    arrays = {
+        name: int(count)
+        for (count, code), name in zip(tokens, names, strict=True)
+        if count and code != "s"
+    }
+    chars = {name for (_, code), name in zip(tokens, names, strict=True) if code == "s"}
+    if not arrays and not chars:
+        if len(names) == 1:
+            single = attrgetter(names[0])
+            return _Plan(cls, lambda msg: (single(msg),))
+        return _Plan(cls, attrgetter(*names))
+
+    def values(msg: Any) -> tuple[Any, ...]:
+        out: list[Any] = []
+        for name in names:
+            if name in chars:
+                raw = getattr(msg, f"_{name}_raw", None)
+                out.append(getattr(msg, name) if raw is None else raw)
+                continue
+            value = getattr(msg, name)
+            count = arrays.get(name)
+            if count is None:
+                out.append(value)
+            else:
+                out.extend(value[i] for i in range(count))
+        return tuple(out)
+
+    return _Plan(cls, values)
+
+
+class Packer:
+    """Packs messages as ``mav`` (a pymavlink ``MAVLink``) would; see the module docstring."""
+
+    def __init__(self, mav: mavlink.MAVLink) -> None:
+        self.mav = mav
+        self._plans: dict[type, _Plan | None] = {}
+
+    def pack(self, msg: MAVLinkMessage) -> bytes:
+        mav = self.mav
+        if _crc is None or mav.signing.sign_outgoing:
+            return msg.pack(mav)
+        cls = type(msg)
+        try:
+            plan = self._plans[cls]
+        except KeyError:
+            plan = self._plans[cls] = _plan(cls)
+        if plan is None:
+            return msg.pack(mav)
+        payload = plan.pack_payload(*plan.values(msg))
+        # MAVLink 2 drops trailing zeros; pymavlink keeps at least one byte of payload.
+        body = payload.rstrip(b"\0") or payload[:1]
+        tail = _HEADER.pack(
+            len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, plan.id_lo, plan.id_hi
+        )
+        tail += body
+        crc = _crc(plan.extra, _crc(tail, 0xFFFF))  # header and payload, then crc_extra
+        return _MAGIC_V2 + tail + _CRC.pack(crc)
