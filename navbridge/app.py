@@ -30,7 +30,7 @@ from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.endpoint_limits import EndpointCaps, endpoint_caps
 from navbridge.mavlink.magcal import MagCalMachine, MagCalOutput
-from navbridge.mavlink.packer import Packer
+from navbridge.mavlink.packer import Packer, datagrams
 from navbridge.mavlink.params import bridge_params
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
 from navbridge.mavlink.signing import SignedParser
@@ -103,6 +103,7 @@ class Bridge:
         self.encoder = mavlink.MAVLink(None, self.system_id, self.component_id)
         # pymavlink's bytes without its per-message objects (pymavlink itself when signing).
         self.packer = Packer(self.encoder)
+        self._batch = mav.batch_datagrams
         # MAVLink 2 signing (mavlink/signing.py): one state for the packer and every parser.
         self.signing: SigningService | None = None
         if mav.signing:
@@ -160,30 +161,53 @@ class Bridge:
             return
         now = self.clock()
         unix_now = self.wall_clock()
+        mqtt = self.mqtt
+        # The messages of every frame of one read go out together (few datagrams), in order.
+        pending: list[MAVLinkMessage] = []
         for frame in frames:
             if isinstance(frame, NavFrame):
-                self.send(self.translator.on_frame(frame, now, unix_now))
-                if self.mqtt is not None:  # after MAVLink: MQTT never delays it
-                    self.mqtt.on_frame(frame, now, unix_now)
+                pending += self.translator.on_frame(frame, now, unix_now)
+                if mqtt is not None:  # after MAVLink: MQTT never delays it
+                    self.send(pending)
+                    pending = []
+                    mqtt.on_frame(frame, now, unix_now)
             elif isinstance(frame, MagCalStatus):
+                if pending:
+                    self.send(pending)
+                    pending = []
                 self._apply(self.magcal.on_status(frame, now))
+        if pending:
+            self.send(pending)
 
     def send(self, messages: list[MAVLinkMessage]) -> None:
-        """Pack each message once and send the same bytes to every endpoint."""
+        """Pack each message once and send the same bytes to every endpoint: together, in as
+        few datagrams as DATAGRAM_LIMIT allows (one packet each without batch_datagrams)."""
+        if not messages:
+            return
         counts = self.messages_out
         capped = self._capped
         now = self.clock() if capped else 0.0
+        pack = self.packer.pack
+        packets: list[bytes] = []
+        passed: list[list[bytes]] = [[] for _ in capped]
         for msg in messages:
-            buf = self.packer.pack(msg)
-            for ep in self._uncapped:
-                ep.send(buf)
-            for ep, limits in capped:
+            buf = pack(msg)
+            packets.append(buf)
+            for (_, limits), mine in zip(capped, passed, strict=True):
                 if limits.passes(msg.id, now):
-                    ep.send(buf)
+                    mine.append(buf)
             name = msg.get_type()
             counts[name] = counts.get(name, 0) + 1
             for sink in self.sinks:
                 sink(buf, msg)
+        batch = self._batch
+        if self._uncapped:
+            for datagram in datagrams(packets) if batch else packets:
+                for ep in self._uncapped:
+                    ep.send(datagram)
+        for (ep, _), mine in zip(capped, passed, strict=True):
+            for datagram in datagrams(mine) if batch else mine:
+                ep.send(datagram)
 
     def apply_magcal(self, out: MagCalOutput) -> None:
         """Send a calibration output: its messages to every endpoint, its 0xCC to the device."""

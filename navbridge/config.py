@@ -231,6 +231,9 @@ class MavlinkConfig(_Model):
     )
     """Who may command: system ids and IP networks; empty = anybody."""
     gps_input: GpsInputConfig = Field(default_factory=GpsInputConfig)
+    batch_datagrams: bool = True
+    """Put the packets sent together (a frame's messages) in one UDP datagram of up to 1024
+    bytes, as QGroundControl, MAVProxy and mavlink-router accept; false: one packet each."""
 
     @model_validator(mode="after")
     def _check_references(self) -> MavlinkConfig:

@@ -129,3 +129,30 @@ def test_what_the_bridge_sends_parses_back_in_pymavlink() -> None:
     (msg,) = parser.parse_buffer(packet)
     assert msg.get_type() == "STATUSTEXT" and msg.text == "NAV: GPS 3D fix"
     assert (msg.get_srcSystem(), msg.get_srcComponent()) == (7, 220)
+
+
+def test_datagrams_join_packets_in_order_up_to_the_limit() -> None:
+    from navbridge.mavlink.packer import DATAGRAM_LIMIT, datagrams
+
+    assert datagrams([]) == []
+    assert datagrams([b"a"]) == [b"a"]
+    assert datagrams([b"ab", b"cd", b"e"]) == [b"abcde"]
+    packets = [bytes([i]) * 280 for i in range(9)]  # MAVLink's largest packets
+    out = datagrams(packets)
+    assert b"".join(out) == b"".join(packets)
+    assert all(len(d) <= DATAGRAM_LIMIT for d in out)
+    assert [len(d) for d in out] == [840, 840, 840]
+    assert datagrams([b"x" * 10] * 3, limit=20) == [b"x" * 20, b"x" * 10]
+
+
+def test_pymavlink_takes_every_packet_of_a_datagram() -> None:
+    from navbridge.mavlink.packer import datagrams
+
+    mav = mavlink.MAVLink(None, 1, 1)
+    packer = Packer(mav)
+    sent = [mavlink.MAVLink_attitude_message(i, 0.1, 0.2, 0.3, 0, 0, 0) for i in range(40)]
+    out = datagrams([packer.pack(m) for m in sent])
+    assert len(out) > 1
+    parser = mavlink.MAVLink(None)
+    got = [m for d in out for m in parser.parse_buffer(d) or []]
+    assert [m.time_boot_ms for m in got] == list(range(40))

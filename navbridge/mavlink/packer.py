@@ -126,3 +126,32 @@ class Packer:
         tail += body
         crc = _crc(plan.extra, _crc(tail, 0xFFFF))  # header and payload, then crc_extra
         return _MAGIC_V2 + tail + _CRC.pack(crc)
+
+
+# The most bytes of MAVLink put in one UDP datagram. mavlink-router reads a datagram into a
+# buffer of 4 × 280 bytes (4 × MAVLINK_MAX_PACKET_LEN) and loses what does not fit; 1024 also
+# stays far below any link's MTU, so no datagram is ever fragmented.
+DATAGRAM_LIMIT = 1024
+
+
+def datagrams(packets: list[bytes], limit: int = DATAGRAM_LIMIT) -> list[bytes]:
+    """``packets`` (whole MAVLink packets, in order) joined into as few datagrams as ``limit``
+    allows; a packet is never split. Receivers parse a datagram as a byte stream: pymavlink
+    (MAVProxy), QGroundControl, mavlink-router and ArduPilot take every packet in it."""
+    if len(packets) <= 1:
+        return packets
+    if sum(map(len, packets)) <= limit:
+        return [b"".join(packets)]
+    out: list[bytes] = []
+    group: list[bytes] = []
+    size = 0
+    for packet in packets:
+        if group and size + len(packet) > limit:
+            out.append(b"".join(group))
+            group = []
+            size = 0
+        group.append(packet)
+        size += len(packet)
+    if group:
+        out.append(b"".join(group))
+    return out
