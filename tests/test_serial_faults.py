@@ -19,7 +19,6 @@ import threading
 import time
 from pathlib import Path
 
-import pytest
 from helpers import PtyDevice, Streamer, drain, isclose, nav_bytes, until_flowing, wait_for
 from uart import misread
 
