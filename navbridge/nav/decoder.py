@@ -17,6 +17,7 @@ Accounting: ``bytes_received == bytes_decoded + bytes_skipped + buffered`` at al
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -40,6 +41,7 @@ from navbridge.nav.framing import HEADER, MIN_FRAME_LENGTH
 
 # Compact the buffer once this many consumed bytes sit at its front.
 _COMPACT_AT = 4096
+_adler32 = zlib.adler32
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,7 +55,7 @@ class FrameType:
 
 
 def _decode_nav(buf: bytearray, offset: int, length: int) -> NavFrame:
-    return NavFrame(*NAV_LAYOUT.unpack(buf, offset, length))
+    return NAV_LAYOUT.build(buf, offset, length)  # type: ignore[no-any-return]
 
 
 _COMPASS_SIZE = COMPASS_LAYOUT.size
@@ -165,7 +167,10 @@ class FrameDecoder:
             if end - pos < length:
                 break  # wait for the rest of the candidate
             body_end = pos + length - 2
-            if (sum(buf[pos:body_end]) & 0xFFFF) != (buf[body_end] | buf[body_end + 1] << 8):
+            # The additive checksum, in C: Adler-32's first sum is 1 + the bytes' sum modulo
+            # 65521, and N <= 255 bytes sum to at most 64515, so it is never reduced.
+            total = (_adler32(buf[pos:body_end]) & 0xFFFF) - 1
+            if total != (buf[body_end] | buf[body_end + 1] << 8):
                 stats.bad_checksum += 1
                 stats.bytes_skipped += 1
                 pos += 1

@@ -132,6 +132,26 @@ class Layout:
             values[i] /= divisor
         return values
 
+    def build(self, buf: bytes | bytearray | memoryview, offset: int, frame_length: int) -> Any:
+        """``cls(*self.unpack(buf, offset, frame_length))``, the same object, built faster.
+
+        A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__``, which
+        looks the attribute up by name every time: for the 41 fields of a navigation frame that
+        was the largest cost of decoding it. With slots, each field's descriptor is known in
+        advance and set directly. Classes this does not apply to are built by ``__init__``.
+        """
+        plan = self._plan(frame_length)
+        values = self.unpack(buf, offset, frame_length)
+        setters = plan.setters
+        if setters is None:
+            return self.cls(*values)
+        obj = _new(self.cls)
+        for set_value, value in zip(setters, values, strict=True):
+            set_value(obj, value)
+        for set_value, value in plan.defaults:
+            set_value(obj, value)
+        return obj
+
     def pack(self, obj: Any, frame_length: int) -> bytes:
         """The payload bytes of ``obj`` (a declared dataclass) for a frame of ``frame_length``.
 
@@ -157,6 +177,7 @@ class Layout:
         if plan is None:
             present = tuple(f for f in self.fields if f.spec.since <= frame_length)
             plan = _Plan(present)
+            plan.setters, plan.defaults = _setters(self.cls, present)
             self._plans[frame_length] = plan
         return plan
 
@@ -176,10 +197,34 @@ class Layout:
         return "\n".join(rows)
 
 
+_new = object.__new__
+
+
+def _setters(cls: type, present: Sequence[LayoutField]) -> tuple[Any, Any]:
+    """For ``Layout.build``: the slot setters of the fields present, and (setter, default) of
+    the others; (None, ()) when ``cls`` must be built by its ``__init__``."""
+    if not dataclasses.is_dataclass(cls) or hasattr(cls, "__post_init__"):
+        return None, ()
+    slots = getattr(cls, "__slots__", ())
+    fields = dataclasses.fields(cls)
+    if set(slots) != {f.name for f in fields}:
+        return None, ()
+    names = {f.name for f in present}
+    defaults = []
+    for f in fields:
+        if f.name in names:
+            continue
+        if f.default is dataclasses.MISSING:
+            return None, ()  # a field without a value: let __init__ say so
+        defaults.append((cls.__dict__[f.name].__set__, f.default))
+    setters = tuple(cls.__dict__[f.name].__set__ for f in present)
+    return setters, tuple(defaults)
+
+
 class _Plan:
     """Precomputed decoding for one frame length: the fields present and their struct."""
 
-    __slots__ = ("divided", "fields", "multiplied", "size", "struct")
+    __slots__ = ("defaults", "divided", "fields", "multiplied", "setters", "size", "struct")
 
     def __init__(self, fields: Sequence[LayoutField]) -> None:
         self.fields = tuple(fields)
@@ -197,6 +242,8 @@ class _Plan:
                 multiplied.append((i, f.spec.scale))
         self.multiplied = tuple(multiplied)
         self.divided = tuple(divided)
+        self.setters: tuple[Any, ...] | None = None
+        self.defaults: tuple[tuple[Any, Any], ...] = ()
 
 
 def main() -> None:

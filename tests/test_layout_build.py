@@ -1,0 +1,61 @@
+"""Layout.build: the very object ``cls(*unpack(...))`` gives, for every frame length."""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass
+
+import pytest
+
+from navbridge.nav.encoder import encode_nav_frame
+from navbridge.nav.frames import COMPASS_LAYOUT, NAV_LAYOUT, NAV_LENGTHS, NavFrame
+from navbridge.nav.layout import Layout, spec
+
+
+def random_frame(rng: random.Random, length: int) -> bytes:
+    raw = bytes(rng.randrange(256) for _ in range(NAV_LAYOUT.payload_size(length)))
+    return raw.ljust(length - 6, b"\0")
+
+
+@pytest.mark.parametrize("length", NAV_LENGTHS)
+def test_build_equals_init(length: int) -> None:
+    rng = random.Random(length)
+    for _ in range(200):
+        payload = random_frame(rng, length)
+        built = NAV_LAYOUT.build(payload, 0, length)
+        expected = NavFrame(*NAV_LAYOUT.unpack(payload, 0, length))
+        assert type(built) is NavFrame
+        # Field by field, NaN included (a NaN is not equal to itself).
+        for name in NAV_LAYOUT.names:
+            a, b = getattr(built, name), getattr(expected, name)
+            assert a == b or (a != a and b != b), name
+
+
+def test_build_of_an_encoded_frame_is_the_frame() -> None:
+    frame = NavFrame(*[1] * 2, *[0.5] * 39)  # every field present in a 122-byte frame
+    data = encode_nav_frame(frame, 122)
+    assert NAV_LAYOUT.build(data, 4, 122) == NAV_LAYOUT.build(bytearray(data), 4, 122)
+    assert NAV_LAYOUT.build(data, 4, 122) == NavFrame(*NAV_LAYOUT.unpack(data, 4, 122))
+
+
+def test_compass_states_build_too() -> None:
+    payload = bytes(range(COMPASS_LAYOUT.size))
+    assert COMPASS_LAYOUT.build(payload, 0, 0) == type(COMPASS_LAYOUT.build(payload, 0, 0))(
+        *COMPASS_LAYOUT.unpack(payload, 0, 0)
+    )
+
+
+@dataclass(frozen=True)
+class _Checked:
+    value: int = spec("U8")
+
+    def __post_init__(self) -> None:
+        if self.value > 100:
+            raise ValueError("too big")
+
+
+def test_a_class_with_post_init_is_built_by_init() -> None:
+    layout = Layout(_Checked)
+    assert layout.build(b"\x05", 0, 0) == _Checked(5)
+    with pytest.raises(ValueError, match="too big"):
+        layout.build(b"\xff", 0, 0)
