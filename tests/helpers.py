@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import termios
 import threading
 import time
 import tty
@@ -94,9 +95,14 @@ class PtyDevice:
         self.received = bytearray()
         self.plug()
 
-    def plug(self) -> None:
+    def plug(self, speed: int | None = None) -> None:
+        """A new pty behind the link; ``speed``: a termios B* constant to set before linking."""
         master, slave = os.openpty()
         tty.setraw(slave)
+        if speed is not None:
+            attrs = termios.tcgetattr(slave)
+            attrs[4] = attrs[5] = speed
+            termios.tcsetattr(slave, termios.TCSANOW, attrs)
         os.set_blocking(master, False)
         self.master, self.slave = master, slave
         tmp = self.link.with_name(self.link.name + ".new")

@@ -55,7 +55,11 @@ class BaudDevice:
         self.seen: set[int] = set()  # the rates the daemon's end was set to
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
-        # Until the daemon opens the port it is at a rate the hunt never uses: nothing is sent.
+
+    @staticmethod
+    def park(device: PtyDevice) -> None:
+        """Set a new pty to a rate the daemon never uses (300), before the daemon opens it: a
+        BaudDevice sends nothing until the daemon's open sets a rate of its own."""
         assert device.slave is not None
         attrs = termios.tcgetattr(device.slave)
         attrs[4] = attrs[5] = termios.B300
@@ -147,6 +151,7 @@ def test_a_device_that_goes_silent_and_comes_back(start_daemon, device, gcs):
 
 def test_a_device_at_another_baud_rate_is_reported_once(start_daemon, device, gcs):
     conn, port = gcs
+    BaudDevice.park(device)
     d = run(start_daemon, device, port)  # 115200, the default
     wait_for(conn, "HEARTBEAT")
     with BaudDevice(device, 57600) as unit:
@@ -162,6 +167,7 @@ def test_a_device_at_another_baud_rate_is_reported_once(start_daemon, device, gc
 
 def test_baud_auto_finds_the_rate_and_keeps_it_across_a_replug(start_daemon, device, gcs):
     conn, port = gcs
+    BaudDevice.park(device)
     d = run(start_daemon, device, port, "--baud", "auto")
     with BaudDevice(device, 460800, roll=0.123) as unit:
         att = wait_for(conn, "ATTITUDE", timeout=30)
@@ -171,7 +177,7 @@ def test_baud_auto_finds_the_rate_and_keeps_it_across_a_replug(start_daemon, dev
         assert unit.seen >= {115200, 230400, 460800}
     device.unplug()
     wait_for(conn, "STATUSTEXT", condition=lambda m: "serial port lost" in m.text)
-    device.plug()
+    device.plug(termios.B300)  # parked before the link appears: the daemon cannot race it
     with BaudDevice(device, 460800, roll=0.456) as unit:
         wait_for(conn, "ATTITUDE", timeout=15, condition=lambda m: isclose(m.roll, 0.456))
         assert unit.seen == {460800}  # reopened at the rate found: no second search
