@@ -38,11 +38,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args.ramp = [float(r) for r in args.ramp.split(",") if r.strip()]
     args.idle = 2.0
     args.warmup = 1.0
-    args.paced_frames = round(args.rate * 5)
     if args.quick:
         args.seconds, args.ramp, args.ramp_seconds = 0.5, [1000.0], 0.3
         args.frames, args.repeat, args.idle, args.warmup = 400, 1, 0.2, 0.2
-        args.paced_frames = 40
     return args
 
 
@@ -72,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
             args.warmup,
         )
     print("navbridge bench: the core alone and pymavlink ...", flush=True)
-    core_result = core.run(args.frames, args.repeat, args.rate, args.paced_frames)
+    core_result = core.run(args.frames, args.repeat, args.rate)
     load_after = report.load_average()
     fig = report.figures(measured, core_result)
     reached = any(s.rate_hz >= report.TARGET_LOSSLESS_HZ for s in measured.steps) and (

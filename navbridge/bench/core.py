@@ -12,9 +12,10 @@ SYSTEM_TIME from the ticks), measured three ways:
 - ``encode_pack``: building each message and packing it, what ``mav.<name>_send`` does without
   the write, in a tight loop;
 - ``paced``: ``encode_pack`` at the daemon's rate (200 Hz), sleeping between frames as the
-  daemon does, counting this thread's whole CPU time (the wake-ups too). A process that wakes
-  200 times a second pays for cold caches at every wake-up; this is the like-for-like baseline
-  for the daemon's CPU per frame at 200 Hz, and the tight loops are for the high rates.
+  daemon does, counting the thread's whole CPU time (the wake-ups too), in a process of its own
+  that runs beside the daemon's 200 Hz step (``baseline.py``). A process that wakes 200 times a
+  second pays for cold caches at every wake-up; this is the like-for-like baseline for the
+  daemon's CPU per frame at 200 Hz, and the tight loops are for the high rates.
 """
 
 from __future__ import annotations
@@ -43,7 +44,6 @@ class CoreResult:
     messages_per_frame: float
     baseline_pack_us: float  # pymavlink, per frame, messages built already, tight loop
     baseline_encode_pack_us: float  # pymavlink, building and packing, tight loop
-    baseline_paced_us: float  # pymavlink, building and packing at 200 Hz with wake-ups
     decode_frames_per_s: float  # FrameDecoder on one big buffer
     decode_mb_per_s: float
     decode_feed_us: float  # one feed per frame, as at 200 Hz
@@ -90,10 +90,8 @@ def _arguments(msg: MAVLinkMessage) -> tuple[type, list[Any]]:
     return type(msg), [getattr(msg, name) for name in msg.fieldnames]
 
 
-def baselines(
-    per_frame: list[list[MAVLinkMessage]], repeat: int, paced_rate: float, paced_frames: int
-) -> tuple[float, float, float]:
-    """pymavlink per frame in µs: (pack, encode + pack, encode + pack paced at ``paced_rate``)."""
+def baselines(per_frame: list[list[MAVLinkMessage]], repeat: int) -> tuple[float, float]:
+    """pymavlink per frame in µs, tight loops: (pack, encode + pack)."""
     mav = mavlink.MAVLink(None, 1, 1)
     flat = [m for frame in per_frame for m in frame]
     built = [[_arguments(m) for m in frame] for frame in per_frame]
@@ -110,22 +108,29 @@ def baselines(
                 cls(*args).pack(mav)
         return n
 
-    pack_ns = _best(pack, repeat) / n
-    encode_ns = _best(encode_pack, repeat) / n
+    return _best(pack, repeat) / n / 1e3, _best(encode_pack, repeat) / n / 1e3
 
-    period = 1.0 / paced_rate
-    frames = (built * (paced_frames // max(n, 1) + 1))[:paced_frames]
+
+def paced(rate: float, frames: int, ready: Callable[[], None] = lambda: None) -> float:
+    """pymavlink building and packing a frame's messages ``rate`` times a second, sleeping in
+    between: µs of this thread's CPU per frame, wake-ups included. ``python -m
+    navbridge.bench.baseline`` runs it in a process of its own beside the daemon's step at the
+    same rate, so both meet the same machine."""
+    per_frame = sent_messages(FrameStream(rate), frames)
+    mav = mavlink.MAVLink(None, 1, 1)
+    built = [[_arguments(m) for m in frame] for frame in per_frame]
+    period = 1.0 / rate
+    ready()
     start_cpu = time.thread_time_ns()
     due = time.monotonic()
-    for frame in frames:
+    for frame in built:
         for cls, args in frame:
             cls(*args).pack(mav)
         due += period
         pause = due - time.monotonic()
         if pause > 0:
             time.sleep(pause)
-    paced_ns = (time.thread_time_ns() - start_cpu) / max(len(frames), 1)
-    return pack_ns / 1e3, encode_ns / 1e3, paced_ns / 1e3
+    return (time.thread_time_ns() - start_cpu) / max(len(built), 1) / 1e3
 
 
 def decoding(stream: FrameStream, count: int, repeat: int) -> tuple[float, float, float]:
@@ -221,10 +226,11 @@ def bulk_decoding(stream: FrameStream, count: int, repeat: int) -> tuple[Any, An
     )
 
 
-def run(frames: int, repeat: int, paced_rate: float, paced_frames: int) -> CoreResult:
-    stream = FrameStream(paced_rate)
+def run(frames: int, repeat: int, rate: float) -> CoreResult:
+    """Everything measured in this process."""
+    stream = FrameStream(rate)
     per_frame = sent_messages(stream, frames)
-    pack_us, encode_us, paced_us = baselines(per_frame, repeat, paced_rate, paced_frames)
+    pack_us, encode_us = baselines(per_frame, repeat)
     decode_fps, decode_mbps, feed_us = decoding(stream, frames, repeat)
     bulk_fps, bulk_mbps, csv_fps, note = bulk_decoding(stream, frames, repeat)
     return CoreResult(
@@ -232,7 +238,6 @@ def run(frames: int, repeat: int, paced_rate: float, paced_frames: int) -> CoreR
         messages_per_frame=sum(map(len, per_frame)) / len(per_frame),
         baseline_pack_us=pack_us,
         baseline_encode_pack_us=encode_us,
-        baseline_paced_us=paced_us,
         decode_frames_per_s=decode_fps,
         decode_mb_per_s=decode_mbps,
         decode_feed_us=feed_us,

@@ -13,6 +13,7 @@ kernel, every thread), not from /proc/PID/stat's 10 ms ticks.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import select
 import signal
@@ -75,6 +76,7 @@ class DaemonResult:
     ramp_stopped: str = ""
     pymavlink_rejected: int = 0  # packets of the 200 Hz step that pymavlink refused
     pymavlink_checked: int = 0
+    baseline_paced_us: float = 0.0  # core.paced, run beside the first step
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -392,7 +394,19 @@ def run(
         startup = bench.wait_heartbeat()
         idle = bench.idle_share(idle_seconds)
         bench.warm_up(rate, warmup_seconds)
+        # pymavlink alone at the same rate, at the same time: the same machine for both.
+        frames = str(round(rate * seconds))
+        baseline = subprocess.Popen(
+            [sys.executable, "-m", "navbridge.bench.baseline", str(rate), frames],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        assert baseline.stdout is not None
+        baseline.stdout.readline()  # "ready": its messages are built, its loop starts now
         main = bench.step(rate, seconds, keep=True)
+        out, _ = baseline.communicate(timeout=seconds + STARTUP_TIMEOUT)
+        if baseline.returncode != 0:
+            raise RuntimeError("the paced pymavlink baseline failed")
         checked, refused = bench.check_with_pymavlink()
         result = DaemonResult(
             startup_s=startup,
@@ -402,6 +416,7 @@ def run(
             steps=[main],
             pymavlink_checked=checked,
             pymavlink_rejected=refused,
+            baseline_paced_us=json.loads(out)["paced_us"],
         )
         result.max_lossless_hz = rate if main.lost == 0 else 0.0
         result.ramp_stopped = f"the ramp ended at its last rate ({ramp[-1]:g} Hz)" if ramp else ""
