@@ -5,9 +5,10 @@ An unplugged USB adapter is normal life, not an error: the link retries the same
 start is the same case. Reading never waits on writing: writes go out without blocking, and
 what the device does not take at once waits in a buffer (``_FdWriter``) until it does.
 
-Device paths and ``socket://`` URLs go through pyserial-asyncio-fast, which reads on the event
-loop. Other pyserial URLs (``rfc2217://``, ``loop://``...) have no file descriptor to watch, so
-they are read by a thread that hands each chunk to the loop.
+Device paths are opened and configured by pyserial and read on the event loop straight from
+their file descriptor; ``socket://`` URLs go through pyserial-asyncio-fast. Other pyserial URLs
+(``rfc2217://``, ``loop://``...) have no file descriptor to watch, so they are read by a thread
+that hands each chunk to the loop.
 
 Writes are bounded: a device that does not read its input (a wedged unit, a half-open adapter)
 would otherwise grow that buffer without limit, one command at a time. Beyond
@@ -167,9 +168,60 @@ class SerialLink:
     async def _session(self) -> str:
         """One connection from open to loss; returns why it ended."""
         scheme = urllib.parse.urlparse(self.port).scheme
-        if scheme in ("", "socket"):
+        if scheme == "":
+            return await self._session_fd()
+        if scheme == "socket":
             return await self._session_asyncio()
         return await self._session_thread()
+
+    async def _session_fd(self) -> str:
+        """A device path: pyserial opens and configures it, the loop reads its descriptor.
+
+        Not pyserial-asyncio-fast's transport: it reads through pyserial's ``read``, which adds a
+        select() call and its own bookkeeping to every read, of at most 1 KiB; here a read is one
+        os.read of whatever has arrived. The reasons a session ends are pyserial's words.
+        """
+        loop = asyncio.get_running_loop()
+        port = await loop.run_in_executor(
+            None, lambda: serial.serial_for_url(self.port, baudrate=self.baud, timeout=0)
+        )
+        fd = port.fileno()
+        lost: asyncio.Future[str] = loop.create_future()
+        received = self._received
+
+        def readable() -> None:
+            try:
+                data = os.read(fd, _READ_SIZE)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:
+                if not lost.done():
+                    lost.set_result(f"read failed: {exc}")
+                return
+            if data:
+                received(data)
+            elif not lost.done():
+                lost.set_result(
+                    "device reports readiness to read but returned no data "
+                    "(device disconnected or multiple access on port?)"
+                )
+
+        fd_writer = _FdWriter(loop, fd, MAX_PENDING_WRITE)
+        self._write = fd_writer.write
+
+        def apply_baud(baud: int) -> None:
+            port.baudrate = baud
+
+        self._apply_baud = apply_baud
+        self._up()
+        loop.add_reader(fd, readable)
+        try:
+            return await lost
+        finally:
+            loop.remove_reader(fd)
+            self._down()
+            fd_writer.close()
+            port.close()
 
     async def _session_asyncio(self) -> str:
         loop = asyncio.get_running_loop()
@@ -177,20 +229,15 @@ class SerialLink:
             loop, lambda: _Protocol(self), self.port, baudrate=self.baud, timeout=0
         )
         assert isinstance(protocol, _Protocol)
-        fd_writer: _FdWriter | None = None
-        if urllib.parse.urlparse(self.port).scheme == "":
-            fd_writer = _FdWriter(loop, transport.serial.fileno(), MAX_PENDING_WRITE)
-            self._write = fd_writer.write
-        else:
-            # socket://: asyncio's own socket transport, whose writes never block.
 
-            def write(data: bytes) -> bool:
-                if transport.get_write_buffer_size() + len(data) > MAX_PENDING_WRITE:
-                    return False
-                transport.write(data)
-                return True
+        # socket://: asyncio's own socket transport, whose writes never block.
+        def write(data: bytes) -> bool:
+            if transport.get_write_buffer_size() + len(data) > MAX_PENDING_WRITE:
+                return False
+            transport.write(data)
+            return True
 
-            self._write = write
+        self._write = write
 
         def apply_baud(baud: int) -> None:
             transport.serial.baudrate = baud
@@ -201,8 +248,6 @@ class SerialLink:
             exc = await protocol.lost
         finally:
             self._down()
-            if fd_writer is not None:
-                fd_writer.close()
             transport.close()
         return _reason(exc) if exc else "closed"
 
