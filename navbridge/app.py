@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import logging
 import signal
 import time
@@ -450,6 +451,10 @@ async def run_daemon(
         log.info("%s", bridge.authority.describe())
         if bridge.signing is not None:
             log.info("%s", bridge.signing.describe(config.mavlink))
+        # What start-up built (pymavlink's dialect, pydantic's models: ~40k objects) lives as
+        # long as the daemon: out of the collector's sight, a full collection takes microseconds
+        # instead of stalling a frame for milliseconds.
+        gc.freeze()
         notifier.ready(bridge.status_text())
         await bridge.run(stop, notifier)
     finally:
