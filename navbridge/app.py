@@ -271,8 +271,10 @@ class Bridge:
                 continue  # over the limit: dropped (and counted) as if never received
             try:
                 answer = self.commands.handle(msg, now, self.wall_clock(), addr[0])
-            except Exception:
-                log.exception("could not handle %s", msg.get_type())
+            except Exception as exc:
+                # One line for the journal; the traceback only for those who asked for it.
+                log.error("could not handle %s: %s: %s", msg.get_type(), type(exc).__name__, exc)
+                log.debug("traceback", exc_info=True)
                 continue
             if answer is None:
                 continue

@@ -45,6 +45,7 @@ class _Counters:
     mavlink_out: int
     mavlink_in: int
     mavlink_bad: int
+    refused: int  # requests over the rate limit, commands denied for their sender or signature
 
     def __sub__(self, other: _Counters) -> _Counters:
         return _Counters(*(a - b for a, b in zip(astuple(self), astuple(other), strict=True)))
@@ -131,12 +132,13 @@ class Health:
             mavlink_out=sum(bridge.messages_out.values()),
             mavlink_in=bridge.inbound.messages,
             mavlink_bad=bridge.inbound.bad,
+            refused=bridge.requests.stats.dropped + bridge.commands.stats.denied,
         )
 
     def summary_line(self, now: float) -> str:
         """The state and what happened since the previous summary (or since ``start``)."""
         counters = self._counters()
-        since, before = self._mark or (now, _Counters(0, 0, 0, 0, 0, 0, 0, 0))
+        since, before = self._mark or (now, _Counters(0, 0, 0, 0, 0, 0, 0, 0, 0))
         self._mark = (now, counters)
         d = counters - before
         dropped = d.checksum + d.length + d.unknown
@@ -145,7 +147,7 @@ class Health:
             f"{self.status_text()}; last {now - since:.0f} s: {d.frames} frames, {dropped} dropped "
             f"(checksum {d.checksum}, length {d.length}, unknown {d.unknown}), "
             f"{d.skipped} B skipped; mavlink out {d.mavlink_out}, in {d.mavlink_in} "
-            f"(bad {d.mavlink_bad}); {clients} client(s)"
+            f"(bad {d.mavlink_bad}, refused {d.refused}); {clients} client(s)"
         )
 
     def start(self, now: float) -> None:

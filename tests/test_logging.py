@@ -39,7 +39,8 @@ def test_events_and_summary_not_frames(start_daemon, device, gcs, tmp_path):
     ), lines
     summary = next(line for line in lines if "; last 1 s: " in line)
     assert summary.startswith("INFO navbridge: device connected, ")
-    assert re.search(r"mavlink out [1-9]\d*, in 0 \(bad 0\); 1 client\(s\)$", summary), summary
+    tail = r"mavlink out [1-9]\d*, in 0 \(bad 0, refused 0\); 1 client\(s\)$"
+    assert re.search(tail, summary), summary
     # Well over 100 frames went through; the log has a handful of lines, not one per frame.
     assert len(daemon.log.splitlines()) < 30
 

@@ -169,7 +169,13 @@ class BridgeCollector(Collector):
         commands.add_metric(["handled"], cs.commands - cs.unsupported)
         commands.add_metric(["unsupported"], cs.unsupported)
         commands.add_metric(["not_for_us"], cs.not_for_us)
+        commands.add_metric(["denied"], cs.denied)
         yield commands
+        yield CounterMetricFamily(
+            "navbridge_mavlink_requests_dropped",
+            "Requests over the per-source or overall rate limit: not answered, never sent on",
+            value=bridge.requests.stats.dropped,
+        )
         sent = CounterMetricFamily(
             "navbridge_udp_datagrams_sent", "Datagrams sent, by endpoint", labels=["endpoint"]
         )
