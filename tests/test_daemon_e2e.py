@@ -240,6 +240,11 @@ def test_port_missing_at_start_is_waited_for(start_daemon, tmp_path, gcs):
     d = start_daemon("run", "--serial", str(link), "--out", f"udp:127.0.0.1:{port}")
     hb = wait_for(conn, "HEARTBEAT", timeout=10)
     assert hb.system_status == MAV_STATE_CRITICAL
+    # The daemon says, once, that it waits for the port; then the device appears.
+    deadline = time.monotonic() + 10
+    while "waiting for" not in d.log and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert "waiting for" in d.log
     assert d.proc.poll() is None
     dev = PtyDevice(link)
     try:
@@ -250,7 +255,7 @@ def test_port_missing_at_start_is_waited_for(start_daemon, tmp_path, gcs):
                 break
         else:
             pytest.fail("no ATTITUDE within 5 s of the device appearing\n" + d.log)
-        assert "waiting for" in d.log
+        assert d.log.count("waiting for") == 1  # said once, not once a second
     finally:
         dev.close()
 
