@@ -189,10 +189,14 @@ class Bridge:
         capped = self._capped
         now = self.clock() if capped else 0.0
         pack = self.packer.pack
+        encoder = self.encoder
         packets: list[bytes] = []
         passed: list[list[bytes]] = [[] for _ in capped]
         for msg in messages:
             buf = pack(msg)
+            # pack() leaves seq where it is (only pymavlink's send() advances it); ground
+            # stations and routers count its gaps as lost packets.
+            encoder.seq = (encoder.seq + 1) & 0xFF
             packets.append(buf)
             for (_, limits), mine in zip(capped, passed, strict=True):
                 if limits.passes(msg.id, now):

@@ -6,6 +6,7 @@ receives, in the units of the MAVLink definitions.
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
 import signal
@@ -69,7 +70,8 @@ def test_known_frame_becomes_mavlink_in_mapping_units(start_daemon, device, gcs)
     )
     until_flowing(conn, device, **frame)
     with Streamer(device, **frame):
-        got = latest(drain(conn, 1.5))
+        messages = drain(conn, 1.5)
+    got = latest(messages)
     att = got["ATTITUDE"]
     assert isclose(att.roll, -0.1) and isclose(att.pitch, 0.05) and isclose(att.yaw, -2.5)
     assert isclose(att.rollspeed, -0.02) and isclose(att.yawspeed, 0.03)
@@ -88,6 +90,9 @@ def test_known_frame_becomes_mavlink_in_mapping_units(start_daemon, device, gcs)
     assert raw.alt == -12500 and raw.eph == 87 and raw.epv == 123
     assert raw.vel == 500 and raw.cog == 19000 and raw.satellites_visible == 11
     hb = got["HEARTBEAT"]
+    # Every packet takes the next sequence number: a ground station counts no loss.
+    seqs = [m.get_seq() for m in messages]
+    assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(seqs)), seqs[:20]
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
     assert hb.autopilot == 0  # MAV_AUTOPILOT_GENERIC
     assert hb.system_status == MAV_STATE_ACTIVE
