@@ -11,19 +11,10 @@ import logging
 from dataclasses import astuple, dataclass
 from typing import TYPE_CHECKING
 
+from navbridge.nav.frames import FIX_NAMES
+
 if TYPE_CHECKING:
     from navbridge.app import Bridge
-
-# MAVLink GPS_FIX_TYPE, as the translator's summary gives it.
-FIX_NAMES = {
-    0: "no GPS",
-    1: "no fix",
-    2: "2D fix",
-    3: "3D fix",
-    4: "DGPS fix",
-    5: "RTK float",
-    6: "RTK fixed",
-}
 
 
 @dataclass(frozen=True, slots=True)

@@ -15,7 +15,6 @@ import time
 
 import pytest
 from helpers import (
-    DEG,
     Streamer,
     drain,
     isclose,
@@ -25,7 +24,7 @@ from helpers import (
     wait_for,
 )
 
-from navbridge.nav.frames import DECIDEG
+from navbridge.nav.frames import DECIDEG, DEG
 
 MAV_STATE_BOOT = 1
 MAV_STATE_ACTIVE = 4

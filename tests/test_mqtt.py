@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import DEG, Daemon, PtyDevice, nav_bytes, nav_frame, wait_for
+from helpers import Daemon, PtyDevice, nav_bytes, nav_frame, wait_for
 from mqtt_broker import Broker, Received, Subscriber, free_port, mosquitto_binary
 
 from navbridge.config import ConfigError, MqttConfig, load_config
@@ -31,7 +31,7 @@ from navbridge.mqtt.payloads import (
     StatusPayload,
     nav_payload,
 )
-from navbridge.nav.frames import DECIDEG, NAV_LAYOUT
+from navbridge.nav.frames import DECIDEG, DEG, NAV_LAYOUT
 
 DEVICE_ID = "unit1"
 BASE = f"navbridge/{DEVICE_ID}"

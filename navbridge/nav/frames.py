@@ -57,6 +57,18 @@ class GpsStatus(IntEnum):
     RTK_FIXED = 6
 
 
+# How people read gps_status (and MAVLink's fix_type): logs, status lines, the monitor, plots.
+FIX_NAMES: dict[int, str] = {
+    0: "no GPS",
+    1: "no fix",
+    2: "2D fix",
+    3: "3D fix",
+    4: "DGPS fix",
+    5: "RTK float",
+    6: "RTK fixed",
+}
+
+
 @dataclass(frozen=True, slots=True)
 class NavFrame:
     """A decoded 0xD1 navigation frame."""

@@ -13,20 +13,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from navbridge.mavlink.dialect import mavlink
+from navbridge.nav.frames import FIX_NAMES
 
 RATE_WINDOW = 5.0  # s over which message rates are counted
 TEXTS_KEPT = 6
 STALE_AFTER = 3.0  # s without a message before the daemon is shown as gone quiet
 
-FIX_NAMES = {
-    0: "no GPS",
-    1: "no fix",
-    2: "2D fix",
-    3: "3D fix",
-    4: "DGPS fix",
-    5: "RTK float",
-    6: "RTK fixed",
-}
 SEVERITY_NAMES = {
     mavlink.MAV_SEVERITY_EMERGENCY: "EMERGENCY",
     mavlink.MAV_SEVERITY_ALERT: "ALERT",

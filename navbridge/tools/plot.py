@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from navbridge.nav.frames import FIX_NAMES
 from navbridge.tools.extras import require
 from navbridge.tools.inputs import EX_CANTCREAT, EX_DATAERR, ToolError, read_bytes
 
@@ -24,7 +25,6 @@ satellites and fix type over time, and the ground track. The format follows OUT'
 
 FIGURE_SIZE = (16.0, 10.0)  # inches: a landscape page that reads on a laptop screen
 DPI = 100
-FIX_NAMES = ["no GPS", "no fix", "2D", "3D", "DGPS", "RTK float", "RTK fixed"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -130,7 +130,7 @@ def _satellites(ax: Any, series: Any) -> None:
         right = ax.twinx()
         right.step(*fix, where="post", color="tab:orange", label="fix type", linewidth=1.0)
         right.set_ylim(-0.5, len(FIX_NAMES) - 0.5)
-        right.set_yticks(range(len(FIX_NAMES)), FIX_NAMES, fontsize="small")
+        right.set_yticks(list(FIX_NAMES), list(FIX_NAMES.values()), fontsize="small")
         _legend(ax, ax.get_lines() + right.get_lines())
 
 
