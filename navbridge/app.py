@@ -15,6 +15,7 @@ import contextlib
 import gc
 import logging
 import signal
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -140,6 +141,7 @@ class Bridge:
                 self.signing.state.attach(parser)
         self.inbound = InboundStats()
         self.messages_out: dict[str, int] = {}
+        self.pack_errors = 0  # messages dropped because a value did not fit its field
         # Extra consumers of every packed message (tlog writers, tests): (bytes, message).
         self.sinks: list[Callable[[bytes, MAVLinkMessage], None]] = []
         # Extra consumers of the serial bytes as they arrive (the capture recorder).
@@ -193,7 +195,13 @@ class Bridge:
         packets: list[bytes] = []
         passed: list[list[bytes]] = [[] for _ in capped]
         for msg in messages:
-            buf = pack(msg)
+            try:
+                buf = pack(msg)
+            except (struct.error, OverflowError, ValueError) as exc:
+                # A value no field can hold: a bug to fix, but never a reason to stop sending.
+                self.pack_errors += 1
+                log.error("cannot pack %s: %s", msg.get_type(), exc)
+                continue
             # pack() leaves seq where it is (only pymavlink's send() advances it); ground
             # stations and routers count its gaps as lost packets.
             encoder.seq = (encoder.seq + 1) & 0xFF

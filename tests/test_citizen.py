@@ -137,6 +137,18 @@ def test_message_interval_semantics() -> None:
     assert h.handle(wire(command(get, 27)), NOW).messages[1].interval_us == 0  # RAW_IMU: never
 
 
+def test_an_interval_longer_than_int32_is_answered_and_packs() -> None:
+    # Found by the MAVLink input fuzzer: 13354863616 µs (3.7 h) overflowed interval_us (int32).
+    t, h = bridge()
+    set_ = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    answer = h.handle(wire(command(set_, ATTITUDE, 13_354_863_616)), NOW)
+    assert ack_of(answer) == mavlink.MAV_RESULT_ACCEPTED
+    assert t.rate("attitude") == 1e6 / 13_354_863_616
+    reply = answer.messages[1]
+    assert reply.interval_us == 2**31 - 1
+    reply.pack(mavlink.MAVLink(None, 1, 1))  # a ground station can be told
+
+
 def test_request_message_before_and_after_the_first_frame() -> None:
     t, h = bridge()
     req = mavlink.MAV_CMD_REQUEST_MESSAGE

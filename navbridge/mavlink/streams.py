@@ -36,6 +36,7 @@ DENIED = mavlink.MAV_RESULT_DENIED
 UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 
+_INT32_MAX = 2**31 - 1
 CMD_GET_MESSAGE_INTERVAL = mavlink.MAV_CMD_GET_MESSAGE_INTERVAL
 CMD_SET_MESSAGE_INTERVAL = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
 CMD_REQUEST_MESSAGE = mavlink.MAV_CMD_REQUEST_MESSAGE
@@ -134,7 +135,8 @@ class StreamControl:
             hz = self._translator.frame_rate
             if not hz > 0:
                 return 0
-        return max(1, round(_USEC / hz))
+        # An interval longer than int32 µs (35 minutes) is reported as the longest it can say.
+        return min(_INT32_MAX, max(1, round(_USEC / hz)))
 
     def _interval_message(self, msg_id: int) -> MAVLinkMessage:
         return mavlink.MAVLink_message_interval_message(msg_id, self.interval_us(msg_id))
