@@ -1,11 +1,17 @@
 from __future__ import annotations
 
+import signal
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from helpers import Daemon, PtyDevice, ground_station
+
+# A shell starts a background job with SIGINT ignored, and children inherit that: tests that
+# press Ctrl-C in a tool (the magcal client, the monitor) would then see no KeyboardInterrupt.
+# A handler here is reset to the default in every child at exec, whatever launched the suite.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture
