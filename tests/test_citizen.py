@@ -147,6 +147,10 @@ def test_an_interval_longer_than_int32_is_answered_and_packs() -> None:
     reply = answer.messages[1]
     assert reply.interval_us == 2**31 - 1
     reply.pack(mavlink.MAVLink(None, 1, 1))  # a ground station can be told
+    # And a MAVLink 2 message id beyond MESSAGE_INTERVAL's uint16 field (fuzzer again).
+    get = mavlink.MAV_CMD_GET_MESSAGE_INTERVAL
+    answer = h.handle(wire(command(get, 0x10000)), NOW)
+    assert ack_of(answer) == mavlink.MAV_RESULT_UNSUPPORTED and len(answer.messages) == 1
 
 
 def test_request_message_before_and_after_the_first_frame() -> None:

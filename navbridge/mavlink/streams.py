@@ -151,6 +151,9 @@ class StreamControl:
         if msg_id is None:
             return DENIED, []
         if command == CMD_GET_MESSAGE_INTERVAL:
+            if msg_id > 0xFFFF:
+                # A MAVLink 2 id MESSAGE_INTERVAL.message_id (uint16) cannot name: none we send.
+                return UNSUPPORTED, []
             return ACCEPTED, [self._interval_message(msg_id)]
         if command == CMD_SET_MESSAGE_INTERVAL:
             return self._set_interval(msg_id, params[1])
