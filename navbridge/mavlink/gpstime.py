@@ -29,6 +29,11 @@ Times are returned as integer microseconds, so a conversion is exact rather than
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from navbridge.nav.frames import NavFrame
+
 import math
 from typing import NamedTuple
 
@@ -105,3 +110,16 @@ def frame_gps_time(
     if gps_week is None or gps_day is None or gps_ms is None:
         return None
     return resolve_gps_time(gps_week, gps_day, gps_hh, gps_mm, gps_ss, gps_ms, unix_now)
+
+
+def nav_gps_time(frame: NavFrame, unix_now: float) -> GpsTime | None:
+    """:func:`frame_gps_time` of a decoded 0xD1 frame."""
+    return frame_gps_time(
+        frame.gps_week,
+        frame.gps_day,
+        frame.gps_hh,
+        frame.gps_mm,
+        frame.gps_ss,
+        frame.gps_ms,
+        unix_now,
+    )

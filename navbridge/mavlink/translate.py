@@ -91,7 +91,7 @@ from navbridge.config import DeviceConfig, MavlinkConfig
 from navbridge.mavlink.dialect import MAVLinkMessage
 from navbridge.mavlink.dialect import mavlink as _ml
 from navbridge.mavlink.gps_input import gps_input_message
-from navbridge.mavlink.gpstime import frame_gps_time
+from navbridge.mavlink.gpstime import nav_gps_time
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.units import (
@@ -480,15 +480,7 @@ class Translator:
     ) -> MAVLinkMessage:
         gps_time = None
         if self._gps_trusted:
-            gps_time = frame_gps_time(
-                frame.gps_week,
-                frame.gps_day,
-                frame.gps_hh,
-                frame.gps_mm,
-                frame.gps_ss,
-                frame.gps_ms,
-                unix_now,
-            )
+            gps_time = nav_gps_time(frame, unix_now)
         yaw, _ = self._dual_antenna_heading(frame.HDT, frame.HDG_Dev)
         return gps_input_message(frame, self._gps_id, fix, lat_e7, lon_e7, gps_time, yaw)
 
@@ -539,15 +531,7 @@ class Translator:
     ) -> MAVLinkMessage:
         time_usec = 0
         if self._gps_trusted:
-            t = frame_gps_time(
-                frame.gps_week,
-                frame.gps_day,
-                frame.gps_hh,
-                frame.gps_mm,
-                frame.gps_ss,
-                frame.gps_ms,
-                unix_now,
-            )
+            t = nav_gps_time(frame, unix_now)
             if t is not None and 0 <= t.unix_usec <= UINT64_MAX:
                 time_usec = t.unix_usec
         yaw, hdg_acc = self._dual_antenna_heading(frame.HDT, frame.HDG_Dev)
@@ -776,15 +760,7 @@ class Translator:
             return
         self._time_pending = None
         frame, at, unix_at = pending
-        t = frame_gps_time(
-            frame.gps_week,
-            frame.gps_day,
-            frame.gps_hh,
-            frame.gps_mm,
-            frame.gps_ss,
-            frame.gps_ms,
-            unix_at,
-        )
+        t = nav_gps_time(frame, unix_at)
         if t is not None:
             self._time_anchor = (t.unix_usec, at)
 

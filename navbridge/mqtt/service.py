@@ -15,7 +15,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
-from navbridge.mavlink.gpstime import frame_gps_time
+from navbridge.mavlink.gpstime import nav_gps_time
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mqtt.commands import COMMAND_IDS, CommandError, parse_magcal_command
 from navbridge.mqtt.payloads import (
@@ -88,15 +88,7 @@ class MqttService:
             valid = bool(summary.get("position_valid", frame.gps_status >= 2))
             gps_time = None
             if valid:
-                gps_time = frame_gps_time(
-                    frame.gps_week,
-                    frame.gps_day,
-                    frame.gps_hh,
-                    frame.gps_mm,
-                    frame.gps_ss,
-                    frame.gps_ms,
-                    unix_now,
-                )
+                gps_time = nav_gps_time(frame, unix_now)
             payload = nav_payload(frame, unix_now, gps_time, valid)
         except Exception as exc:  # never let MQTT disturb the serial path
             log.debug("mqtt: nav payload failed: %s", exc, exc_info=True)
