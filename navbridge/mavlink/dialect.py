@@ -9,4 +9,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 MAVLinkMessage = mavlink.MAVLink_message
 
-__all__ = ["MAVLinkMessage", "mavlink"]
+# STATUSTEXT severities as people read them: 4 -> "WARNING".
+SEVERITY_NAMES: dict[int, str] = {
+    value: entry.name.removeprefix("MAV_SEVERITY_")
+    for value, entry in mavlink.enums["MAV_SEVERITY"].items()
+    if entry.name.startswith("MAV_SEVERITY_") and not entry.name.endswith("_ENUM_END")
+}
+
+__all__ = ["SEVERITY_NAMES", "MAVLinkMessage", "mavlink"]

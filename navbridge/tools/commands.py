@@ -94,36 +94,18 @@ def add_tool_commands(sub: Any) -> None:
     """Add the tools' subcommands (TOOL_NAMES) to the subparsers ``sub``."""
     from navbridge.tools import decode, monitor, plot, record
 
-    raw = argparse.RawDescriptionHelpFormatter
-    record.add_arguments(
-        sub.add_parser(
-            "record",
-            help="record a NAV device's serial output to a capture file",
-            description=record.DESCRIPTION,
-            formatter_class=raw,
-        )
+    tools = (
+        ("record", record, "record a NAV device's serial output to a capture file"),
+        ("decode", decode, "decode a capture or raw dump to CSV or JSONL"),
+        ("plot", plot, "plot a capture or a tlog on one page (PNG, PDF, SVG)"),
+        ("monitor", monitor, "live terminal view of a running daemon"),
     )
-    decode.add_arguments(
-        sub.add_parser(
-            "decode",
-            help="decode a capture or raw dump to CSV or JSONL",
-            description=decode.DESCRIPTION,
-            formatter_class=raw,
+    for name, module, summary in tools:
+        module.add_arguments(
+            sub.add_parser(
+                name,
+                help=summary,
+                description=module.DESCRIPTION,
+                formatter_class=argparse.RawDescriptionHelpFormatter,
+            )
         )
-    )
-    plot.add_arguments(
-        sub.add_parser(
-            "plot",
-            help="plot a capture or a tlog on one page (PNG, PDF, SVG)",
-            description=plot.DESCRIPTION,
-            formatter_class=raw,
-        )
-    )
-    monitor.add_arguments(
-        sub.add_parser(
-            "monitor",
-            help="live terminal view of a running daemon",
-            description=monitor.DESCRIPTION,
-            formatter_class=raw,
-        )
-    )

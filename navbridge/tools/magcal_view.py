@@ -12,20 +12,9 @@ from typing import Protocol
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskID, TaskProgressColumn, TextColumn
 
-from navbridge.mavlink.dialect import mavlink
+from navbridge.mavlink.dialect import SEVERITY_NAMES, mavlink
 
 PROGRESS_STEP = 10  # percent between two plain progress lines of one compass
-
-_SEVERITY = {
-    mavlink.MAV_SEVERITY_EMERGENCY: "EMERGENCY",
-    mavlink.MAV_SEVERITY_ALERT: "ALERT",
-    mavlink.MAV_SEVERITY_CRITICAL: "CRITICAL",
-    mavlink.MAV_SEVERITY_ERROR: "ERROR",
-    mavlink.MAV_SEVERITY_WARNING: "WARNING",
-    mavlink.MAV_SEVERITY_NOTICE: "NOTICE",
-    mavlink.MAV_SEVERITY_INFO: "INFO",
-    mavlink.MAV_SEVERITY_DEBUG: "DEBUG",
-}
 
 
 def status_name(cal_status: int) -> str:
@@ -63,7 +52,7 @@ class PlainView:
         self.line(f"compass {compass}: {pct:3d}% {status_name(cal_status)} (attempt {attempt})")
 
     def text(self, severity: int, text: str) -> None:
-        self.line(f"{_SEVERITY.get(severity, str(severity))}: {text}")
+        self.line(f"{SEVERITY_NAMES.get(severity, str(severity))}: {text}")
 
     def line(self, text: str) -> None:
         # soft_wrap: no wrapping or markup surprises in a log; print flushes each line.
@@ -104,7 +93,7 @@ class RichView:
         self._bars.update(task, completed=pct, state=state)
 
     def text(self, severity: int, text: str) -> None:
-        label = _SEVERITY.get(severity, str(severity))
+        label = SEVERITY_NAMES.get(severity, str(severity))
         self.console.print(f"{label}: {text}", markup=False, highlight=False)
 
     def line(self, text: str) -> None:

@@ -155,7 +155,7 @@ def render(state: Any, now: float, link_text: str) -> Any:
         panel("health and errors", errors), panel("messages/s", rates),
         panel("compass calibration", calibration),
     )  # fmt: skip
-    from navbridge.tools.monitor_state import SEVERITY_NAMES
+    from navbridge.mavlink.dialect import SEVERITY_NAMES
 
     texts = Text()
     for _t, severity, line in state.texts:

@@ -19,16 +19,6 @@ RATE_WINDOW = 5.0  # s over which message rates are counted
 TEXTS_KEPT = 6
 STALE_AFTER = 3.0  # s without a message before the daemon is shown as gone quiet
 
-SEVERITY_NAMES = {
-    mavlink.MAV_SEVERITY_EMERGENCY: "EMERGENCY",
-    mavlink.MAV_SEVERITY_ALERT: "ALERT",
-    mavlink.MAV_SEVERITY_CRITICAL: "CRITICAL",
-    mavlink.MAV_SEVERITY_ERROR: "ERROR",
-    mavlink.MAV_SEVERITY_WARNING: "WARNING",
-    mavlink.MAV_SEVERITY_NOTICE: "NOTICE",
-    mavlink.MAV_SEVERITY_INFO: "INFO",
-    mavlink.MAV_SEVERITY_DEBUG: "DEBUG",
-}
 # SYS_STATUS sensor bits the daemon reports (mavlink-mapping.md), in display order.
 SENSORS = {
     "gyro": mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO,
