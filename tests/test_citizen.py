@@ -153,6 +153,18 @@ def test_an_interval_longer_than_int32_is_answered_and_packs() -> None:
     assert ack_of(answer) == mavlink.MAV_RESULT_UNSUPPORTED and len(answer.messages) == 1
 
 
+def test_an_interval_between_minus_one_and_zero_is_denied_and_the_rate_kept() -> None:
+    # Found by the MAVLink input fuzzer: -0.0000468 µs became a negative rate and the handler
+    # failed. Only -1 (off) and 0 (default) are special; other negatives mean nothing.
+    t, h = bridge()
+    set_ = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    h.handle(wire(command(set_, ATTITUDE, 250_000)), NOW)
+    for bad in (-0.5, -4.68e-5, -2.0):
+        answer = h.handle(wire(command(set_, ATTITUDE, bad)), NOW)
+        assert ack_of(answer) == mavlink.MAV_RESULT_DENIED
+        assert t.rate("attitude") == 4.0
+
+
 def test_request_message_before_and_after_the_first_frame() -> None:
     t, h = bridge()
     req = mavlink.MAV_CMD_REQUEST_MESSAGE

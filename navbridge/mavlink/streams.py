@@ -163,7 +163,9 @@ class StreamControl:
         name = self._emitted.get(msg_id)
         if name is None:
             return UNSUPPORTED, []
-        if not math.isfinite(interval) or interval < -1:
+        # -1 disables, 0 restores the default, anything else must be a positive interval: a
+        # value between -1 and 0 is neither (and would be a negative rate).
+        if not math.isfinite(interval) or (interval < 0 and interval != -1):
             return DENIED, []
         if interval == -1:
             hz = 0.0
