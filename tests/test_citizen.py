@@ -165,6 +165,25 @@ def test_an_interval_between_minus_one_and_zero_is_denied_and_the_rate_kept() ->
         assert t.rate("attitude") == 4.0
 
 
+def test_an_interval_shorter_than_any_frame_means_every_frame_and_its_parameter_packs() -> None:
+    # Found by the MAVLink input fuzzer: 9.4e-38 µs became a rate of 1e43 Hz, which the
+    # RATE_ATTITUDE parameter (float32) could not report, so PARAM_REQUEST_LIST failed.
+    t, h = bridge()
+    set_ = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    for tiny in (9.4e-38, 0.5, 999.0):
+        answer = h.handle(wire(command(set_, ATTITUDE, tiny)), NOW)
+        assert ack_of(answer) == mavlink.MAV_RESULT_ACCEPTED
+        assert math.isinf(t.rate("attitude"))
+    listed = h.handle(wire(mavlink.MAVLink_param_request_list_message(1, 1)), NOW).messages
+    rate = next(m for m in listed if m.param_id == "RATE_ATTITUDE")
+    assert rate.param_value == -1.0  # with every frame
+    packer = mavlink.MAVLink(None, 1, 1)
+    for msg in listed:
+        msg.pack(packer)
+    h.handle(wire(command(set_, ATTITUDE, 1001.0)), NOW)
+    assert t.rate("attitude") == 1e6 / 1001.0
+
+
 def test_request_message_before_and_after_the_first_frame() -> None:
     t, h = bridge()
     req = mavlink.MAV_CMD_REQUEST_MESSAGE

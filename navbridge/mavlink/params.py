@@ -33,7 +33,7 @@ from dataclasses import dataclass
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.magcal import MagCalMachine
-from navbridge.mavlink.translate import Translator
+from navbridge.mavlink.translate import MAX_RATE_HZ, Translator
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
@@ -164,7 +164,7 @@ RATE_PARAMS = (
     ("RATE_SYSTEM_TIME", "system_time"),
     ("RATE_GPS_INPUT", "gps_input"),
 )
-RATE_MAX = 1000.0  # Hz: faster than any device frame rate, so the same as every frame
+RATE_MAX = MAX_RATE_HZ  # Hz: faster than any device frame rate, so the same as every frame
 HEARTBEAT_MIN = 0.2  # Hz
 
 

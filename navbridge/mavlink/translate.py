@@ -177,6 +177,16 @@ _LIMITER_ATTRS = {
 # "At least once a second" for GPS_RAW_INT, whatever changes.
 GPS_RAW_MIN_RATE = 1.0
 
+# Faster than any device sends frames, so the same as with every frame. A rate is also a
+# PARAM_VALUE (float32): SET_MESSAGE_INTERVAL of 1e-37 µs must not become 1e43 Hz, which
+# no parameter could report.
+MAX_RATE_HZ = 1000.0
+
+
+def _every_frame_above_max(hz: float) -> float:
+    return math.inf if hz > MAX_RATE_HZ else hz
+
+
 # The window over which the frame rate of ``summary`` is measured.
 RATE_WINDOW = 1.0
 
@@ -238,7 +248,9 @@ class Translator:
         self._silent_timeout = device.silent_timeout
 
         # One limiter per rate name (RatesConfig's fields), replaced whole by ``set_rate``.
-        self._configured: dict[str, float] = dict(mavlink.rates.model_dump())
+        self._configured: dict[str, float] = {
+            name: _every_frame_above_max(hz) for name, hz in mavlink.rates.model_dump().items()
+        }
         gps_input = mavlink.gps_input
         self._gps_id = gps_input.gps_id
         self._configured["gps_input"] = gps_input.rate if gps_input.enabled else 0.0
@@ -299,6 +311,7 @@ class Translator:
         """Change a message's rate from now on; raises KeyError/ValueError for a bad one."""
         if name not in self._configured:
             raise KeyError(name)
+        hz = _every_frame_above_max(hz)
         limiter = RateLimiter(hz)
         self._limiters[name] = limiter
         setattr(self, _LIMITER_ATTRS[name], limiter)
