@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import os
 import signal
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -7,6 +8,14 @@ from typing import Any
 
 import pytest
 from helpers import Daemon, PtyDevice, ground_station
+from hypothesis import settings
+
+# The suite gives the same answer for the same code: hypothesis draws its examples from a seed
+# fixed by each test (as the fuzzers in CI run from a fixed seed). Exploring with fresh random
+# examples is a choice: HYPOTHESIS_PROFILE=explore.
+settings.register_profile("ci", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 # A shell starts a background job with SIGINT ignored, and children inherit that: tests that
 # press Ctrl-C in a tool (the magcal client, the monitor) would then see no KeyboardInterrupt.
