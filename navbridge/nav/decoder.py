@@ -35,7 +35,6 @@ from navbridge.nav.frames import (
     Frame,
     MagCalCommand,
     MagCalStatus,
-    NavFrame,
 )
 from navbridge.nav.framing import HEADER, MIN_FRAME_LENGTH
 
@@ -54,10 +53,6 @@ class FrameType:
     decode: Callable[[bytearray, int, int], Frame]  # (buffer, payload offset, N) -> frame
 
 
-def _decode_nav(buf: bytearray, offset: int, length: int) -> NavFrame:
-    return NAV_LAYOUT.build(buf, offset, length)  # type: ignore[no-any-return]
-
-
 _COMPASS_SIZE = COMPASS_LAYOUT.size
 
 
@@ -73,7 +68,7 @@ def _decode_magcal_command(buf: bytearray, offset: int, length: int) -> MagCalCo
     return MagCalCommand(buf[offset])
 
 
-NAV = FrameType(NAV_FRAME_ID, NAV_LENGTH_LEGACY, NAV_LENGTHS, _decode_nav)
+NAV = FrameType(NAV_FRAME_ID, NAV_LENGTH_LEGACY, NAV_LENGTHS, NAV_LAYOUT.build)
 MAGCAL_STATUS = FrameType(
     MAGCAL_STATUS_ID, MAGCAL_STATUS_LENGTH, (MAGCAL_STATUS_LENGTH,), _decode_magcal_status
 )

@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import struct
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -111,6 +111,8 @@ class Layout:
         self.size = offset
         self.names: tuple[str, ...] = tuple(f.name for f in fields)
         self._plans: dict[int, _Plan] = {}
+        # frame length -> its plan's builder, for the one lookup ``build`` makes per frame.
+        self._builders: dict[int, Callable[[Any, int], Any]] = {}
 
     def __iter__(self) -> Iterator[LayoutField]:
         return iter(self.fields)
@@ -137,20 +139,14 @@ class Layout:
 
         A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__``, which
         looks the attribute up by name every time: for the 41 fields of a navigation frame that
-        was the largest cost of decoding it. With slots, each field's descriptor is known in
-        advance and set directly. Classes this does not apply to are built by ``__init__``.
+        was the largest cost of decoding it. Each frame length has a builder generated from the
+        declaration instead (see ``_builder``). Classes it does not apply to are built by
+        ``__init__``.
         """
-        plan = self._plan(frame_length)
-        values = self.unpack(buf, offset, frame_length)
-        setters = plan.setters
-        if setters is None:
-            return self.cls(*values)
-        obj = _new(self.cls)
-        for set_value, value in zip(setters, values, strict=True):
-            set_value(obj, value)
-        for set_value, value in plan.defaults:
-            set_value(obj, value)
-        return obj
+        build = self._builders.get(frame_length)
+        if build is None:
+            build = self._plan(frame_length).build
+        return build(buf, offset)
 
     def pack(self, obj: Any, frame_length: int) -> bytes:
         """The payload bytes of ``obj`` (a declared dataclass) for a frame of ``frame_length``.
@@ -177,8 +173,9 @@ class Layout:
         if plan is None:
             present = tuple(f for f in self.fields if f.spec.since <= frame_length)
             plan = _Plan(present)
-            plan.setters, plan.defaults = _setters(self.cls, present)
+            plan.build = _builder(self.cls, plan) or _by_init(self.cls, self, frame_length)
             self._plans[frame_length] = plan
+            self._builders[frame_length] = plan.build
         return plan
 
     def doc_table(self) -> str:
@@ -197,34 +194,70 @@ class Layout:
         return "\n".join(rows)
 
 
-_new = object.__new__
+def _by_init(cls: type, layout: Layout, frame_length: int) -> Callable[[Any, int], Any]:
+    def build(buf: Any, offset: int) -> Any:
+        return cls(*layout.unpack(buf, offset, frame_length))
+
+    return build
 
 
-def _setters(cls: type, present: Sequence[LayoutField]) -> tuple[Any, Any]:
-    """For ``Layout.build``: the slot setters of the fields present, and (setter, default) of
-    the others; (None, ()) when ``cls`` must be built by its ``__init__``."""
+def _builder(cls: type, plan: _Plan) -> Callable[[Any, int], Any] | None:
+    """A function ``(buf, offset) -> cls instance`` for ``plan``, generated from the declaration;
+    None when ``cls`` must be built by its ``__init__``.
+
+    The generated code unpacks the payload, scales each field with its declared scale as a
+    constant, and stores every slot with a plain attribute assignment, the fastest store Python
+    has. That needs a class whose ``__setattr__`` is object's, which a frozen dataclass is not:
+    the instance is made as a twin class with the very same slots, filled in, then given its
+    real class (``__class__`` assignment, which Python allows between identical layouts). Each
+    value is the one ``unpack`` gives, and fields a frame is too short for get their defaults.
+    """
     if not dataclasses.is_dataclass(cls) or hasattr(cls, "__post_init__"):
-        return None, ()
+        return None
     slots = getattr(cls, "__slots__", ())
     fields = dataclasses.fields(cls)
-    if set(slots) != {f.name for f in fields}:
-        return None, ()
-    names = {f.name for f in present}
-    defaults = []
+    if cls.__bases__ != (object,) or set(slots) != {f.name for f in fields}:
+        return None
+    present = {f.name for f in plan.fields}
+    if any(f.name not in present and f.default is dataclasses.MISSING for f in fields):
+        return None  # a field without a value: let __init__ say so
+    twin = type(f"_{cls.__name__}Slots", (), {"__slots__": tuple(slots)})
+    try:
+        _new(twin).__class__ = cls
+    except TypeError:
+        return None
+    scaled = {i: f"* {scale!r}" for i, scale in plan.multiplied}
+    scaled.update({i: f"/ {divisor!r}" for i, divisor in plan.divided})
+    names = [f"v{i}" for i in range(len(plan.fields))]
+    namespace: dict[str, Any] = {
+        "new": _new,
+        "twin": twin,
+        "cls": cls,
+        "unpack": plan.struct.unpack_from,
+    }
+    lines = [
+        "def build(buf, offset):",
+        f"    ({', '.join(names)},) = unpack(buf, offset)",
+        "    obj = new(twin)",
+    ]
+    for i, f in enumerate(plan.fields):
+        lines.append(f"    obj.{f.name} = {names[i]} {scaled.get(i, '')}".rstrip())
     for f in fields:
-        if f.name in names:
-            continue
-        if f.default is dataclasses.MISSING:
-            return None, ()  # a field without a value: let __init__ say so
-        defaults.append((cls.__dict__[f.name].__set__, f.default))
-    setters = tuple(cls.__dict__[f.name].__set__ for f in present)
-    return setters, tuple(defaults)
+        if f.name not in present:
+            namespace[f"default_{f.name}"] = f.default
+            lines.append(f"    obj.{f.name} = default_{f.name}")
+    lines += ["    obj.__class__ = cls", "    return obj"]
+    exec("\n".join(lines), namespace)  # source generated from the declaration alone
+    return namespace["build"]  # type: ignore[no-any-return]
+
+
+_new = object.__new__
 
 
 class _Plan:
     """Precomputed decoding for one frame length: the fields present and their struct."""
 
-    __slots__ = ("defaults", "divided", "fields", "multiplied", "setters", "size", "struct")
+    __slots__ = ("build", "divided", "fields", "multiplied", "size", "struct")
 
     def __init__(self, fields: Sequence[LayoutField]) -> None:
         self.fields = tuple(fields)
@@ -242,8 +275,7 @@ class _Plan:
                 multiplied.append((i, f.spec.scale))
         self.multiplied = tuple(multiplied)
         self.divided = tuple(divided)
-        self.setters: tuple[Any, ...] | None = None
-        self.defaults: tuple[tuple[Any, Any], ...] = ()
+        self.build: Callable[[Any, int], Any] = _new  # set by Layout._plan
 
 
 def main() -> None:
