@@ -165,11 +165,16 @@ class Bridge:
         now = self.clock()
         unix_now = self.wall_clock()
         mqtt = self.mqtt
+        translate = self.translator.on_frame
         # The messages of every frame of one read go out together (few datagrams), in order.
         pending: list[MAVLinkMessage] = []
         for frame in frames:
             if isinstance(frame, NavFrame):
-                pending += self.translator.on_frame(frame, now, unix_now)
+                out = translate(frame, now, unix_now)
+                if pending:
+                    pending += out
+                else:
+                    pending = out  # a new list each call: the usual one frame is sent as it is
                 if mqtt is not None:  # after MAVLink: MQTT never delays it
                     self.send(pending)
                     pending = []
@@ -187,13 +192,11 @@ class Bridge:
         few datagrams as DATAGRAM_LIMIT allows (one packet each without batch_datagrams)."""
         if not messages:
             return
-        counts = self.messages_out
-        capped = self._capped
-        now = self.clock() if capped else 0.0
         pack = self.packer.pack
         encoder = self.encoder
+        counts = self.messages_out
         packets: list[bytes] = []
-        passed: list[list[bytes]] = [[] for _ in capped]
+        sent = messages  # the messages packed, in order: all of them unless one fails
         for msg in messages:
             try:
                 buf = pack(msg)
@@ -201,26 +204,39 @@ class Bridge:
                 # A value no field can hold: a bug to fix, but never a reason to stop sending.
                 self.pack_errors += 1
                 log.error("cannot pack %s: %s", msg.get_type(), exc)
+                if sent is messages:
+                    sent = messages[: len(packets)]
                 continue
             # pack() leaves seq where it is (only pymavlink's send() advances it); ground
             # stations and routers count its gaps as lost packets.
             encoder.seq = (encoder.seq + 1) & 0xFF
             packets.append(buf)
-            for (_, limits), mine in zip(capped, passed, strict=True):
-                if limits.passes(msg.id, now):
-                    mine.append(buf)
-            name = msg.get_type()
+            if sent is not messages:
+                sent.append(msg)
+            name = type(msg).msgname  # what get_type() returns, without the call
             counts[name] = counts.get(name, 0) + 1
-            for sink in self.sinks:
-                sink(buf, msg)
+        sinks = self.sinks
+        if sinks:
+            for buf, msg in zip(packets, sent, strict=True):
+                for sink in sinks:
+                    sink(buf, msg)
         batch = self._batch
-        if self._uncapped:
+        uncapped = self._uncapped
+        if uncapped:
             for datagram in datagrams(packets) if batch else packets:
-                for ep in self._uncapped:
+                for ep in uncapped:
                     ep.send(datagram)
-        for (ep, _), mine in zip(capped, passed, strict=True):
-            for datagram in datagrams(mine) if batch else mine:
-                ep.send(datagram)
+        capped = self._capped
+        if capped:
+            now = self.clock()
+            for ep, limits in capped:
+                mine = [
+                    buf
+                    for buf, msg in zip(packets, sent, strict=True)
+                    if limits.passes(msg.id, now)
+                ]
+                for datagram in datagrams(mine) if batch else mine:
+                    ep.send(datagram)
 
     def apply_magcal(self, out: MagCalOutput) -> None:
         """Send a calibration output: its messages to every endpoint, its 0xCC to the device."""
