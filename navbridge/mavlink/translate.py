@@ -95,6 +95,7 @@ from navbridge.mavlink.gpstime import nav_gps_time
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.units import (
+    FLT_MAX,
     INT16_MAX,
     INT16_MIN,
     INT32_MAX,
@@ -220,6 +221,11 @@ _gps_part = attrgetter(
 )
 
 _DEG_E5_PER_RAD = RAD_TO_DEG * 1e5
+_PI = math.pi
+_hypot = math.hypot
+# Field bounds as floats: a float compares with a float at once, with an int the long way.
+_INT16_LO, _INT16_HI = float(INT16_MIN), float(INT16_MAX)
+_INT32_LO, _INT32_HI = float(INT32_MIN), float(INT32_MAX)
 _FULL_CIRCLE = 2.0 * math.pi
 
 
@@ -378,21 +384,29 @@ class Translator:
 
         self._lat_e7, self._lon_e7 = lat_e7, lon_e7
         boot_ms = self._boot_ms(now)
-        if self._attitude.ready(now):
+        # ``always`` and ``never`` first: most rates are one or the other, decided without a call.
+        limiter = self._attitude
+        if limiter.always or limiter.ready(now):
             out.append(self._attitude_message(frame, boot_ms))
-        if self._global_position.ready(now):
+        limiter = self._global_position
+        if limiter.always or limiter.ready(now):
             out.append(self._global_position_int(frame, boot_ms, lat_e7, lon_e7, home))
-        if self._vfr_hud.ready(now):
+        limiter = self._vfr_hud
+        if limiter.always or limiter.ready(now):
             out.append(self._vfr_hud_message(frame))
         if not self._gps_raw.never:
             self._maybe_gps_raw_int(frame, now, unix_now, fix, lat_e7, lon_e7, out)
-        if self._altitude.ready(now):
+        limiter = self._altitude
+        if not limiter.never and limiter.ready(now):
             out.append(self._altitude_message(frame, now, home))
-        if self._quaternion.ready(now):
+        limiter = self._quaternion
+        if not limiter.never and limiter.ready(now):
             out.append(self._quaternion_message(frame, boot_ms))
-        if self._pressure.ready(now):
+        limiter = self._pressure
+        if not limiter.never and limiter.ready(now):
             out.append(self._pressure_message(frame, boot_ms))
-        if self._gps_input.ready(now):
+        limiter = self._gps_input
+        if not limiter.never and limiter.ready(now):
             out.append(self._gps_input_message(frame, unix_now, fix, lat_e7, lon_e7))
         return out
 
@@ -431,25 +445,38 @@ class Translator:
             return self._gps_input_message(frame, unix_now, self._fix, lat_e7, lon_e7)
         raise KeyError(name)
 
+    # The messages sent with every frame spell out f32's and clamp_int's usual case (a value
+    # already in range, passed on or rounded) and call them only for the others: the same
+    # values, a function call fewer per field.
+
     def _attitude_message(self, frame: NavFrame, boot_ms: int) -> MAVLinkMessage:
+        roll = frame.roll
+        pitch = frame.pitch
+        yaw = frame.yaw
+        roll_rate = frame.roll_rate
+        pitch_rate = frame.pitch_rate
+        yaw_rate = frame.yaw_rate
         return _Attitude(
             boot_ms,
-            f32(frame.roll),
-            f32(frame.pitch),
-            wrap_pi(frame.yaw),
-            f32(frame.roll_rate),
-            f32(frame.pitch_rate),
-            f32(frame.yaw_rate),
+            roll if -FLT_MAX <= roll <= FLT_MAX else NAN,
+            pitch if -FLT_MAX <= pitch <= FLT_MAX else NAN,
+            yaw if -_PI <= yaw <= _PI else wrap_pi(yaw),
+            roll_rate if -FLT_MAX <= roll_rate <= FLT_MAX else NAN,
+            pitch_rate if -FLT_MAX <= pitch_rate <= FLT_MAX else NAN,
+            yaw_rate if -FLT_MAX <= yaw_rate <= FLT_MAX else NAN,
         )
 
     def _vfr_hud_message(self, frame: NavFrame) -> MAVLinkMessage:
+        groundspeed = _hypot(frame.velocity_n, frame.velocity_e)
+        alt = frame.alt
+        climb = -frame.velocity_d
         return _VfrHud(
             0.0,
-            f32(math.hypot(frame.velocity_n, frame.velocity_e)),
+            groundspeed if groundspeed <= FLT_MAX else NAN,  # never negative
             wrap_deg(frame.yaw),
             0,
-            f32(frame.alt),
-            f32(-frame.velocity_d),
+            alt if -FLT_MAX <= alt <= FLT_MAX else NAN,
+            climb if -FLT_MAX <= climb <= FLT_MAX else NAN,
         )
 
     def _altitude_message(self, frame: NavFrame, now: float, home: float | None) -> MAVLinkMessage:
@@ -488,19 +515,29 @@ class Translator:
     def _global_position_int(
         self, frame: NavFrame, boot_ms: int, lat_e7: int, lon_e7: int, home: float | None
     ) -> MAVLinkMessage:
-        alt = frame.alt
-        relative = (
-            clamp_int((alt - home) * 1000.0, INT32_MIN, INT32_MAX, 0) if home is not None else 0
-        )
+        alt = frame.alt * 1000.0
+        relative = 0
+        if home is not None:
+            relative = (frame.alt - home) * 1000.0
+            relative = (
+                round(relative)
+                if _INT32_LO <= relative <= _INT32_HI
+                else clamp_int(relative, INT32_MIN, INT32_MAX, 0)
+            )
+        vx = frame.velocity_n * 100.0
+        vy = frame.velocity_e * 100.0
+        vz = frame.velocity_d * 100.0
         return _GlobalPositionInt(
             boot_ms,
             lat_e7,
             lon_e7,
-            clamp_int(alt * 1000.0, INT32_MIN, INT32_MAX, 0),
+            round(alt)
+            if _INT32_LO <= alt <= _INT32_HI
+            else clamp_int(alt, INT32_MIN, INT32_MAX, 0),
             relative,
-            clamp_int(frame.velocity_n * 100.0, INT16_MIN, INT16_MAX, 0),
-            clamp_int(frame.velocity_e * 100.0, INT16_MIN, INT16_MAX, 0),
-            clamp_int(frame.velocity_d * 100.0, INT16_MIN, INT16_MAX, 0),
+            round(vx) if _INT16_LO <= vx <= _INT16_HI else clamp_int(vx, INT16_MIN, INT16_MAX, 0),
+            round(vy) if _INT16_LO <= vy <= _INT16_HI else clamp_int(vy, INT16_MIN, INT16_MAX, 0),
+            round(vz) if _INT16_LO <= vz <= _INT16_HI else clamp_int(vz, INT16_MIN, INT16_MAX, 0),
             wrap_cdeg(frame.yaw),
         )
 
