@@ -272,3 +272,30 @@ def test_one_changed_byte_of_payload_or_checksum_is_always_detected(
     decoder = FrameDecoder()
     assert feed_checked(decoder, [data]) == []
     assert decoder.stats.bad_checksum >= 1
+
+
+# ---------------------------------------------------------------------------------------------
+# 4. A read of exactly one frame (decoded where it lies) ends as any other chunking of it
+
+
+@st.composite
+def one_frame_reads(draw: st.DrawFn) -> bytes:
+    """Whole frames of every kind, some odd lengths, ids and checksums, some damaged."""
+    frame_id = draw(st.sampled_from([NAV_FRAME_ID, MAGCAL_STATUS_ID, 0x42]))
+    length = draw(st.sampled_from([*NAV_LENGTHS, MAGCAL_STATUS_LENGTH, MIN_FRAME_LENGTH, 120]))
+    payload = draw(st.binary(min_size=length - 6, max_size=length - 6))
+    frame = bytearray(encode_frame(frame_id, payload))
+    if draw(st.booleans()):
+        at = draw(st.integers(0, len(frame) - 1))
+        frame[at] = draw(st.integers(0, 255))
+    return bytes(frame)
+
+
+@settings(max_examples=500, deadline=None)
+@given(data=one_frame_reads())
+def test_a_one_frame_read_decodes_as_its_bytes_one_by_one(data: bytes) -> None:
+    whole, bytewise = FrameDecoder(), FrameDecoder()
+    got = feed_checked(whole, [data])
+    assert got == feed_checked(bytewise, [data[i : i + 1] for i in range(len(data))])
+    assert whole.stats == bytewise.stats
+    assert whole.buffered == bytewise.buffered

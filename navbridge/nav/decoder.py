@@ -41,6 +41,8 @@ from navbridge.nav.framing import HEADER, MIN_FRAME_LENGTH
 # Compact the buffer once this many consumed bytes sit at its front.
 _COMPACT_AT = 4096
 _adler32 = zlib.adler32
+_HEADER_0, _HEADER_1 = HEADER
+_Bytes = bytes | bytearray | memoryview
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,13 +52,13 @@ class FrameType:
     frame_id: int
     min_length: int  # shorter frames are rejected as bad length
     lengths: tuple[int, ...]  # the documented lengths; others at or above min_length decode
-    decode: Callable[[bytearray, int, int], Frame]  # (buffer, payload offset, N) -> frame
+    decode: Callable[[_Bytes, int, int], Frame]  # (buffer, payload offset, N) -> frame
 
 
 _COMPASS_SIZE = COMPASS_LAYOUT.size
 
 
-def _decode_magcal_status(buf: bytearray, offset: int, length: int) -> MagCalStatus:
+def _decode_magcal_status(buf: _Bytes, offset: int, length: int) -> MagCalStatus:
     states = tuple(
         CompassCalState(*COMPASS_LAYOUT.unpack(buf, offset + i * _COMPASS_SIZE, 0))
         for i in range(3)
@@ -64,7 +66,7 @@ def _decode_magcal_status(buf: bytearray, offset: int, length: int) -> MagCalSta
     return MagCalStatus(states)  # type: ignore[arg-type]
 
 
-def _decode_magcal_command(buf: bytearray, offset: int, length: int) -> MagCalCommand:
+def _decode_magcal_command(buf: _Bytes, offset: int, length: int) -> MagCalCommand:
     return MagCalCommand(buf[offset])
 
 
@@ -132,7 +134,29 @@ class FrameDecoder:
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Add ``data`` and return the frames it completed, in stream order."""
         stats = self.stats
-        stats.bytes_received += len(data)
+        length = len(data)
+        if not self._buf and length >= MIN_FRAME_LENGTH and data[2] == length:
+            # The usual read: nothing pending and exactly one frame, decoded where it lies. What
+            # the loop below would do with it, minus copying it in and out of the buffer; the
+            # checksum from Adler-32 over all of it (see below), less the checksum's own bytes.
+            ftype = self._types.get(data[3])
+            if (
+                ftype is not None
+                and data[0] == _HEADER_0
+                and data[1] == _HEADER_1
+                and length >= ftype.min_length
+                and (_adler32(data) & 0xFFFF) - 1 - data[-2] - data[-1]
+                == (data[-2] | data[-1] << 8)
+            ):
+                stats.bytes_received += length
+                if length not in ftype.lengths:
+                    stats.odd_length += 1
+                frame = ftype.decode(data, 4, length)
+                frames = stats.frames
+                frames[ftype.frame_id] = frames.get(ftype.frame_id, 0) + 1
+                stats.bytes_decoded += length
+                return [frame]
+        stats.bytes_received += length
         buf = self._buf
         buf += data
         pos = self._pos
