@@ -15,7 +15,6 @@ import contextlib
 import gc
 import logging
 import signal
-import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -192,27 +191,11 @@ class Bridge:
         few datagrams as DATAGRAM_LIMIT allows (one packet each without batch_datagrams)."""
         if not messages:
             return
-        pack = self.packer.pack
-        encoder = self.encoder
+        # Numbered as pymavlink's send() would: ground stations and routers count gaps in seq
+        # as lost packets.
+        packets, sent = self.packer.pack_all(messages, self._pack_failed)
         counts = self.messages_out
-        packets: list[bytes] = []
-        sent = messages  # the messages packed, in order: all of them unless one fails
-        for msg in messages:
-            try:
-                buf = pack(msg)
-            except (struct.error, OverflowError, ValueError) as exc:
-                # A value no field can hold: a bug to fix, but never a reason to stop sending.
-                self.pack_errors += 1
-                log.error("cannot pack %s: %s", msg.get_type(), exc)
-                if sent is messages:
-                    sent = messages[: len(packets)]
-                continue
-            # pack() leaves seq where it is (only pymavlink's send() advances it); ground
-            # stations and routers count its gaps as lost packets.
-            encoder.seq = (encoder.seq + 1) & 0xFF
-            packets.append(buf)
-            if sent is not messages:
-                sent.append(msg)
+        for msg in sent:
             name = type(msg).msgname  # what get_type() returns, without the call
             counts[name] = counts.get(name, 0) + 1
         sinks = self.sinks
@@ -237,6 +220,11 @@ class Bridge:
                 ]
                 for datagram in datagrams(mine) if batch else mine:
                     ep.send(datagram)
+
+    def _pack_failed(self, msg: MAVLinkMessage, exc: Exception) -> None:
+        # A value no field can hold: a bug to fix, but never a reason to stop sending.
+        self.pack_errors += 1
+        log.error("cannot pack %s: %s", msg.get_type(), exc)
 
     def apply_magcal(self, out: MagCalOutput) -> None:
         """Send a calibration output: its messages to every endpoint, its 0xCC to the device."""

@@ -156,3 +156,25 @@ def test_pymavlink_takes_every_packet_of_a_datagram() -> None:
     parser = mavlink.MAVLink(None)
     got = [m for d in out for m in parser.parse_buffer(d) or []]
     assert [m.time_boot_ms for m in got] == list(range(40))
+
+
+def test_pack_all_numbers_as_pymavlinks_send_and_leaves_out_what_cannot_pack() -> None:
+    mav = mavlink.MAVLink(None, 3, 4)
+    mav.seq = 254
+    ref = mavlink.MAVLink(None, 3, 4)
+    ref.seq = 254
+    ok = [mavlink.MAVLink_attitude_message(i, 0.1, 0.2, 0.3, 0, 0, 0) for i in range(3)]
+    bad = mavlink.MAVLink_heartbeat_message(300, 2, 3, 4, 5, 3)
+    failed: list[tuple[Any, Exception]] = []
+    packets, packed = Packer(mav).pack_all(
+        [ok[0], bad, ok[1], ok[2]], lambda m, e: failed.append((m, e))
+    )
+    expected = []
+    for msg in ok:
+        expected.append(msg.pack(ref))
+        ref.seq = (ref.seq + 1) % 256
+    assert packets == expected
+    assert packed == ok and mav.seq == ref.seq == 1
+    assert [m for m, _ in failed] == [bad] and isinstance(failed[0][1], struct.error)
+    everything = [ok[0], ok[1]]
+    assert Packer(mav).pack_all(everything, failed.append)[1] is everything

@@ -10,7 +10,8 @@ bytes (MAVLink 2 truncation: pymavlink keeps at least one byte), packs the heade
 packer's ``seq``, ``srcSystem`` and ``srcComponent`` exactly as pymavlink reads them (pymavlink's
 ``pack`` does not advance ``seq``; ``MAVLink.send`` would), and adds the X.25 (MCRF4XX) checksum
 over header, payload and ``crc_extra``, computed by fastcrc, the C implementation pymavlink
-itself uses.
+itself uses. ``pack_all`` packs a batch the way ``MAVLink.send`` numbers it, one ``seq`` each,
+in one loop: the bridge's per-frame path.
 
 Falls back to pymavlink's own ``pack`` whenever the shortcut could differ: when the packer signs
 (``mav.signing.sign_outgoing``: signatures, timestamps and link ids stay pymavlink's business),
@@ -99,6 +100,14 @@ def _plan(cls: type[MAVLinkMessage]) -> _Plan | None:
     return _Plan(cls, values)
 
 
+# What a value no field can hold raises in struct.pack (pymavlink's as well as ours).
+PACK_ERRORS = (struct.error, OverflowError, ValueError)
+
+
+def _reraise(msg: MAVLinkMessage, exc: Exception) -> None:
+    raise exc
+
+
 class Packer:
     """Packs messages as ``mav`` (a pymavlink ``MAVLink``) would; see the module docstring."""
 
@@ -107,25 +116,67 @@ class Packer:
         self._plans: dict[type, _Plan | None] = {}
 
     def pack(self, msg: MAVLinkMessage) -> bytes:
+        """``msg.pack(mav)``'s bytes; ``seq`` stays where it is, as pymavlink's pack leaves it."""
         mav = self.mav
-        if _crc is None or mav.signing.sign_outgoing:
-            return msg.pack(mav)
-        cls = type(msg)
+        seq = mav.seq
         try:
-            plan = self._plans[cls]
-        except KeyError:
-            plan = self._plans[cls] = _plan(cls)
-        if plan is None:
-            return msg.pack(mav)
-        payload = plan.pack_payload(*plan.values(msg))
-        # MAVLink 2 drops trailing zeros; pymavlink keeps at least one byte of payload.
-        body = payload.rstrip(b"\0") or payload[:1]
-        tail = _HEADER.pack(
-            len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent, plan.id_lo, plan.id_hi
-        )
-        tail += body
-        crc = _crc(plan.extra, _crc(tail, 0xFFFF))  # header and payload, then crc_extra
-        return _MAGIC_V2 + tail + _CRC.pack(crc)
+            packets, _ = self.pack_all([msg], _reraise)
+        finally:
+            mav.seq = seq
+        return packets[0]
+
+    def pack_all(
+        self,
+        messages: list[MAVLinkMessage],
+        failed: Callable[[MAVLinkMessage, Exception], None],
+    ) -> tuple[list[bytes], list[MAVLinkMessage]]:
+        """Each message packed with the next ``seq``, which advances by one per packet, as
+        pymavlink's ``send`` numbers them: (the packets, the messages they are, which is
+        ``messages`` itself unless one failed). A message with a value its field cannot hold
+        (PACK_ERRORS) is handed to ``failed`` with the error, takes no ``seq`` and is left out.
+        """
+        mav = self.mav
+        crc = _crc
+        shortcut = crc is not None and not mav.signing.sign_outgoing
+        plans = self._plans
+        seq = mav.seq
+        system = mav.srcSystem
+        component = mav.srcComponent
+        packets: list[bytes] = []
+        packed = messages
+        try:
+            for msg in messages:
+                cls = type(msg)
+                try:
+                    plan = plans[cls]
+                except KeyError:
+                    plan = plans[cls] = _plan(cls)
+                try:
+                    if plan is None or not shortcut:
+                        mav.seq = seq
+                        packet = msg.pack(mav)
+                    else:
+                        payload = plan.pack_payload(*plan.values(msg))
+                        # MAVLink 2 drops trailing zeros; pymavlink keeps at least one byte.
+                        body = payload.rstrip(b"\0") or payload[:1]
+                        tail = _HEADER.pack(
+                            len(body), 0, 0, seq, system, component, plan.id_lo, plan.id_hi
+                        )
+                        tail += body
+                        # The checksum covers header and payload, then crc_extra.
+                        packet = _MAGIC_V2 + tail + _CRC.pack(crc(plan.extra, crc(tail, 0xFFFF)))
+                except PACK_ERRORS as exc:
+                    if packed is messages:
+                        packed = messages[: len(packets)]
+                    failed(msg, exc)
+                    continue
+                seq = (seq + 1) & 0xFF
+                packets.append(packet)
+                if packed is not messages:
+                    packed.append(msg)
+        finally:
+            mav.seq = seq  # also for the packets made before an error
+        return packets, packed
 
 
 # The most bytes of MAVLink put in one UDP datagram. mavlink-router reads a datagram into a
