@@ -429,3 +429,14 @@ def test_decimal_scaled_fields_decode_to_their_decimal_value() -> None:
         assert isinstance(decoded, NavFrame)
         assert decoded.alt == raw / 100
         assert decoded.hdop == (raw % 65536) / 100
+
+
+def test_a_frame_type_with_another_decode_uses_it() -> None:
+    # The layout's builders are derived from decode: replacing decode replaces them too.
+    nav = FROM_DEVICE[NAV_FRAME_ID]
+    assert set(nav.builders) == set(nav.lengths)
+    raw = dataclasses.replace(nav, decode=lambda buf, offset, n: bytes(buf[offset : offset + 2]))
+    assert not raw.builders
+    data = encode_nav_frame(sample_nav(), 122)
+    assert FrameDecoder({NAV_FRAME_ID: raw}).feed(data) == [data[4:6]]
+    assert FrameDecoder({NAV_FRAME_ID: raw}).feed(data + data) == [data[4:6]] * 2

@@ -157,9 +157,10 @@ SENSORS_PRESENT = (
 )
 
 # The gps_status a frame must report for a position (2D) and for home and GPS health (3D).
-FIX_FOR_POSITION = GpsStatus.FIX_2D
-FIX_FOR_HOME = GpsStatus.FIX_3D
-_MAX_FIX = GpsStatus.RTK_FIXED
+# Plain ints: every frame compares with them, and int with int is Python's quickest comparison.
+FIX_FOR_POSITION = int(GpsStatus.FIX_2D)
+FIX_FOR_HOME = int(GpsStatus.FIX_3D)
+_MAX_FIX = int(GpsStatus.RTK_FIXED)
 
 # The attribute holding each rate's limiter (read on the hot path without a dict lookup).
 _LIMITER_ATTRS = {

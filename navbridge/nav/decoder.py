@@ -37,6 +37,7 @@ from navbridge.nav.frames import (
     MagCalStatus,
 )
 from navbridge.nav.framing import HEADER, MIN_FRAME_LENGTH
+from navbridge.nav.layout import Layout
 
 # Compact the buffer once this many consumed bytes sit at its front.
 _COMPACT_AT = 4096
@@ -53,6 +54,19 @@ class FrameType:
     min_length: int  # shorter frames are rejected as bad length
     lengths: tuple[int, ...]  # the documented lengths; others at or above min_length decode
     decode: Callable[[_Bytes, int, int], Frame]  # (buffer, payload offset, N) -> frame
+    # When ``decode`` is a layout's build: its builders of the documented lengths, (buffer,
+    # payload offset) -> frame, called directly without build's look-up of the length.
+    builders: Mapping[int, Callable[[_Bytes, int], Frame]] = field(
+        init=False, repr=False, compare=False
+    )
+
+    def __post_init__(self) -> None:
+        # Derived here, so a FrameType made with another decode (dataclasses.replace) has none.
+        layout = getattr(self.decode, "__self__", None)
+        builders = {}
+        if isinstance(layout, Layout) and getattr(self.decode, "__func__", None) is Layout.build:
+            builders = {n: layout.builder(n) for n in self.lengths}
+        object.__setattr__(self, "builders", builders)
 
 
 _COMPASS_SIZE = COMPASS_LAYOUT.size
@@ -149,9 +163,13 @@ class FrameDecoder:
                 == (data[-2] | data[-1] << 8)
             ):
                 stats.bytes_received += length
-                if length not in ftype.lengths:
-                    stats.odd_length += 1
-                frame = ftype.decode(data, 4, length)
+                build = ftype.builders.get(length)
+                if build is not None:
+                    frame = build(data, 4)
+                else:
+                    if length not in ftype.lengths:
+                        stats.odd_length += 1
+                    frame = ftype.decode(data, 4, length)
                 frames = stats.frames
                 frames[ftype.frame_id] = frames.get(ftype.frame_id, 0) + 1
                 stats.bytes_decoded += length
@@ -199,9 +217,13 @@ class FrameDecoder:
                 stats.bytes_skipped += length
                 pos += length
                 continue
-            if length not in ftype.lengths:
-                stats.odd_length += 1
-            out.append(ftype.decode(buf, pos + 4, length))
+            build = ftype.builders.get(length)
+            if build is not None:
+                out.append(build(buf, pos + 4))
+            else:
+                if length not in ftype.lengths:
+                    stats.odd_length += 1
+                out.append(ftype.decode(buf, pos + 4, length))
             frames = stats.frames
             frames[ftype.frame_id] = frames.get(ftype.frame_id, 0) + 1
             stats.bytes_decoded += length

@@ -148,6 +148,10 @@ class Layout:
             build = self._plan(frame_length).build
         return build(buf, offset)
 
+    def builder(self, frame_length: int) -> Callable[[Any, int], Any]:
+        """``build`` for frames of ``frame_length``: ``(buf, offset) -> instance``."""
+        return self._plan(frame_length).build
+
     def pack(self, obj: Any, frame_length: int) -> bytes:
         """The payload bytes of ``obj`` (a declared dataclass) for a frame of ``frame_length``.
 
