@@ -395,8 +395,20 @@ class Translator:
         limiter = self._vfr_hud
         if limiter.always or limiter.ready(now):
             out.append(self._vfr_hud_message(frame))
-        if not self._gps_raw.never:
-            self._maybe_gps_raw_int(frame, now, unix_now, fix, lat_e7, lon_e7, out)
+        gps_raw = self._gps_raw
+        if not gps_raw.never:
+            # When the GPS part changed (rate permitting) or a keepalive is due.
+            part = _gps_part(frame)
+            send = part != self._gps_sent and gps_raw.ready(now)
+            if send:
+                self._gps_keepalive.restart(now)
+            elif self._gps_keepalive.ready(now):
+                # Book the rate limiter too, so a change just after this one waits its turn.
+                gps_raw.restart(now)
+                send = True
+            if send:
+                self._gps_sent = part
+                out.append(self._gps_raw_int(frame, unix_now, fix, lat_e7, lon_e7))
         limiter = self._altitude
         if not limiter.never and limiter.ready(now):
             out.append(self._altitude_message(frame, now, home))
@@ -541,29 +553,6 @@ class Translator:
             round(vz) if _INT16_LO <= vz <= _INT16_HI else clamp_int(vz, INT16_MIN, INT16_MAX, 0),
             wrap_cdeg(frame.yaw),
         )
-
-    def _maybe_gps_raw_int(
-        self,
-        frame: NavFrame,
-        now: float,
-        unix_now: float,
-        fix: int,
-        lat_e7: int,
-        lon_e7: int,
-        out: list[MAVLinkMessage],
-    ) -> None:
-        """GPS_RAW_INT when the GPS part changed (rate permitting) or a keepalive is due."""
-        part = _gps_part(frame)
-        send = part != self._gps_sent and self._gps_raw.ready(now)
-        if send:
-            self._gps_keepalive.restart(now)
-        elif self._gps_keepalive.ready(now):
-            # Book the rate limiter too, so a change just after this one waits its turn.
-            self._gps_raw.restart(now)
-            send = True
-        if send:
-            self._gps_sent = part
-            out.append(self._gps_raw_int(frame, unix_now, fix, lat_e7, lon_e7))
 
     def _gps_raw_int(
         self, frame: NavFrame, unix_now: float, fix: int, lat_e7: int, lon_e7: int
