@@ -31,6 +31,13 @@ def test_build_equals_init(length: int) -> None:
             assert a == b or (a != a and b != b), name
 
 
+def test_navigation_frames_are_built_by_generated_code() -> None:
+    # No silent fallback to the frozen dataclass's __init__, several times slower.
+    for length in (*NAV_LENGTHS, 120, 140):
+        assert NAV_LAYOUT.builder(length).__name__ == "generated_build_NavFrame"
+    assert COMPASS_LAYOUT.builder(0).__name__ == "generated_build_CompassCalState"
+
+
 def test_build_of_an_encoded_frame_is_the_frame() -> None:
     frame = NavFrame(*[1] * 2, *[0.5] * 39)  # every field present in a 122-byte frame
     data = encode_nav_frame(frame, 122)
@@ -56,6 +63,7 @@ class _Checked:
 
 def test_a_class_with_post_init_is_built_by_init() -> None:
     layout = Layout(_Checked)
+    assert not layout.builder(0).__name__.startswith("generated")
     assert layout.build(b"\x05", 0, 0) == _Checked(5)
     with pytest.raises(ValueError, match="too big"):
         layout.build(b"\xff", 0, 0)

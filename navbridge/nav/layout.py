@@ -199,6 +199,8 @@ class Layout:
 
 
 def _by_init(cls: type, layout: Layout, frame_length: int) -> Callable[[Any, int], Any]:
+    """The builder of a class ``_builder`` does not apply to: its own ``__init__``."""
+
     def build(buf: Any, offset: int) -> Any:
         return cls(*layout.unpack(buf, offset, frame_length))
 
@@ -230,6 +232,9 @@ def _builder(cls: type, plan: _Plan) -> Callable[[Any, int], Any] | None:
         _new(twin).__class__ = cls
     except TypeError:
         return None
+    factors = (*plan.multiplied, *plan.divided)
+    if not all(isinstance(x, float) and math.isfinite(x) for _, x in factors):
+        return None  # written into the code as literals, which only finite floats have
     scaled = {i: f"* {scale!r}" for i, scale in plan.multiplied}
     scaled.update({i: f"/ {divisor!r}" for i, divisor in plan.divided})
     names = [f"v{i}" for i in range(len(plan.fields))]
@@ -252,7 +257,9 @@ def _builder(cls: type, plan: _Plan) -> Callable[[Any, int], Any] | None:
             lines.append(f"    obj.{f.name} = default_{f.name}")
     lines += ["    obj.__class__ = cls", "    return obj"]
     exec("\n".join(lines), namespace)  # source generated from the declaration alone
-    return namespace["build"]  # type: ignore[no-any-return]
+    build: Callable[[Any, int], Any] = namespace["build"]
+    build.__qualname__ = build.__name__ = f"generated_build_{cls.__name__}"
+    return build
 
 
 _new = object.__new__
