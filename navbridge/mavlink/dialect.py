@@ -49,24 +49,25 @@ def constructor(cls: type[MAVLinkMessage]) -> Callable[..., MAVLinkMessage]:
     state = vars(proto)
     if any(state.get(name) is not mark for name, mark in zip(names, marks, strict=True)):
         return cls
-    namespace: dict[str, Any] = {"new": object.__new__, "cls": cls}
+    # The generated code's own names end in "__", which no MAVLink field does.
+    if any(key.endswith("__") or not key.isidentifier() for key in state):
+        return cls
+    namespace: dict[str, Any] = {"new__": object.__new__, "cls__": cls}
     signature: list[str] = []
     for p in params:
         if p.default is inspect.Parameter.empty:
             signature.append(p.name)
         else:
-            namespace[f"default_{p.name}"] = p.default
-            signature.append(f"{p.name}=default_{p.name}")
-    lines = [f"def make({', '.join(signature)}):", "    msg = new(cls)"]
+            namespace[f"{p.name}_default__"] = p.default
+            signature.append(f"{p.name}={p.name}_default__")
+    lines = [f"def make({', '.join(signature)}):", "    msg__ = new__(cls__)"]
     for key, value in state.items():
-        if key in namespace or not key.isidentifier():
-            return cls
         if key in names:
-            lines.append(f"    msg.{key} = {key}")
+            lines.append(f"    msg__.{key} = {key}")
         else:
-            namespace[f"base{key}"] = value
-            lines.append(f"    msg.{key} = base{key}")
-    lines.append("    return msg")
+            namespace[f"{key}_base__"] = value
+            lines.append(f"    msg__.{key} = {key}_base__")
+    lines.append("    return msg__")
     exec("\n".join(lines), namespace)  # source generated from the class's own instance
     make: Callable[..., MAVLinkMessage] = namespace["make"]
     make.__qualname__ = make.__name__ = f"make_{cls.msgname.lower()}"
