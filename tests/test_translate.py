@@ -1052,3 +1052,10 @@ def test_per_frame_messages_equal_the_helpers(values: list[float], home: float |
         u.clamp_int(vd * 100.0, *i16),
         u.wrap_cdeg(yaw),
     )
+
+
+@given(st.floats(min_value=-1e12, max_value=1e12))
+def test_per_frame_time_boot_ms_is_boot_ms(now: float) -> None:
+    t = translator()
+    (att,) = of_type(t.on_frame(nav(), now, UNIX), "ATTITUDE")
+    assert att.time_boot_ms == t._boot_ms(now)

@@ -101,6 +101,7 @@ from navbridge.mavlink.units import (
     INT32_MAX,
     INT32_MIN,
     NAN,
+    RAD_TO_CDEG,
     RAD_TO_DEG,
     UINT8_MAX,
     UINT16_MAX,
@@ -223,6 +224,7 @@ _gps_part = attrgetter(
 
 _DEG_E5_PER_RAD = RAD_TO_DEG * 1e5
 _PI = math.pi
+_INF = math.inf
 _hypot = math.hypot
 # Field bounds as floats: a float compares with a float at once, with an int the long way.
 _INT16_LO, _INT16_HI = float(INT16_MIN), float(INT16_MAX)
@@ -384,7 +386,8 @@ class Translator:
             self._time_pending = (frame, now, unix_now)
 
         self._lat_e7, self._lon_e7 = lat_e7, lon_e7
-        boot_ms = self._boot_ms(now)
+        ms = (now - self._boot) * 1000.0  # _boot_ms(now), spelled out
+        boot_ms = int(ms + 0.5) & UINT32_MAX if 0.0 <= ms < _INF else 0
         # ``always`` and ``never`` first: most rates are one or the other, decided without a call.
         limiter = self._attitude
         if limiter.always or limiter.ready(now):
@@ -481,12 +484,13 @@ class Translator:
 
     def _vfr_hud_message(self, frame: NavFrame) -> MAVLinkMessage:
         groundspeed = _hypot(frame.velocity_n, frame.velocity_e)
+        heading = frame.yaw * RAD_TO_DEG
         alt = frame.alt
         climb = -frame.velocity_d
         return _VfrHud(
             0.0,
             groundspeed if groundspeed <= FLT_MAX else NAN,  # never negative
-            wrap_deg(frame.yaw),
+            round(heading) % 360 if -_INF < heading < _INF else wrap_deg(frame.yaw),
             0,
             alt if -FLT_MAX <= alt <= FLT_MAX else NAN,
             climb if -FLT_MAX <= climb <= FLT_MAX else NAN,
@@ -540,6 +544,7 @@ class Translator:
         vx = frame.velocity_n * 100.0
         vy = frame.velocity_e * 100.0
         vz = frame.velocity_d * 100.0
+        hdg = frame.yaw * RAD_TO_CDEG
         return _GlobalPositionInt(
             boot_ms,
             lat_e7,
@@ -551,7 +556,7 @@ class Translator:
             round(vx) if _INT16_LO <= vx <= _INT16_HI else clamp_int(vx, INT16_MIN, INT16_MAX, 0),
             round(vy) if _INT16_LO <= vy <= _INT16_HI else clamp_int(vy, INT16_MIN, INT16_MAX, 0),
             round(vz) if _INT16_LO <= vz <= _INT16_HI else clamp_int(vz, INT16_MIN, INT16_MAX, 0),
-            wrap_cdeg(frame.yaw),
+            round(hdg) % 36000 if -_INF < hdg < _INF else wrap_cdeg(frame.yaw),
         )
 
     def _gps_raw_int(
