@@ -88,18 +88,20 @@ from operator import attrgetter
 from typing import Any
 
 from navbridge.config import DeviceConfig, MavlinkConfig
-from navbridge.mavlink.dialect import MAVLinkMessage
+from navbridge.mavlink.dialect import MAVLinkMessage, constructor
 from navbridge.mavlink.dialect import mavlink as _ml
 from navbridge.mavlink.gps_input import gps_input_message
 from navbridge.mavlink.gpstime import nav_gps_time
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.units import (
+    FLT_MAX,
     INT16_MAX,
     INT16_MIN,
     INT32_MAX,
     INT32_MIN,
     NAN,
+    RAD_TO_CDEG,
     RAD_TO_DEG,
     UINT8_MAX,
     UINT16_MAX,
@@ -126,15 +128,16 @@ from navbridge.nav.frames import (
     NavFrame,
 )
 
-_Attitude = _ml.MAVLink_attitude_message
-_GlobalPositionInt = _ml.MAVLink_global_position_int_message
-_VfrHud = _ml.MAVLink_vfr_hud_message
-_GpsRawInt = _ml.MAVLink_gps_raw_int_message
-_Altitude = _ml.MAVLink_altitude_message
-_AttitudeQuaternion = _ml.MAVLink_attitude_quaternion_message
-_ScaledPressure = _ml.MAVLink_scaled_pressure_message
-_SysStatus = _ml.MAVLink_sys_status_message
-_SystemTime = _ml.MAVLink_system_time_message
+# Each made as its class would make it, minus pymavlink's two-level __init__ (dialect.py).
+_Attitude = constructor(_ml.MAVLink_attitude_message)
+_GlobalPositionInt = constructor(_ml.MAVLink_global_position_int_message)
+_VfrHud = constructor(_ml.MAVLink_vfr_hud_message)
+_GpsRawInt = constructor(_ml.MAVLink_gps_raw_int_message)
+_Altitude = constructor(_ml.MAVLink_altitude_message)
+_AttitudeQuaternion = constructor(_ml.MAVLink_attitude_quaternion_message)
+_ScaledPressure = constructor(_ml.MAVLink_scaled_pressure_message)
+_SysStatus = constructor(_ml.MAVLink_sys_status_message)
+_SystemTime = constructor(_ml.MAVLink_system_time_message)
 _Statustext = _ml.MAVLink_statustext_message
 
 SEVERITY_CRITICAL = _ml.MAV_SEVERITY_CRITICAL
@@ -155,9 +158,10 @@ SENSORS_PRESENT = (
 )
 
 # The gps_status a frame must report for a position (2D) and for home and GPS health (3D).
-FIX_FOR_POSITION = GpsStatus.FIX_2D
-FIX_FOR_HOME = GpsStatus.FIX_3D
-_MAX_FIX = GpsStatus.RTK_FIXED
+# Plain ints: every frame compares with them, and int with int is Python's quickest comparison.
+FIX_FOR_POSITION = int(GpsStatus.FIX_2D)
+FIX_FOR_HOME = int(GpsStatus.FIX_3D)
+_MAX_FIX = int(GpsStatus.RTK_FIXED)
 
 # The attribute holding each rate's limiter (read on the hot path without a dict lookup).
 _LIMITER_ATTRS = {
@@ -229,6 +233,12 @@ _gps_part = attrgetter(
 )
 
 _DEG_E5_PER_RAD = RAD_TO_DEG * 1e5
+_PI = math.pi
+_INF = math.inf
+_hypot = math.hypot
+# Field bounds as floats: a float compares with a float at once, with an int the long way.
+_INT16_LO, _INT16_HI = float(INT16_MIN), float(INT16_MAX)
+_INT32_LO, _INT32_HI = float(INT32_MIN), float(INT32_MAX)
 _FULL_CIRCLE = 2.0 * math.pi
 
 
@@ -389,22 +399,43 @@ class Translator:
             self._time_pending = (frame, now, unix_now)
 
         self._lat_e7, self._lon_e7 = lat_e7, lon_e7
-        boot_ms = self._boot_ms(now)
-        if self._attitude.ready(now):
+        ms = (now - self._boot) * 1000.0  # _boot_ms(now), spelled out
+        boot_ms = int(ms + 0.5) & UINT32_MAX if 0.0 <= ms < _INF else 0
+        # ``always`` and ``never`` first: most rates are one or the other, decided without a call.
+        limiter = self._attitude
+        if limiter.always or limiter.ready(now):
             out.append(self._attitude_message(frame, boot_ms))
-        if self._global_position.ready(now):
+        limiter = self._global_position
+        if limiter.always or limiter.ready(now):
             out.append(self._global_position_int(frame, boot_ms, lat_e7, lon_e7, home))
-        if self._vfr_hud.ready(now):
+        limiter = self._vfr_hud
+        if limiter.always or limiter.ready(now):
             out.append(self._vfr_hud_message(frame))
-        if not self._gps_raw.never:
-            self._maybe_gps_raw_int(frame, now, unix_now, fix, lat_e7, lon_e7, out)
-        if self._altitude.ready(now):
+        gps_raw = self._gps_raw
+        if not gps_raw.never:
+            # When the GPS part changed (rate permitting) or a keepalive is due.
+            part = _gps_part(frame)
+            send = part != self._gps_sent and gps_raw.ready(now)
+            if send:
+                self._gps_keepalive.restart(now)
+            elif self._gps_keepalive.ready(now):
+                # Book the rate limiter too, so a change just after this one waits its turn.
+                gps_raw.restart(now)
+                send = True
+            if send:
+                self._gps_sent = part
+                out.append(self._gps_raw_int(frame, unix_now, fix, lat_e7, lon_e7))
+        limiter = self._altitude
+        if not limiter.never and limiter.ready(now):
             out.append(self._altitude_message(frame, now, home))
-        if self._quaternion.ready(now):
+        limiter = self._quaternion
+        if not limiter.never and limiter.ready(now):
             out.append(self._quaternion_message(frame, boot_ms))
-        if self._pressure.ready(now):
+        limiter = self._pressure
+        if not limiter.never and limiter.ready(now):
             out.append(self._pressure_message(frame, boot_ms))
-        if self._gps_input.ready(now):
+        limiter = self._gps_input
+        if not limiter.never and limiter.ready(now):
             out.append(self._gps_input_message(frame, unix_now, fix, lat_e7, lon_e7))
         return out
 
@@ -443,25 +474,39 @@ class Translator:
             return self._gps_input_message(frame, unix_now, self._fix, lat_e7, lon_e7)
         raise KeyError(name)
 
+    # The messages sent with every frame spell out f32's and clamp_int's usual case (a value
+    # already in range, passed on or rounded) and call them only for the others: the same
+    # values, a function call fewer per field.
+
     def _attitude_message(self, frame: NavFrame, boot_ms: int) -> MAVLinkMessage:
+        roll = frame.roll
+        pitch = frame.pitch
+        yaw = frame.yaw
+        roll_rate = frame.roll_rate
+        pitch_rate = frame.pitch_rate
+        yaw_rate = frame.yaw_rate
         return _Attitude(
             boot_ms,
-            f32(frame.roll),
-            f32(frame.pitch),
-            wrap_pi(frame.yaw),
-            f32(frame.roll_rate),
-            f32(frame.pitch_rate),
-            f32(frame.yaw_rate),
+            roll if -FLT_MAX <= roll <= FLT_MAX else NAN,
+            pitch if -FLT_MAX <= pitch <= FLT_MAX else NAN,
+            yaw if -_PI <= yaw <= _PI else wrap_pi(yaw),
+            roll_rate if -FLT_MAX <= roll_rate <= FLT_MAX else NAN,
+            pitch_rate if -FLT_MAX <= pitch_rate <= FLT_MAX else NAN,
+            yaw_rate if -FLT_MAX <= yaw_rate <= FLT_MAX else NAN,
         )
 
     def _vfr_hud_message(self, frame: NavFrame) -> MAVLinkMessage:
+        groundspeed = _hypot(frame.velocity_n, frame.velocity_e)
+        heading = frame.yaw * RAD_TO_DEG
+        alt = frame.alt
+        climb = -frame.velocity_d
         return _VfrHud(
             0.0,
-            f32(math.hypot(frame.velocity_n, frame.velocity_e)),
-            wrap_deg(frame.yaw),
+            groundspeed if groundspeed <= FLT_MAX else NAN,  # never negative
+            round(heading) % 360 if -_INF < heading < _INF else wrap_deg(frame.yaw),
             0,
-            f32(frame.alt),
-            f32(-frame.velocity_d),
+            alt if -FLT_MAX <= alt <= FLT_MAX else NAN,
+            climb if -FLT_MAX <= climb <= FLT_MAX else NAN,
         )
 
     def _altitude_message(self, frame: NavFrame, now: float, home: float | None) -> MAVLinkMessage:
@@ -500,44 +545,32 @@ class Translator:
     def _global_position_int(
         self, frame: NavFrame, boot_ms: int, lat_e7: int, lon_e7: int, home: float | None
     ) -> MAVLinkMessage:
-        alt = frame.alt
-        relative = (
-            clamp_int((alt - home) * 1000.0, INT32_MIN, INT32_MAX, 0) if home is not None else 0
-        )
+        alt = frame.alt * 1000.0
+        relative = 0
+        if home is not None:
+            relative = (frame.alt - home) * 1000.0
+            relative = (
+                round(relative)
+                if _INT32_LO <= relative <= _INT32_HI
+                else clamp_int(relative, INT32_MIN, INT32_MAX, 0)
+            )
+        vx = frame.velocity_n * 100.0
+        vy = frame.velocity_e * 100.0
+        vz = frame.velocity_d * 100.0
+        hdg = frame.yaw * RAD_TO_CDEG
         return _GlobalPositionInt(
             boot_ms,
             lat_e7,
             lon_e7,
-            clamp_int(alt * 1000.0, INT32_MIN, INT32_MAX, 0),
+            round(alt)
+            if _INT32_LO <= alt <= _INT32_HI
+            else clamp_int(alt, INT32_MIN, INT32_MAX, 0),
             relative,
-            clamp_int(frame.velocity_n * 100.0, INT16_MIN, INT16_MAX, 0),
-            clamp_int(frame.velocity_e * 100.0, INT16_MIN, INT16_MAX, 0),
-            clamp_int(frame.velocity_d * 100.0, INT16_MIN, INT16_MAX, 0),
-            wrap_cdeg(frame.yaw),
+            round(vx) if _INT16_LO <= vx <= _INT16_HI else clamp_int(vx, INT16_MIN, INT16_MAX, 0),
+            round(vy) if _INT16_LO <= vy <= _INT16_HI else clamp_int(vy, INT16_MIN, INT16_MAX, 0),
+            round(vz) if _INT16_LO <= vz <= _INT16_HI else clamp_int(vz, INT16_MIN, INT16_MAX, 0),
+            round(hdg) % 36000 if -_INF < hdg < _INF else wrap_cdeg(frame.yaw),
         )
-
-    def _maybe_gps_raw_int(
-        self,
-        frame: NavFrame,
-        now: float,
-        unix_now: float,
-        fix: int,
-        lat_e7: int,
-        lon_e7: int,
-        out: list[MAVLinkMessage],
-    ) -> None:
-        """GPS_RAW_INT when the GPS part changed (rate permitting) or a keepalive is due."""
-        part = _gps_part(frame)
-        send = part != self._gps_sent and self._gps_raw.ready(now)
-        if send:
-            self._gps_keepalive.restart(now)
-        elif self._gps_keepalive.ready(now):
-            # Book the rate limiter too, so a change just after this one waits its turn.
-            self._gps_raw.restart(now)
-            send = True
-        if send:
-            self._gps_sent = part
-            out.append(self._gps_raw_int(frame, unix_now, fix, lat_e7, lon_e7))
 
     def _gps_raw_int(
         self, frame: NavFrame, unix_now: float, fix: int, lat_e7: int, lon_e7: int

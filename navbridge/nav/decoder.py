@@ -35,13 +35,15 @@ from navbridge.nav.frames import (
     Frame,
     MagCalCommand,
     MagCalStatus,
-    NavFrame,
 )
 from navbridge.nav.framing import HEADER, MIN_FRAME_LENGTH
+from navbridge.nav.layout import Layout
 
 # Compact the buffer once this many consumed bytes sit at its front.
 _COMPACT_AT = 4096
 _adler32 = zlib.adler32
+_HEADER_0, _HEADER_1 = HEADER
+_Bytes = bytes | bytearray | memoryview
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,17 +53,26 @@ class FrameType:
     frame_id: int
     min_length: int  # shorter frames are rejected as bad length
     lengths: tuple[int, ...]  # the documented lengths; others at or above min_length decode
-    decode: Callable[[bytearray, int, int], Frame]  # (buffer, payload offset, N) -> frame
+    decode: Callable[[_Bytes, int, int], Frame]  # (buffer, payload offset, N) -> frame
+    # When ``decode`` is a layout's build: its builders of the documented lengths, (buffer,
+    # payload offset) -> frame, called directly without build's look-up of the length.
+    builders: Mapping[int, Callable[[_Bytes, int], Frame]] = field(
+        init=False, repr=False, compare=False
+    )
 
-
-def _decode_nav(buf: bytearray, offset: int, length: int) -> NavFrame:
-    return NAV_LAYOUT.build(buf, offset, length)  # type: ignore[no-any-return]
+    def __post_init__(self) -> None:
+        # Derived here, so a FrameType made with another decode (dataclasses.replace) has none.
+        layout = getattr(self.decode, "__self__", None)
+        builders = {}
+        if isinstance(layout, Layout) and getattr(self.decode, "__func__", None) is Layout.build:
+            builders = {n: layout.builder(n) for n in self.lengths}
+        object.__setattr__(self, "builders", builders)
 
 
 _COMPASS_SIZE = COMPASS_LAYOUT.size
 
 
-def _decode_magcal_status(buf: bytearray, offset: int, length: int) -> MagCalStatus:
+def _decode_magcal_status(buf: _Bytes, offset: int, length: int) -> MagCalStatus:
     states = tuple(
         CompassCalState(*COMPASS_LAYOUT.unpack(buf, offset + i * _COMPASS_SIZE, 0))
         for i in range(3)
@@ -69,11 +80,11 @@ def _decode_magcal_status(buf: bytearray, offset: int, length: int) -> MagCalSta
     return MagCalStatus(states)  # type: ignore[arg-type]
 
 
-def _decode_magcal_command(buf: bytearray, offset: int, length: int) -> MagCalCommand:
+def _decode_magcal_command(buf: _Bytes, offset: int, length: int) -> MagCalCommand:
     return MagCalCommand(buf[offset])
 
 
-NAV = FrameType(NAV_FRAME_ID, NAV_LENGTH_LEGACY, NAV_LENGTHS, _decode_nav)
+NAV = FrameType(NAV_FRAME_ID, NAV_LENGTH_LEGACY, NAV_LENGTHS, NAV_LAYOUT.build)
 MAGCAL_STATUS = FrameType(
     MAGCAL_STATUS_ID, MAGCAL_STATUS_LENGTH, (MAGCAL_STATUS_LENGTH,), _decode_magcal_status
 )
@@ -137,7 +148,33 @@ class FrameDecoder:
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Add ``data`` and return the frames it completed, in stream order."""
         stats = self.stats
-        stats.bytes_received += len(data)
+        length = len(data)
+        if not self._buf and length >= MIN_FRAME_LENGTH and data[2] == length:
+            # The usual read: nothing pending and exactly one frame, decoded where it lies. What
+            # the loop below would do with it, minus copying it in and out of the buffer; the
+            # checksum from Adler-32 over all of it (see below), less the checksum's own bytes.
+            ftype = self._types.get(data[3])
+            if (
+                ftype is not None
+                and data[0] == _HEADER_0
+                and data[1] == _HEADER_1
+                and length >= ftype.min_length
+                and (_adler32(data) & 0xFFFF) - 1 - data[-2] - data[-1]
+                == (data[-2] | data[-1] << 8)
+            ):
+                stats.bytes_received += length
+                build = ftype.builders.get(length)
+                if build is not None:
+                    frame = build(data, 4)
+                else:
+                    if length not in ftype.lengths:
+                        stats.odd_length += 1
+                    frame = ftype.decode(data, 4, length)
+                frames = stats.frames
+                frames[ftype.frame_id] = frames.get(ftype.frame_id, 0) + 1
+                stats.bytes_decoded += length
+                return [frame]
+        stats.bytes_received += length
         buf = self._buf
         buf += data
         pos = self._pos
@@ -180,9 +217,13 @@ class FrameDecoder:
                 stats.bytes_skipped += length
                 pos += length
                 continue
-            if length not in ftype.lengths:
-                stats.odd_length += 1
-            out.append(ftype.decode(buf, pos + 4, length))
+            build = ftype.builders.get(length)
+            if build is not None:
+                out.append(build(buf, pos + 4))
+            else:
+                if length not in ftype.lengths:
+                    stats.odd_length += 1
+                out.append(ftype.decode(buf, pos + 4, length))
             frames = stats.frames
             frames[ftype.frame_id] = frames.get(ftype.frame_id, 0) + 1
             stats.bytes_decoded += length
