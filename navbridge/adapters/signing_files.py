@@ -95,6 +95,10 @@ class SigningService:
             self._next_save = now + SAVE_INTERVAL
             self.save()
 
+    def next_due(self) -> float:
+        """When :meth:`tick` next has to save (it also advances the timestamp whenever called)."""
+        return self._next_save
+
     def save(self) -> None:
         try:
             write_atomic(self.path, self.state.dump())

@@ -2,8 +2,9 @@
 
 A sans-I/O state machine in the manner of h11: it is handed commands, 0xA1 frames and the time,
 and returns the MAVLink messages to send to the ground stations and the 0xCC actions to send to
-the device. It never reads a clock; the daemon calls :meth:`MagCalMachine.tick` at 20 Hz or more
-(or at :meth:`MagCalMachine.next_deadline`) for the delayed start, the polls and the timeout. ::
+the device. It never reads a clock; the daemon calls :meth:`MagCalMachine.tick` at
+:meth:`MagCalMachine.next_deadline` (and whenever it wakes for something else) for the delayed
+start, the polls and the timeout. ::
 
     machine = MagCalMachine(config.magcal)
     result, out = machine.command(MAV_CMD_DO_START_MAG_CAL, params, now)   # -> COMMAND_ACK

@@ -18,6 +18,9 @@ average rate is unaffected, since the schedule still advances by one period per 
 When calls stop for longer than a period (the device went silent), the schedule restarts at the
 next call instead of bursting to catch up, and a clock that runs backwards by more than a
 period restarts it as well.
+
+A caller that is not called at a steady pace but wakes for the slots themselves asks
+:meth:`next_due` when the next one is.
 """
 
 from __future__ import annotations
@@ -73,6 +76,17 @@ class RateLimiter:
         # First call, a gap longer than a period, or time running backwards.
         self._due = now + period
         return True
+
+    def next_due(self, now: float) -> float | None:
+        """The next slot, for a caller that chooses when to call (the daemon's periodic messages,
+        which it wakes for): None for "never", ``now`` when the next call sends whenever it comes
+        ("every call", or no schedule yet). Reads the schedule only; nothing is booked."""
+        if self.never:
+            return None
+        due = self._due
+        if self.always or due is None:
+            return now
+        return due
 
     def restart(self, now: float) -> None:
         """Book the next slot one period after ``now`` (a send made outside this schedule)."""

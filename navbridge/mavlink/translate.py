@@ -2,10 +2,11 @@
 
 The caller passes every time in: ``now`` (monotonic seconds) and ``unix_now`` (the host's UTC
 wall clock, used only to resolve the 10-bit GPS week). ``on_frame`` answers each NavFrame with the
-messages it causes; ``tick``, called about every 100 ms, answers with the periodic ones and with
-what the passage of time reveals (silence). Every message returned packs: see ``units.py`` for
-how values are kept within their fields (integers rounded, clamped, NaN/±inf to the field's
-"unknown"; floats that are not finite become NaN).
+messages it causes; ``tick`` answers with the periodic ones and with what the passage of time
+reveals (silence), and ``next_due`` says when ``tick`` next has something to do, so that the
+daemon sleeps until then instead of ticking at a fixed rate. Every message returned packs: see
+``units.py`` for how values are kept within their fields (integers rounded, clamped, NaN/±inf
+to the field's "unknown"; floats that are not finite become NaN).
 
 Per frame, each at most at its configured rate (``RatesConfig``; ``inf`` = every frame):
 
@@ -50,7 +51,9 @@ GPS time (``gpstime.py``): the clock fields are trusted once the device has repo
 since the translator started or came back from silence; before that a receiver's clock fields
 are unspecified (typically zeros, which would resolve to a confident but wrong date).
 
-Periodic, from ``tick`` at their configured rates (default 1 Hz):
+Periodic, from ``tick`` at their configured rates (default 1 Hz), each at its slot and never
+before it (whatever else a tick came for); at most one per PERIODIC_MIN_INTERVAL, so "every
+frame" or a rate above 20 Hz means 20 Hz, as it did when the daemon ticked at a fixed 20 Hz:
 
 - HEARTBEAT (``identity.py``): system_status BOOT while the AHRS initialises (state 0), ACTIVE
   when normal (1), CRITICAL when in error (2 or an undocumented 3..7), when the device is silent,
@@ -177,8 +180,16 @@ _LIMITER_ATTRS = {
 # "At least once a second" for GPS_RAW_INT, whatever changes.
 GPS_RAW_MIN_RATE = 1.0
 
-# The window over which the frame rate of ``summary`` is measured.
+# The window over which the frame rate of ``summary`` is measured. Closed by frames and by
+# ticks, which come at least at the heartbeat's rate: it has no deadline of its own.
 RATE_WINDOW = 1.0
+
+# The periodic messages' shortest interval: "every frame" (inf) or a rate above 20 Hz gives one
+# per 50 ms, what the daemon's former fixed 20 Hz tick gave them (and not a wake-up per ms).
+PERIODIC_MIN_INTERVAL = 0.05
+# A tick this close before a slot takes it: float rounding of a time computed one way and a
+# slot computed another must not push a message to the next tick.
+SLOT_EARLY = 1e-3
 
 _FAULTS = (
     (STATE_COMPASS_FAULT, "compass"),
@@ -272,6 +283,9 @@ class Translator:
         self._silent = False
         self._silence_reported = False
         self._silence_ref = boot_time  # silence is counted from here or the last frame
+        self._tick_at = boot_time  # the latest tick
+        # No periodic message before this: PERIODIC_MIN_INTERVAL after the latest one.
+        self._periodic_floor = -math.inf
 
         # Frame rate over RATE_WINDOW, and the decoder counters at the previous SYS_STATUS.
         self._window_start = boot_time
@@ -642,29 +656,75 @@ class Translator:
     def tick(
         self, now: float, unix_now: float, connected: bool, stats: DecoderStats
     ) -> list[MAVLinkMessage]:
-        """The periodic messages due at ``now``, and STATUSTEXTs for link changes."""
+        """The periodic messages due at ``now``, and STATUSTEXTs for link changes.
+
+        Any moment will do: a tick that comes for something else (a calibration poll, a change
+        of the serial port) sends no periodic message before its slot."""
         out: list[MAVLinkMessage] = []
         self._now = now
+        self._tick_at = now
         if now - self._window_start >= RATE_WINDOW:
             self._close_rate_window(now)
         if connected != self._connected:
             self._on_connection_change(connected, now, out)
-        if connected and not self._silence_reported:
-            last = self._last_frame_at
-            since = max(self._silence_ref, last) if last is not None else self._silence_ref
-            if now - since >= self._silent_timeout:
-                self._silence_reported = True
-                if not self._silent:
-                    self._go_silent()
-                text = f"NAV: no data from device for {self._silent_timeout:g} s"
-                out.append(self.statustext(text, SEVERITY_CRITICAL))
-        if self._heartbeat.ready(now):
+        if (
+            connected
+            and not self._silence_reported
+            and now - self._silence_since() >= self._silent_timeout
+        ):
+            self._silence_reported = True
+            if not self._silent:
+                self._go_silent()
+            text = f"NAV: no data from device for {self._silent_timeout:g} s"
+            out.append(self.statustext(text, SEVERITY_CRITICAL))
+        # The floor as it was before this tick: messages due together all go out together.
+        floor = self._periodic_floor
+        sent = len(out)
+        if self._slot(self._heartbeat, now, floor):
             out.append(self.identity.heartbeat(self._system_status()))
-        if self._sys_status.ready(now):
+        if self._slot(self._sys_status, now, floor):
             out.append(self._sys_status_message(stats))
-        if self._system_time.ready(now):
+        if self._slot(self._system_time, now, floor):
             out.append(_SystemTime(self._unix_usec(now), self._boot_ms(now)))
+        if len(out) > sent:
+            self._periodic_floor = now + PERIODIC_MIN_INTERVAL
         return out
+
+    def _slot(self, limiter: RateLimiter, now: float, floor: float) -> bool:
+        """A periodic message's limiter asked only at or after its slot (see ``tick``)."""
+        due = limiter.next_due(now)
+        if due is None or now < max(due, floor) - SLOT_EARLY:
+            return False
+        return limiter.ready(now)
+
+    def next_due(self, now: float) -> float | None:
+        """When :meth:`tick` next has something to do, as of the latest ``tick`` or ``on_frame``
+        (``now`` is the present, for a schedule not started yet); None: nothing until the serial
+        port opens. Nothing is booked, and the answer only changes with a frame, a tick or a
+        change of rate or timeout.
+
+        That is the earliest periodic slot; while the port is open, the moment the device counts
+        as silent; and while it is silent, a look every ``silent_timeout``: the frame that ends
+        a silence wakes nobody, and if the device stops again its silence must still be reported
+        on time (the look finds the new deadline)."""
+        due = math.inf
+        for limiter in (self._heartbeat, self._sys_status, self._system_time):
+            slot = limiter.next_due(now)
+            if slot is not None and slot < due:
+                due = slot
+        if due < self._periodic_floor:
+            due = self._periodic_floor
+        if self._connected:
+            if not self._silence_reported:
+                due = min(due, self._silence_since() + self._silent_timeout)
+            else:
+                due = min(due, self._tick_at + self._silent_timeout)
+        return None if due == math.inf else due
+
+    def _silence_since(self) -> float:
+        """Silence is counted from the latest frame, or from the port's opening if later."""
+        last = self._last_frame_at
+        return max(self._silence_ref, last) if last is not None else self._silence_ref
 
     def _on_connection_change(self, connected: bool, now: float, out: list[MAVLinkMessage]) -> None:
         self._connected = connected

@@ -2,7 +2,8 @@
 
 A UART at the wrong rate does not go quiet: it delivers bytes, all garbage. So "bytes keep
 arriving but no frame decodes" is the sign of a unit set to another rate (or of a line that is
-not a NAV unit at all). Two parts watch for it, both fed the decoder's counters at every tick:
+not a NAV unit at all). Two parts watch for it, both fed the decoder's counters at every tick,
+and each saying when it next wants one (``next_due``):
 
 - :class:`WrongBaudDetector`, for a fixed ``serial.baud``: says so once per episode (re-armed by
   the next decoded frame or a reconnect), so the log gets one line, not one per tick.
@@ -20,6 +21,12 @@ unit) starts there and is normally locked within two frames. It is not written t
 would need a state directory and a writable disk, for a search that costs at most
 ``len(BAUD_RATES) * DWELL`` seconds at start; the log line that reports the rate found suggests
 setting it in the configuration instead.
+
+Looks: a settled line (a fixed rate, or a rate locked) is looked at every :data:`WATCH_INTERVAL`,
+so a wrong rate is reported at most that much after its window; a hunt that has bytes to judge
+is looked at every :data:`HUNT_INTERVAL`, so a rate is left soon after it has had its chance. A
+connected line is never left unlooked-at for longer than WATCH_INTERVAL, and a closed one needs
+no look until it opens.
 """
 
 from __future__ import annotations
@@ -39,6 +46,9 @@ LOCK_FRAMES = 2
 # The fixed-rate detector: this long with at least this many bytes and no frame.
 WRONG_BAUD_WINDOW = 3.0
 WRONG_BAUD_MIN_BYTES = 16
+# The longest between two looks at a connected line, and the pace of a hunt with bytes to judge.
+WATCH_INTERVAL = 1.0
+HUNT_INTERVAL = 0.05
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,6 +73,15 @@ class _Window:
         return stats.bytes_received - self.bytes, stats.frames_decoded - self.frames
 
 
+def _next_look(looked_at: float, window_end: float | None) -> float:
+    """The next look at a settled line: WATCH_INTERVAL after the last, or at the end of the
+    window (``window_end``, None: no report pending) if that is sooner and still to come."""
+    due = looked_at + WATCH_INTERVAL
+    if window_end is not None and looked_at < window_end < due:
+        return window_end
+    return due
+
+
 class WrongBaudDetector:
     """For a fixed rate (``baud``, never changed): one note when bytes arrive but no frame
     decodes; see the module docstring."""
@@ -78,8 +97,21 @@ class WrongBaudDetector:
         self.min_bytes = min_bytes
         self._since: _Window | None = None  # None while disconnected
         self._reported = False
+        self._looked_at = 0.0
+
+    def next_due(self, now: float, stats: DecoderStats, connected: bool) -> float | None:
+        """When :meth:`tick` wants to look next: None while disconnected (the port opening is
+        the next event), ``now`` before its first look, then within WATCH_INTERVAL, and at the
+        end of the window if that comes sooner (after it, bytes may still be too few: looks)."""
+        if not connected:
+            return None
+        since = self._since
+        if since is None:
+            return now
+        return _next_look(self._looked_at, None if self._reported else since.start + self.window)
 
     def tick(self, now: float, stats: DecoderStats, connected: bool) -> LineNote | None:
+        self._looked_at = now
         if not connected:
             self._since = None
             return None
@@ -128,11 +160,29 @@ class BaudHunter:
         self.switches = 0
         self._window: _Window | None = None  # None while disconnected
         self._silent_since: _Window | None = None  # while locked: since the last frame
+        self._looked_at = 0.0
 
     def _next(self) -> int:
         return self.rates[(self.rates.index(self.baud) + 1) % len(self.rates)]
 
+    def next_due(self, now: float, stats: DecoderStats, connected: bool) -> float | None:
+        """When :meth:`tick` wants to look next: None while disconnected, ``now`` before its
+        first look; locked, as WrongBaudDetector; hunting, every HUNT_INTERVAL while there are
+        bytes to judge, and within WATCH_INTERVAL while none arrive (a silent unit: nothing to
+        judge, and bytes that start to arrive wake nobody)."""
+        if not connected:
+            return None
+        window = self._window
+        if window is None:
+            return now
+        if self.locked:
+            assert self._silent_since is not None
+            return _next_look(self._looked_at, self._silent_since.start + WRONG_BAUD_WINDOW)
+        nbytes, _ = window.counts(stats)
+        return self._looked_at + (HUNT_INTERVAL if nbytes else WATCH_INTERVAL)
+
     def tick(self, now: float, stats: DecoderStats, connected: bool) -> LineNote | None:
+        self._looked_at = now
         if not connected:
             if self._window is not None and self.good is not None:
                 # Reopen at the rate that worked: most reconnects are the same unit.

@@ -1,0 +1,234 @@
+"""Deadline scheduling: each sans-I/O part says when it next has something to do (``next_due``,
+the time passed in), and the daemon sleeps until the earliest. These drive the parts the way the
+scheduler does, waking only at the deadlines they give, on a clock the test owns: the periodic
+messages keep their drift-free slots, silence is reported on time, the baud hunt still finds its
+rate.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable
+
+import pytest
+from test_baud import Line
+from test_translate import BOOT, UNIX, nav, of_type, over_the_wire, stats, texts, translator, wire
+
+from navbridge.mavlink.dialect import MAVLinkMessage
+from navbridge.mavlink.rates import RateLimiter
+from navbridge.mavlink.translate import PERIODIC_MIN_INTERVAL, Translator
+from navbridge.nav.baud import (
+    HUNT_INTERVAL,
+    WATCH_INTERVAL,
+    WRONG_BAUD_WINDOW,
+    BaudHunter,
+    WrongBaudDetector,
+)
+from navbridge.nav.decoder import FrameDecoder
+
+# -- RateLimiter.next_due ---------------------------------------------------------------------
+
+
+def test_a_limiter_says_when_its_next_slot_is() -> None:
+    assert RateLimiter(0.0).next_due(5.0) is None
+    assert RateLimiter(math.inf).next_due(5.0) == 5.0
+    limiter = RateLimiter(2.0)
+    assert limiter.next_due(5.0) == 5.0  # no schedule yet: the next call sends
+    assert limiter.ready(5.0)
+    assert limiter.next_due(5.1) == 5.5
+    assert limiter.next_due(5.1) == 5.5  # asking books nothing
+    assert limiter.ready(5.5)
+    assert limiter.next_due(5.5) == 6.0
+    limiter.restart(7.2)
+    assert limiter.next_due(7.2) == pytest.approx(7.7)
+    limiter.reset()
+    assert limiter.next_due(8.0) == 8.0
+
+
+# -- Translator.next_due ----------------------------------------------------------------------
+
+
+def run_at_deadlines(
+    t: Translator,
+    until: float,
+    frames_until: float = -math.inf,
+    frame_hz: float = 10.0,
+    connected: Callable[[float], bool] = lambda _now: True,
+) -> tuple[list[tuple[float, MAVLinkMessage]], int]:
+    """Tick ``t`` only at its deadlines from BOOT to ``until``, with frames at ``frame_hz``
+    before ``frames_until``: the (time, message) pairs sent, and how many ticks it took."""
+    out: list[tuple[float, MAVLinkMessage]] = []
+    now = BOOT
+    next_frame = BOOT + 0.05
+    due: float | None = BOOT
+    ticks = 0
+    while True:
+        wake = due if due is not None else math.inf
+        if next_frame < frames_until and next_frame < wake:
+            now = next_frame
+            out += [(now, m) for m in over_the_wire(t.on_frame(wire(nav()), now, UNIX))]
+            next_frame += 1.0 / frame_hz
+            continue
+        if wake > until:
+            return out, ticks
+        now = wake
+        ticks += 1
+        out += [(now, m) for m in over_the_wire(t.tick(now, UNIX, connected(now), stats()))]
+        due = t.next_due(now)
+        assert due is None or due > now, "a deadline in the past would spin"
+
+
+def times_of(sent: list[tuple[float, MAVLinkMessage]], name: str) -> list[float]:
+    return [at for at, m in sent if m.get_type() == name]
+
+
+def test_at_its_deadlines_the_heartbeat_keeps_a_drift_free_1hz() -> None:
+    t = translator()
+    sent, ticks = run_at_deadlines(t, until=BOOT + 60.5, frames_until=BOOT + 60.5)
+    beats = times_of(sent, "HEARTBEAT")
+    assert len(beats) == 61
+    assert beats == pytest.approx([BOOT + i for i in range(61)])  # slots from the first
+    assert times_of(sent, "SYS_STATUS") == beats
+    assert times_of(sent, "SYSTEM_TIME") == beats
+    # Frames at 10 Hz keep pushing the silence deadline on: a tick for it now and then, no more.
+    assert ticks <= 2 * 61
+
+
+def test_an_idle_translator_is_ticked_once_a_second() -> None:
+    t = translator()
+    sent, ticks = run_at_deadlines(t, until=BOOT + 60.5)
+    assert len(times_of(sent, "HEARTBEAT")) == 61
+    # The silence at BOOT + 1 s is the one tick that is not a heartbeat's.
+    assert ticks <= 62
+    assert texts([m for _, m in sent]) == ["NAV: no data from device for 1 s"]
+
+
+def test_silence_is_reported_silent_timeout_after_the_last_frame() -> None:
+    t = translator()
+    sent, _ = run_at_deadlines(t, until=BOOT + 5.0, frames_until=BOOT + 2.33)
+    silence = [at for at, m in sent if m.get_type() == "STATUSTEXT" and "no data" in m.text]
+    last_frame = max(at for at, m in sent if m.get_type() == "ATTITUDE")
+    assert silence == [pytest.approx(last_frame + 1.0)]
+
+
+def test_a_short_burst_after_a_silence_is_reported_on_time() -> None:
+    # Frames resume and stop between two looks: the frame that ends the silence wakes nobody,
+    # the look every silent_timeout finds the new deadline.
+    t = translator(heartbeat=0.2)
+    t.silent_timeout = 0.5
+    t.tick(BOOT, UNIX, True, stats())
+    t.tick(BOOT + 0.5, UNIX, True, stats())  # silent
+    assert t.next_due(BOOT + 0.5) == pytest.approx(BOOT + 1.0)  # the look
+    t.on_frame(wire(nav()), BOOT + 0.7, UNIX)
+    assert t.next_due(BOOT + 0.7) == pytest.approx(BOOT + 1.0)  # unchanged: nobody woken
+    assert texts(over_the_wire(t.tick(BOOT + 1.0, UNIX, True, stats()))) == []
+    assert t.next_due(BOOT + 1.0) == pytest.approx(BOOT + 1.2)  # 0.5 s after the frame
+    msgs = over_the_wire(t.tick(BOOT + 1.2, UNIX, True, stats()))
+    assert texts(msgs) == ["NAV: no data from device for 0.5 s"]
+
+
+def test_a_tick_that_comes_early_for_something_else_sends_no_periodic_message() -> None:
+    t = translator()
+    assert of_type(over_the_wire(t.tick(BOOT, UNIX, True, stats())), "HEARTBEAT")
+    for early in (BOOT + 0.3, BOOT + 0.6, BOOT + 0.99):
+        assert over_the_wire(t.tick(early, UNIX, True, stats())) == []
+    assert of_type(over_the_wire(t.tick(BOOT + 1.0, UNIX, True, stats())), "HEARTBEAT")
+    assert t.next_due(BOOT + 1.0) == pytest.approx(BOOT + 2.0)
+
+
+def test_a_new_rate_is_due_at_once() -> None:
+    t = translator()
+    t.tick(BOOT, UNIX, True, stats())
+    assert t.next_due(BOOT + 0.2) == pytest.approx(BOOT + 1.0)
+    t.set_rate("heartbeat", 4.0)
+    assert t.next_due(BOOT + 0.2) == BOOT + 0.2
+    msgs = over_the_wire(t.tick(BOOT + 0.2, UNIX, True, stats()))
+    assert [m.get_type() for m in msgs] == ["HEARTBEAT"]
+    assert t.next_due(BOOT + 0.2) == pytest.approx(BOOT + 0.45)
+
+
+@pytest.mark.parametrize("hz", [math.inf, 1000.0])
+def test_a_periodic_message_faster_than_20hz_goes_at_20hz(hz: float) -> None:
+    # What the former fixed 20 Hz tick gave "every frame" and fast rates: never a tick per ms.
+    t = translator(heartbeat=hz)
+    sent, ticks = run_at_deadlines(t, until=BOOT + 10.0 - 1e-9)
+    beats = times_of(sent, "HEARTBEAT")
+    assert len(beats) == pytest.approx(10.0 / PERIODIC_MIN_INTERVAL, abs=1)
+    gaps = [b - a for a, b in itertools.pairwise(beats)]
+    assert min(gaps) >= PERIODIC_MIN_INTERVAL - 1e-9
+    assert ticks <= len(beats) + 2
+
+
+def test_while_the_port_is_lost_only_the_periodic_messages_are_due() -> None:
+    t = translator()
+    t.tick(BOOT, UNIX, False, stats())
+    assert t.next_due(BOOT) == pytest.approx(BOOT + 1.0)
+    t.silent_timeout = 0.1  # no silence to time while there is no port
+    assert t.next_due(BOOT) == pytest.approx(BOOT + 1.0)
+    t.tick(BOOT + 0.5, UNIX, True, stats())  # reopened: the device has silent_timeout
+    assert t.next_due(BOOT + 0.5) == pytest.approx(BOOT + 0.6)
+
+
+def test_nothing_due_means_none() -> None:
+    t = translator(heartbeat=0.0, sys_status=0.0, system_time=0.0)
+    t.tick(BOOT, UNIX, False, stats())
+    assert t.next_due(BOOT) is None
+
+
+# -- the line watch -----------------------------------------------------------------------------
+
+
+def test_the_wrong_baud_detector_looks_every_watch_interval_and_at_its_window() -> None:
+    detector = WrongBaudDetector(115200)
+    idle = FrameDecoder().stats
+    assert detector.next_due(0.0, idle, False) is None
+    assert detector.next_due(0.0, idle, True) == 0.0
+    detector.tick(0.0, idle, True)
+    assert detector.next_due(0.0, idle, True) == WATCH_INTERVAL
+    detector.tick(2.5, idle, True)
+    assert detector.next_due(2.5, idle, True) == WRONG_BAUD_WINDOW  # the window ends first
+    detector.tick(3.0, idle, True)
+    # Past the window without the bytes for a report: looks go on, never a deadline behind.
+    assert detector.next_due(3.0, idle, True) == 3.0 + WATCH_INTERVAL
+
+
+def test_the_wrong_baud_warning_comes_at_its_deadlines() -> None:
+    detector = WrongBaudDetector(115200)
+    line = Line(57600)
+    due: float | None = 0.0
+    notes = []
+    while line.now < 20.0:
+        line.step(115200, 0.01)
+        if due is not None and line.now >= due:
+            note = detector.tick(line.now, line.decoder.stats, True)
+            notes += [] if note is None else [(line.now, note)]
+            due = detector.next_due(line.now, line.decoder.stats, True)
+    assert len(notes) == 1
+    assert notes[0][0] <= WRONG_BAUD_WINDOW + WATCH_INTERVAL
+
+
+def test_a_hunt_looks_fast_only_while_there_are_bytes_to_judge() -> None:
+    hunter = BaudHunter()
+    decoder = FrameDecoder()
+    assert hunter.next_due(0.0, decoder.stats, False) is None
+    hunter.tick(0.0, decoder.stats, True)
+    assert hunter.next_due(0.0, decoder.stats, True) == WATCH_INTERVAL  # a silent line
+    decoder.feed(b"\x55" * 40)
+    assert hunter.next_due(0.0, decoder.stats, True) == HUNT_INTERVAL
+
+
+def test_a_hunt_at_its_deadlines_finds_the_rate_and_then_looks_slowly() -> None:
+    hunter = BaudHunter()
+    line = Line(460800)
+    due: float | None = 0.0
+    ticks = 0
+    while line.now < 30.0 and not hunter.locked:
+        line.step(hunter.baud, 0.01)
+        if due is not None and line.now >= due:
+            ticks += 1
+            hunter.tick(line.now, line.decoder.stats, True)
+            due = hunter.next_due(line.now, line.decoder.stats, True)
+    assert hunter.locked and hunter.baud == 460800
+    assert line.now < 10.0
+    assert due == pytest.approx(line.now + WATCH_INTERVAL)
