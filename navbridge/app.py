@@ -6,6 +6,12 @@ in ``nav/`` and ``mavlink/`` are handed bytes, messages and the time, and return
     serial bytes -> FrameDecoder -> NavFrame  -> Translator      -> MAVLink -> every endpoint
                                  -> 0xA1      -> MagCalMachine   -> MAVLink -> every endpoint
     endpoint datagrams -> MAVLink parser -> CommandHandler -> COMMAND_ACK, 0xCC -> serial
+
+The periodic work (1 Hz messages, silence, calibration polls, the line watch, housekeeping) has
+no fixed tick: each sans-I/O part says when it next has something to do, and the scheduler
+sleeps until the earliest of those deadlines. What can bring a deadline forward wakes it: the
+serial port opening or closing, a command or parameter from a ground station, an MQTT command.
+An idle daemon wakes about once a second (the heartbeat), with the rest riding on that wake.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ import asyncio
 import contextlib
 import gc
 import logging
+import math
 import signal
 import struct
 import time
@@ -51,10 +58,17 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("navbridge")
 
-# How often the periodic work runs: 1 Hz messages, calibration polls (5 Hz by default), silence.
+# The pace at which a replay (tools/replay.py) ticks the bridge on the capture's clock, which
+# the scheduler's real-time sleeps cannot follow at other speeds.
 TICK_INTERVAL = 0.05
 # How often the state is looked at: STATUS= when it changed, a log line per change of state.
 HEALTH_INTERVAL = 1.0
+# ... or up to this much sooner, so that it rides on a wake-up that comes for other work (the
+# heartbeat's) instead of costing one of its own.
+HEALTH_EARLY = 0.25
+# Sleeps end this much after the deadline: an event loop's timers may fire a little early
+# (uvloop's count whole milliseconds), and a wake-up just short of a deadline is one wasted.
+WAKE_LATE = 0.001
 
 
 class StartupError(Exception):
@@ -123,6 +137,7 @@ class Bridge:
             config.serial.port,
             self.line.baud,
             on_data=self.on_serial_data,
+            on_connected=self._on_connected,
             reconnect_interval=config.serial.reconnect_interval,
         )
         self.endpoints = [
@@ -153,6 +168,10 @@ class Bridge:
 
             self.mqtt = MqttService(self)
         self.health = Health(self)
+        # The scheduler's sleep (run()): the future it awaits, its timer and that timer's deadline.
+        self._waiter: asyncio.Future[None] | None = None
+        self._timer: asyncio.TimerHandle | None = None
+        self._armed_for = math.inf
 
     # -- device -> ground stations ------------------------------------------------------------
 
@@ -225,6 +244,7 @@ class Bridge:
     def apply_magcal(self, out: MagCalOutput) -> None:
         """Send a calibration output: its messages to every endpoint, its 0xCC to the device."""
         self._apply(out)
+        self._reschedule()  # a calibration started or ended: its polls are due, or no longer
 
     def _apply(self, out: MagCalOutput) -> None:
         # The device first: a report that says "autosaved" follows the 0x03 that saved it.
@@ -233,6 +253,7 @@ class Bridge:
         self.send(out.messages)
 
     def tick(self) -> None:
+        """The periodic work due now; any moment will do (each part sends nothing early)."""
         now = self.clock()
         self.send(
             self.translator.tick(now, self.wall_clock(), self.serial.connected, self.decoder.stats)
@@ -241,6 +262,20 @@ class Bridge:
         self._watch_line(now)
         if self.signing is not None:
             self.signing.tick(now, self.wall_clock())
+
+    def next_due(self, now: float) -> float | None:
+        """When :meth:`tick` next has something to do: the earliest of its parts' deadlines,
+        as of their latest tick; None when none has any (nothing until an event)."""
+        due = math.inf
+        for part in (
+            self.translator.next_due(now),
+            self.magcal.next_deadline(),
+            self.line.next_due(now, self.decoder.stats, self.serial.connected),
+            None if self.signing is None else self.signing.next_due(),
+        ):
+            if part is not None and part < due:
+                due = part
+        return None if due == math.inf else due
 
     def _watch_line(self, now: float) -> None:
         note = self.line.tick(now, self.decoder.stats, self.serial.connected)
@@ -293,6 +328,8 @@ class Bridge:
             for action in answer.device:
                 self.serial.write(encode_magcal_command(action))
             self.send(answer.messages)
+            # A rate, a timeout or a calibration may have changed: the deadlines with them.
+            self._reschedule()
 
     # -- running ------------------------------------------------------------------------------
 
@@ -314,10 +351,53 @@ class Bridge:
         if self.signing is not None:
             self.signing.save()
 
-    async def _ticker(self) -> None:
+    async def _scheduler(self, notifier: Notifier) -> None:
+        """The periodic work and the housekeeping, each when it is due: asleep until the
+        earliest deadline, or until :meth:`_wake`."""
+        loop = asyncio.get_running_loop()
+        housekeeping = _Housekeeping(self, notifier, self.clock())
         while True:
             self.tick()
-            await asyncio.sleep(TICK_INTERVAL)
+            now = self.clock()
+            housekeeping.run(now)
+            waiter = loop.create_future()
+            self._waiter = waiter
+            due = self.next_due(now)
+            self._arm(housekeeping.due if due is None else min(due, housekeeping.due), now)
+            try:
+                await waiter
+            finally:
+                self._waiter = None
+                if self._timer is not None:
+                    self._timer.cancel()
+                    self._timer = None
+
+    def _arm(self, due: float, now: float) -> None:
+        """(Re)set the scheduler's timer for ``due`` (on the bridge's clock; ``now`` is it)."""
+        if self._timer is not None:
+            self._timer.cancel()
+        self._armed_for = due
+        loop = asyncio.get_running_loop()
+        self._timer = loop.call_later(max(0.0, due - now) + WAKE_LATE, self._wake)
+
+    def _wake(self) -> None:
+        """End the scheduler's sleep: the periodic work runs now."""
+        waiter = self._waiter
+        if waiter is not None and not waiter.done():
+            waiter.set_result(None)
+
+    def _reschedule(self) -> None:
+        """Something may have brought a deadline forward: re-arm the timer if it did."""
+        if self._waiter is None:
+            return  # not asleep: the scheduler asks for the deadlines when it next sleeps
+        now = self.clock()
+        due = self.next_due(now)
+        if due is not None and due < self._armed_for:
+            self._arm(due, now)
+
+    def _on_connected(self, connected: bool) -> None:
+        # "serial port open/lost", the line watch's reset, a baud rate to apply: at once.
+        self._wake()
 
     def status_text(self) -> str:
         """The live state in a few words, for systemd's STATUS= and the periodic summary."""
@@ -339,34 +419,13 @@ class Bridge:
             due = max(due + interval, now)
             await asyncio.sleep(due - now)
 
-    async def _housekeeping(self, notifier: Notifier) -> None:
-        """STATUS= when the state changed, a log line per change, the periodic summary."""
-        summary_interval = self.config.summary_interval
-        last_status = self.status_text()
-        last_summary = self.clock()
-        self.health.start(last_summary)
-        self.health.changes()  # the state to compare with; startup is logged elsewhere
-        while True:
-            await asyncio.sleep(HEALTH_INTERVAL)
-            for level, line in self.health.changes():
-                log.log(level, "%s", line)
-            status = self.status_text()
-            if status != last_status:
-                notifier.status(status)
-                last_status = status
-            now = self.clock()
-            if summary_interval and now - last_summary >= summary_interval:
-                log.info("%s", self.summary_line())
-                last_summary = now
-
     async def run(self, stop: asyncio.Event, notifier: Notifier | None = None) -> None:
         """Run until ``stop`` is set; endpoints must be open."""
         notifier = notifier or Notifier({})
         async with asyncio.TaskGroup() as tg:
             tasks = [
                 tg.create_task(self.serial.run()),
-                tg.create_task(self._ticker()),
-                tg.create_task(self._housekeeping(notifier)),
+                tg.create_task(self._scheduler(notifier)),
             ]
             if notifier.watchdog_interval is not None:
                 tasks.append(tg.create_task(self._watchdog(notifier, notifier.watchdog_interval)))
@@ -380,6 +439,37 @@ class Bridge:
                 self.mqtt.stop()
             for task in tasks:
                 task.cancel()
+
+
+class _Housekeeping:
+    """STATUS= when the state changed, a log line per change, the periodic summary: every
+    HEALTH_INTERVAL or so, at the scheduler's wake-ups."""
+
+    def __init__(self, bridge: Bridge, notifier: Notifier, now: float) -> None:
+        self.bridge = bridge
+        self.notifier = notifier
+        self.last_status = bridge.status_text()
+        self.last_summary = now
+        self.due = now + HEALTH_INTERVAL
+        bridge.health.start(now)
+        bridge.health.changes()  # the state to compare with; startup is logged elsewhere
+
+    def run(self, now: float) -> None:
+        if now < self.due - HEALTH_EARLY:
+            return
+        # From now, not from the slot: it follows the wake-ups it rides on.
+        self.due = now + HEALTH_INTERVAL
+        bridge = self.bridge
+        for level, line in bridge.health.changes():
+            log.log(level, "%s", line)
+        status = bridge.status_text()
+        if status != self.last_status:
+            self.notifier.status(status)
+            self.last_status = status
+        summary_interval = bridge.config.summary_interval
+        if summary_interval and now - self.last_summary >= summary_interval:
+            log.info("%s", bridge.summary_line())
+            self.last_summary = now
 
 
 def _parser() -> mavlink.MAVLink:

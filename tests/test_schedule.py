@@ -2,7 +2,7 @@
 the time passed in), and the daemon sleeps until the earliest. These drive the parts the way the
 scheduler does, waking only at the deadlines they give, on a clock the test owns: the periodic
 messages keep their drift-free slots, silence is reported on time, the baud hunt still finds its
-rate.
+rate, and an idle bridge wakes about once a second.
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ import pytest
 from test_baud import Line
 from test_translate import BOOT, UNIX, nav, of_type, over_the_wire, stats, texts, translator, wire
 
+from navbridge.app import Bridge
+from navbridge.config import Config
 from navbridge.mavlink.dialect import MAVLinkMessage
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.translate import PERIODIC_MIN_INTERVAL, Translator
@@ -232,3 +234,37 @@ def test_a_hunt_at_its_deadlines_finds_the_rate_and_then_looks_slowly() -> None:
     assert hunter.locked and hunter.baud == 460800
     assert line.now < 10.0
     assert due == pytest.approx(line.now + WATCH_INTERVAL)
+
+
+# -- the Bridge ---------------------------------------------------------------------------------
+
+
+def test_an_idle_bridge_at_its_deadlines_wakes_about_once_a_second() -> None:
+    now = [BOOT]
+    bridge = Bridge(Config(), clock=lambda: now[0], wall_clock=lambda: UNIX + now[0] - BOOT)
+    bridge.serial.connected = True  # never run: no port
+    sent: list[tuple[float, str]] = []
+    bridge.sinks.append(lambda _buf, msg: sent.append((now[0], msg.get_type())))
+    wakes = 0
+    while now[0] < BOOT + 60.0:
+        bridge.tick()
+        due = bridge.next_due(now[0])
+        assert due is not None and due > now[0]
+        now[0] = due
+        wakes += 1
+    beats = [at for at, name in sent if name == "HEARTBEAT"]
+    assert len(beats) == 60
+    assert wakes <= 63  # the heartbeat's, the silence's, the line watch's first look
+
+
+def test_the_bridge_deadline_is_the_earliest_of_its_parts() -> None:
+    now = [BOOT]
+    bridge = Bridge(Config(), clock=lambda: now[0], wall_clock=lambda: UNIX)
+    bridge.serial.connected = True
+    bridge.tick()
+    assert bridge.next_due(BOOT) == pytest.approx(BOOT + 1.0)
+    # MAV_CMD_DO_START_MAG_CAL, every compass, no delay: the polls are due from now on.
+    _, out = bridge.magcal.command(42424, [0.0] * 7, BOOT + 0.1)
+    bridge.apply_magcal(out)  # not asleep: nothing to re-arm
+    poll = BOOT + 0.1 + 1.0 / bridge.magcal.poll_rate
+    assert bridge.next_due(BOOT + 0.1) == pytest.approx(poll)
