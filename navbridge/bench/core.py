@@ -21,6 +21,7 @@ SYSTEM_TIME from the ticks), measured three ways:
 from __future__ import annotations
 
 import io
+import math
 import tempfile
 import time
 from collections.abc import Callable
@@ -34,8 +35,13 @@ from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
 
-TICK_INTERVAL = 0.05  # as the daemon's (app.TICK_INTERVAL)
 UNIX_START = 1_700_000_000.0
+
+
+def next_tick(translator: Translator, now: float) -> float:
+    """When the daemon's scheduler ticks the translator next: at its next deadline."""
+    due = translator.next_due(now)
+    return math.inf if due is None else due
 
 
 @dataclass
@@ -75,13 +81,13 @@ def sent_messages(stream: FrameStream, count: int) -> list[list[MAVLinkMessage]]
     translator = Translator(config.mavlink, config.device, boot_time=0.0)
     stats = DecoderStats()
     per_frame: list[list[MAVLinkMessage]] = []
-    next_tick = 0.0
+    tick_at = 0.0
     for k in range(count):
         now = k / stream.rate
         out = translator.on_frame(stream.nav_frame(k), now, UNIX_START + now)
-        if now >= next_tick:
+        if now >= tick_at:
             out += translator.tick(now, UNIX_START + now, True, stats)
-            next_tick += TICK_INTERVAL
+            tick_at = next_tick(translator, now)
         per_frame.append(out)
     return per_frame
 
@@ -161,13 +167,13 @@ def translating(stream: FrameStream, count: int, repeat: int) -> float:
 
     def run() -> int:
         translator = Translator(config.mavlink, config.device, boot_time=0.0)
-        next_tick = 0.0
+        tick_at = 0.0
         for k, frame in enumerate(frames):
             now = k / stream.rate
             translator.on_frame(frame, now, UNIX_START + now)
-            if now >= next_tick:
+            if now >= tick_at:
                 translator.tick(now, UNIX_START + now, True, stats)
-                next_tick += TICK_INTERVAL
+                tick_at = next_tick(translator, now)
         return count
 
     return _best(run, repeat) / count / 1e3

@@ -68,7 +68,7 @@ class Step:
 @dataclass
 class DaemonResult:
     startup_s: float  # process start to the first HEARTBEAT datagram
-    idle_cpu_share: float  # no frames: the ticks alone
+    idle_cpu_share: float  # no frames: the scheduler's wake-ups alone
     peak_rss_mb: float  # VmHWM at the end
     rss_mb: float  # VmRSS at the end
     steps: list[Step] = field(default_factory=list)
