@@ -323,13 +323,14 @@ class Bridge:
                 log.error("could not handle %s: %s: %s", msg.get_type(), type(exc).__name__, exc)
                 log.debug("traceback", exc_info=True)
                 continue
+            # A rate (REQUEST_DATA_STREAM too, which has no answer), a timeout or a calibration
+            # may have changed: the deadlines with them.
+            self._reschedule()
             if answer is None:
                 continue
             for action in answer.device:
                 self.serial.write(encode_magcal_command(action))
             self.send(answer.messages)
-            # A rate, a timeout or a calibration may have changed: the deadlines with them.
-            self._reschedule()
 
     # -- running ------------------------------------------------------------------------------
 

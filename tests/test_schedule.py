@@ -7,6 +7,7 @@ rate, and an idle bridge wakes about once a second.
 
 from __future__ import annotations
 
+import asyncio
 import itertools
 import math
 from collections.abc import Callable
@@ -15,9 +16,10 @@ import pytest
 from test_baud import Line
 from test_translate import BOOT, UNIX, nav, of_type, over_the_wire, stats, texts, translator, wire
 
+from navbridge.adapters.notify import Notifier
 from navbridge.app import Bridge
 from navbridge.config import Config
-from navbridge.mavlink.dialect import MAVLinkMessage
+from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.translate import PERIODIC_MIN_INTERVAL, Translator
 from navbridge.nav.baud import (
@@ -268,3 +270,54 @@ def test_the_bridge_deadline_is_the_earliest_of_its_parts() -> None:
     bridge.apply_magcal(out)  # not asleep: nothing to re-arm
     poll = BOOT + 0.1 + 1.0 / bridge.magcal.poll_rate
     assert bridge.next_due(BOOT + 0.1) == pytest.approx(poll)
+
+
+# -- the scheduler's wake-ups -------------------------------------------------------------------
+
+
+async def _asleep(bridge: Bridge) -> asyncio.Task[None]:
+    """The bridge's scheduler, run until it sleeps after its first tick."""
+    task = asyncio.create_task(bridge._scheduler(Notifier({})))
+    while bridge._waiter is None:
+        await asyncio.sleep(0)
+    return task
+
+
+async def test_a_rate_change_without_an_answer_brings_the_wake_up_forward() -> None:
+    bridge = Bridge(Config())
+    sent: list[str] = []
+    bridge.sinks.append(lambda _buf, msg: sent.append(msg.get_type()))
+    task = await _asleep(bridge)
+    try:
+        assert bridge._armed_for > bridge.clock() + 0.5  # the heartbeat, a second away
+        gcs = mavlink.MAVLink(None, 255, 190)
+        # REQUEST_DATA_STREAM (no answer is sent): EXTENDED_STATUS, SYS_STATUS among it, 10 Hz.
+        request = gcs.request_data_stream_encode(
+            1, 1, mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, 10, 1
+        )
+        bridge.on_datagram(request.pack(gcs), bridge.endpoints[0], ("127.0.0.1", 14550))
+        # The new rate's first SYS_STATUS: now, or when the 20 Hz cap allows after the start's.
+        assert bridge._armed_for <= bridge.clock() + PERIODIC_MIN_INTERVAL
+        while sent.count("SYS_STATUS") < 2:
+            await asyncio.sleep(0.01)
+    finally:
+        task.cancel()
+
+
+async def test_the_serial_port_opening_wakes_the_scheduler_at_once() -> None:
+    bridge = Bridge(Config())
+    sent: list[bytes] = []
+    bridge.sinks.append(
+        lambda _buf, msg: sent.append(msg.text) if msg.get_type() == "STATUSTEXT" else None
+    )
+    task = await _asleep(bridge)
+    try:
+        waiter = bridge._waiter
+        assert waiter is not None and not waiter.done()
+        bridge.serial.connected = True
+        bridge._on_connected(True)
+        assert waiter.done()  # no sleep left to wait out
+        while "NAV: serial port open" not in sent:
+            await asyncio.sleep(0.01)
+    finally:
+        task.cancel()
