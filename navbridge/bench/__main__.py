@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from navbridge.bench import core, daemon, report
+from navbridge.bench import core, daemon, floor, report
 
 DEFAULT_RAMP = (1000.0, 2000.0, 5000.0, 10000.0, 20000.0, 50000.0)
 # A load average above this many runnable tasks per core means others were using the machine.
@@ -69,10 +69,12 @@ def main(argv: list[str] | None = None) -> int:
             args.idle,
             args.warmup,
         )
+    print(f"navbridge bench: the floor (a bare relay) at {args.rate:g} Hz ...", flush=True)
+    floor_result = floor.measure(args.rate, args.seconds)
     print("navbridge bench: the core alone and pymavlink ...", flush=True)
     core_result = core.run(args.frames, args.repeat, args.rate)
     load_after = report.load_average()
-    fig = report.figures(measured, core_result)
+    fig = report.figures(measured, core_result, floor_result)
     reached = any(s.rate_hz >= report.TARGET_LOSSLESS_HZ for s in measured.steps) and (
         measured.max_lossless_hz >= report.TARGET_LOSSLESS_HZ
     )
@@ -97,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
             "targets": report.targets(fig, reached),
             "daemon": measured.as_dict(),
             "core": core_result.as_dict(),
+            "floor": floor_result.as_dict(),
         }
     )
     json_path, md_path = report.write(result, args.out)

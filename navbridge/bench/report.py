@@ -14,6 +14,7 @@ from typing import Any
 
 from navbridge.bench.core import CoreResult
 from navbridge.bench.daemon import DaemonResult
+from navbridge.bench.floor import FloorResult
 
 # Targets (issue 7), on the machine the benchmark runs on.
 TARGET_RATIO = 1.0
@@ -51,6 +52,8 @@ FIGURES = (
     "bulk_frames_per_s",
     "bulk_mb_per_s",
     "bulk_csv_frames_per_s",
+    "floor_us_per_frame",
+    "floor_cpu_share",
 )
 
 
@@ -93,7 +96,7 @@ def load_average() -> list[float]:
         return []
 
 
-def figures(daemon: DaemonResult, core: CoreResult) -> dict[str, Any]:
+def figures(daemon: DaemonResult, core: CoreResult, floor: FloorResult) -> dict[str, Any]:
     main = daemon.steps[0]
     ramp = [s for s in daemon.steps[1:] if s.lost == 0 and s.achieved_hz >= 0.9 * s.rate_hz]
     fast = max(ramp, key=lambda s: s.rate_hz) if ramp else main
@@ -124,6 +127,8 @@ def figures(daemon: DaemonResult, core: CoreResult) -> dict[str, Any]:
         "bulk_frames_per_s": core.bulk_frames_per_s,
         "bulk_mb_per_s": core.bulk_mb_per_s,
         "bulk_csv_frames_per_s": core.bulk_csv_frames_per_s,
+        "floor_us_per_frame": floor.cpu_us_per_frame,
+        "floor_cpu_share": floor.cpu_share,
     }
 
 
@@ -173,6 +178,10 @@ def markdown(result: dict[str, Any]) -> str:
         f"| CPU share at {rate:g} Hz | {_n(fig['cpu_share_200hz'] * 100, 2)} % of a core | ≤ 1 %:"
         f" {_met(met['cpu_share_200hz'])} | idle (no frames): "
         f"{_n(fig['idle_cpu_share'] * 100, 2)} % |",
+        f"| the floor at {rate:g} Hz: a bare asyncio relay (wake, read, one sendto; nothing "
+        f"decoded) | {_n(fig['floor_us_per_frame'])} µs per frame, "
+        f"{_n(fig['floor_cpu_share'] * 100, 2)} % of a core | | what waking up at all costs "
+        f"here |",
         f"| latency, last byte into the pty to ATTITUDE at the ground station, {rate:g} Hz | "
         f"p50 {_n(fig['latency_ms_p50'], 3)} ms, p99 {_n(fig['latency_ms_p99'], 3)} ms, max "
         f"{_n(fig['latency_ms_max'], 3)} ms | p99 ≤ 1 ms: {_met(met['latency_p99'])} | |",
