@@ -2,9 +2,11 @@
 fuzzer then runs a fixed number of mutations from a fixed seed. A crash or a broken invariant
 fails the test, with the input that caused it (libFuzzer writes it under ``tmp_path``).
 
-The mutation run is deterministic (libFuzzer's ``-seed`` and ``-runs``, Python's hash seed
-fixed) so that CI gives the same answer for the same code: exploring new inputs is the job of
-the long runs in docs/reliability.md, whose finds are fixed and then kept under
+The mutation run starts from a fixed seed and makes a fixed number of mutations (libFuzzer's
+``-seed`` and ``-runs``, Python's hash seed fixed), so that CI repeats what was run before
+instead of exploring: two runs of the same code agree to within an edge or two of coverage
+(an input or two in the thousands takes another path, and the mutations after it differ).
+Exploring new inputs is the job of the long runs in docs/reliability.md, whose finds are fixed and then kept under
 fuzz/regressions/FUZZER/. The number of mutations per fuzzer is NAVBRIDGE_FUZZ_RUNS (default
 20000) and the seed NAVBRIDGE_FUZZ_SEED (default 1). Each run prints its figures (executions,
 libFuzzer's edge coverage, and the navbridge lines the final corpus executes, from
