@@ -53,7 +53,8 @@ are unspecified (typically zeros, which would resolve to a confident but wrong d
 
 Periodic, from ``tick`` at their configured rates (default 1 Hz), each at its slot and never
 before it (whatever else a tick came for); at most one per PERIODIC_MIN_INTERVAL, so "every
-frame" or a rate above 20 Hz means 20 Hz, as it did when the daemon ticked at a fixed 20 Hz:
+frame" or a rate above 20 Hz means 20 Hz (they are not tied to frames, and a wake-up per
+millisecond for a HEARTBEAT helps no ground station):
 
 - HEARTBEAT (``identity.py``): system_status BOOT while the AHRS initialises (state 0), ACTIVE
   when normal (1), CRITICAL when in error (2 or an undocumented 3..7), when the device is silent,
@@ -199,7 +200,7 @@ def _every_frame_above_max(hz: float) -> float:
 RATE_WINDOW = 1.0
 
 # The periodic messages' shortest interval: "every frame" (inf) or a rate above 20 Hz gives one
-# per 50 ms, what the daemon's former fixed 20 Hz tick gave them (and not a wake-up per ms).
+# per 50 ms (not a wake-up per ms).
 PERIODIC_MIN_INTERVAL = 0.05
 # A tick this close before a slot takes it: float rounding of a time computed one way and a
 # slot computed another must not push a message to the next tick.
