@@ -154,7 +154,7 @@ def test_a_new_rate_is_due_at_once() -> None:
 
 @pytest.mark.parametrize("hz", [math.inf, 1000.0])
 def test_a_periodic_message_faster_than_20hz_goes_at_20hz(hz: float) -> None:
-    # What the former fixed 20 Hz tick gave "every frame" and fast rates: never a tick per ms.
+    # "Every frame" and fast rates of periodic messages mean 20 Hz: never a wake-up per ms.
     t = translator(heartbeat=hz)
     sent, ticks = run_at_deadlines(t, until=BOOT + 10.0 - 1e-9)
     beats = times_of(sent, "HEARTBEAT")
