@@ -38,9 +38,16 @@ def parse_size(text: str) -> int:
     match = _SIZE.fullmatch(text.strip())
     if match is None:
         raise ValueError(f"{text!r} is not a size (e.g. 64M, 500k, 1G; 0 for no rotation)")
-    size = int(float(match.group(1)) * _UNITS[match.group(2).lower()])
+    return check_size(int(float(match.group(1)) * _UNITS[match.group(2).lower()]), text)
+
+
+def check_size(size: int, text: str | None = None) -> int:
+    """``size`` in bytes if a capture file can rotate at it (0: never), else a ValueError."""
+    shown = repr(text) if text is not None else str(size)
+    if size < 0:
+        raise ValueError(f"{shown} is not a size (e.g. 64M, 500k, 1G; 0 for no rotation)")
     if 0 < size < HEADER_SIZE + 1024:
-        raise ValueError(f"{text!r} is too small for a capture file (at least 2k)")
+        raise ValueError(f"{shown} is too small for a capture file (at least 2k)")
     return size
 
 
@@ -130,14 +137,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_rotation_argument(parser: argparse.ArgumentParser, flag: str) -> None:
+def add_rotation_argument(
+    parser: argparse.ArgumentParser,
+    flag: str,
+    default: int | None = DEFAULT_MAX_BYTES,
+    default_help: str = "64M",
+) -> None:
+    """The rotation flag. ``navbridge run`` passes ``default=None``: its default is the
+    configuration's record.capture_max_size, which the flag overrides only when given."""
     parser.add_argument(
         flag,
         type=_size_arg,
-        default=DEFAULT_MAX_BYTES,
+        default=default,
         metavar="SIZE",
         help="start a new capture file (FILE.1, FILE.2, ...) when one reaches SIZE, "
-        "e.g. 500k, 64M, 1G; 0 = never (default 64M)",
+        f"e.g. 500k, 64M, 1G; 0 = never (default {default_help})",
     )
 
 
