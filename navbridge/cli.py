@@ -22,6 +22,7 @@ from navbridge.tools.commands import (
     ToolError,
     add_run_arguments,
     add_tool_commands,
+    record_overrides,
     run_tool,
     run_tools,
 )
@@ -169,6 +170,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         out.setdefault("metrics", {})["listen"] = args.metrics
     if args.log_level is not None:
         out["log_level"] = args.log_level
+    if record := record_overrides(args):
+        out["record"] = record
     return out
 
 
@@ -192,7 +195,7 @@ def setup_logging(level: str) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     config = _config_for_run(args)
-    tools = run_tools(args)  # the capture to replay is read (and checked) here
+    tools = run_tools(args, config)  # the capture to replay is read (and checked) here
     from navbridge.app import StartupError, run_daemon
 
     setup_logging(config.log_level)

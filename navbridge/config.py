@@ -28,6 +28,8 @@ from pydantic import (
     model_validator,
 )
 
+from navbridge.tools.record import DEFAULT_MAX_BYTES, check_size, parse_size
+
 EX_CONFIG = 78
 
 
@@ -338,6 +340,42 @@ class MetricsConfig(_Model):
         return value
 
 
+def _parse_size(value: Any) -> int:
+    # The --record-max-size forms: bytes as a number, or a size such as "64M", "500k", "1G".
+    if isinstance(value, str):
+        return parse_size(value)
+    if isinstance(value, int) and not isinstance(value, bool):
+        return check_size(value)
+    raise ValueError(f'{value!r} is not a size (bytes, or e.g. "64M", "500k", "1G"; 0 = never)')
+
+
+def _check_path(value: Any) -> Any:
+    if isinstance(value, Path):  # from a command-line flag
+        return value
+    if not isinstance(value, str):
+        raise ValueError(f'{value!r} is not a path (a string, e.g. "/var/lib/navbridge/x")')
+    if not value.strip():
+        raise ValueError("an empty path: leave the key out instead")
+    return value
+
+
+# A file to create; relative to the working directory, as on the command line.
+OutputPath = Annotated[Path, BeforeValidator(_check_path)]
+
+
+class RecordConfig(_Model):
+    """``navbridge run --record/--record-max-size/--tlog`` in the file; the flags override it."""
+
+    capture: OutputPath | None = None
+    """A capture of the serial bytes as read (navbridge decode, replay and plot read it); unset
+    = none. Never overwritten: an existing file is kept and the next free STEM.N.SUFFIX used."""
+    capture_max_size: Annotated[int, BeforeValidator(_parse_size)] = DEFAULT_MAX_BYTES
+    """Past this size the capture goes on in the next numbered file; 0 = never."""
+    tlog: OutputPath | None = None
+    """A telemetry log of every MAVLink message sent (.tlog, as MAVProxy and QGroundControl
+    write); unset = none. Never overwritten either."""
+
+
 class Config(_Model):
     serial: SerialConfig = Field(default_factory=SerialConfig)
     device: DeviceConfig = Field(default_factory=DeviceConfig)
@@ -345,6 +383,7 @@ class Config(_Model):
     mqtt: MqttConfig = Field(default_factory=MqttConfig)
     magcal: MagcalConfig = Field(default_factory=MagcalConfig)
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
+    record: RecordConfig = Field(default_factory=RecordConfig)
     log_level: Literal["debug", "info", "warning", "error"] = "info"
     summary_interval: Annotated[float, Field(ge=0)] = 60.0
     """Seconds between the one-line summaries in the log; 0 = none."""

@@ -1,5 +1,6 @@
 """The tools' command-line interface: ``record``, ``decode``, ``plot``, ``monitor`` and the
-``run`` flags ``--record``, ``--tlog``, ``--replay``. Imports nothing heavy: each command's module
+``run`` flags ``--record``, ``--tlog``, ``--replay`` (the first two, and ``--record-max-size``,
+override the configuration's [record] section). Imports nothing heavy: each command's module
 (and numpy, matplotlib) is loaded only when that command runs, so ``navbridge --help`` is quick.
 """
 
@@ -8,9 +9,12 @@ from __future__ import annotations
 import argparse
 import importlib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from navbridge.tools.inputs import ToolError
+
+if TYPE_CHECKING:
+    from navbridge.config import Config
 
 EX_CONFIG = 78
 
@@ -34,14 +38,18 @@ def add_run_arguments(run: argparse.ArgumentParser) -> None:
         "--record",
         type=Path,
         metavar="FILE",
-        help="also write the serial bytes, time-stamped, to a capture FILE (never overwritten)",
+        help="also write the serial bytes, time-stamped, to a capture FILE (never overwritten; "
+        "default record.capture)",
     )
-    add_rotation_argument(group, "--record-max-size")  # type: ignore[arg-type]
+    add_rotation_argument(  # type: ignore[arg-type]
+        group, "--record-max-size", None, "record.capture_max_size, else 64M"
+    )
     group.add_argument(
         "--tlog",
         type=Path,
         metavar="FILE",
-        help="also write every MAVLink message sent to a telemetry log FILE (.tlog)",
+        help="also write every MAVLink message sent to a telemetry log FILE (.tlog; default "
+        "record.tlog)",
     )
     group.add_argument(
         "--replay",
@@ -58,24 +66,32 @@ def add_run_arguments(run: argparse.ArgumentParser) -> None:
     )
 
 
-def run_tools(args: argparse.Namespace) -> Any:
-    """The RunTools the flags ask for, checked and loaded; None when there are none."""
+def record_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The [record] keys that ``navbridge run``'s flags set, to merge into the file's table."""
+    flags = {"capture": args.record, "capture_max_size": args.record_max_size, "tlog": args.tlog}
+    return {key: value for key, value in flags.items() if value is not None}
+
+
+def run_tools(args: argparse.Namespace, config: Config) -> Any:
+    """The RunTools that the flags and the configuration's [record] (which the flags have
+    overridden) ask for, checked and loaded; None when there are none."""
     replay = args.replay
     if replay is None and (args.speed is not None or args.max_speed):
         raise ToolError("--speed and --max-speed need --replay FILE", EX_CONFIG)
     if replay is not None and (args.simulate or args.serial is not None):
         other = "--simulate" if args.simulate else "--serial"
         raise ToolError(f"--replay FILE is the serial source: drop {other}", EX_CONFIG)
-    if replay is None and args.record is None and args.tlog is None:
+    record = config.record
+    if replay is None and record.capture is None and record.tlog is None:
         return None
     from navbridge.tools.attach import RunTools
 
     tools = RunTools(
-        record=args.record,
-        record_max_bytes=args.record_max_size,
+        record=record.capture,
+        record_max_bytes=record.capture_max_size,
         replay=replay,
         speed=None if args.max_speed else (args.speed or 1.0),
-        tlog=args.tlog,
+        tlog=record.tlog,
     )
     tools.load()
     return tools
