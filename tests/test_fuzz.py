@@ -6,11 +6,11 @@ The mutation run starts from a fixed seed and makes a fixed number of mutations 
 ``-seed`` and ``-runs``, Python's hash seed fixed), so that CI repeats what was run before
 instead of exploring: two runs of the same code agree to within an edge or two of coverage
 (an input or two in the thousands takes another path, and the mutations after it differ).
-Exploring new inputs is the job of the long runs in docs/reliability.md, whose finds are fixed and then kept under
-fuzz/regressions/FUZZER/. The number of mutations per fuzzer is NAVBRIDGE_FUZZ_RUNS (default
-20000) and the seed NAVBRIDGE_FUZZ_SEED (default 1). Each run prints its figures (executions,
-libFuzzer's edge coverage, and the navbridge lines the final corpus executes, from
-fuzz/corpus_coverage.py); see them with ``pytest -s``.
+Exploring new inputs is the job of the long runs in docs/reliability.md, whose finds are
+fixed and then kept under fuzz/regressions/FUZZER/. The number of mutations per fuzzer is
+NAVBRIDGE_FUZZ_RUNS (default 20000) and the seed NAVBRIDGE_FUZZ_SEED (default 1). Each run
+prints its figures (executions, libFuzzer's edge coverage, and the navbridge lines the final
+corpus executes, from fuzz/corpus_coverage.py); see them with ``pytest -s``.
 """
 
 from __future__ import annotations
