@@ -28,7 +28,7 @@ from pydantic import (
     model_validator,
 )
 
-from navbridge.tools.record import DEFAULT_MAX_BYTES, check_size, parse_size
+from navbridge.tools.rotation import DEFAULT_MAX_BYTES, check_size, parse_size
 
 EX_CONFIG = 78
 
@@ -340,13 +340,18 @@ class MetricsConfig(_Model):
         return value
 
 
-def _parse_size(value: Any) -> int:
-    # The --record-max-size forms: bytes as a number, or a size such as "64M", "500k", "1G".
-    if isinstance(value, str):
-        return parse_size(value)
-    if isinstance(value, int) and not isinstance(value, bool):
-        return check_size(value)
-    raise ValueError(f'{value!r} is not a size (bytes, or e.g. "64M", "500k", "1G"; 0 = never)')
+def _size(what: str) -> BeforeValidator:
+    """A rotation size of ``what``, in the --record-max-size forms: bytes as a number, or a size
+    such as "64M", "500k", "1G"."""
+
+    def parse(value: Any) -> int:
+        if isinstance(value, str):
+            return parse_size(value, what)
+        if isinstance(value, int) and not isinstance(value, bool):
+            return check_size(value, what=what)
+        raise ValueError(f'{value!r} is not a size (bytes, or e.g. "64M", "500k", "1G"; 0 = never)')
+
+    return BeforeValidator(parse)
 
 
 def _check_path(value: Any) -> Any:
@@ -364,16 +369,20 @@ OutputPath = Annotated[Path, BeforeValidator(_check_path)]
 
 
 class RecordConfig(_Model):
-    """``navbridge run --record/--record-max-size/--tlog`` in the file; the flags override it."""
+    """``navbridge run --record/--record-max-size/--tlog/--tlog-max-size`` in the file; the flags
+    override it."""
 
     capture: OutputPath | None = None
     """A capture of the serial bytes as read (navbridge decode, replay and plot read it); unset
     = none. Never overwritten: an existing file is kept and the next free STEM.N.SUFFIX used."""
-    capture_max_size: Annotated[int, BeforeValidator(_parse_size)] = DEFAULT_MAX_BYTES
+    capture_max_size: Annotated[int, _size("a capture file")] = DEFAULT_MAX_BYTES
     """Past this size the capture goes on in the next numbered file; 0 = never."""
     tlog: OutputPath | None = None
     """A telemetry log of every MAVLink message sent (.tlog, as MAVProxy and QGroundControl
     write); unset = none. Never overwritten either."""
+    tlog_max_size: Annotated[int, _size("a telemetry log")] = DEFAULT_MAX_BYTES
+    """Past this size the tlog goes on in the next numbered file, between two messages; 0 =
+    never."""
 
 
 class Config(_Model):

@@ -25,7 +25,8 @@ from navbridge.tools.capture import (
     pack_records,
     parse,
 )
-from navbridge.tools.record import Recorder, numbered, parse_size
+from navbridge.tools.record import Recorder
+from navbridge.tools.rotation import numbered, parse_size
 
 DATA = Path(__file__).resolve().parent / "data"
 DEVICE_CAPTURES = sorted(p.stem for p in DATA.glob("*.bin") if not p.stem.startswith("host-"))

@@ -2,7 +2,7 @@
 
 - ``--record FILE``: a :class:`Recorder` on the Bridge's serial input (``Bridge.serial_taps``),
   so the capture holds exactly the bytes the daemon decoded, stamped on the Bridge's clocks.
-- ``--tlog FILE``: a :class:`TlogWriter` among the Bridge's sinks.
+- ``--tlog FILE``: a :class:`TlogWriter` among the Bridge's sinks, rotating like the recorder.
 - ``--replay FILE``: a :class:`ReplayLink` in the serial link's place; the Bridge runs on the
   capture's clocks, and the daemon stops when the capture ends.
 """
@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from navbridge.tools.inputs import EX_CANTCREAT, ToolError, read_capture
-from navbridge.tools.record import DEFAULT_MAX_BYTES, Recorder
+from navbridge.tools.record import Recorder
+from navbridge.tools.rotation import DEFAULT_MAX_BYTES
 
 if TYPE_CHECKING:
     from navbridge.app import Bridge
@@ -31,6 +32,7 @@ class RunTools:
     replay: Path | None = None
     speed: float | None = 1.0  # None: as fast as possible
     tlog: Path | None = None
+    tlog_max_bytes: int = DEFAULT_MAX_BYTES
     recorder: Recorder | None = field(default=None, init=False)
     tlog_writer: TlogWriter | None = field(default=None, init=False)
     _capture: Capture | None = field(default=None, init=False)
@@ -76,7 +78,9 @@ class RunTools:
             if self.tlog is not None:
                 from navbridge.tools.tlog import TlogWriter
 
-                self.tlog_writer = TlogWriter(self.tlog, wall_clock=bridge.wall_clock)
+                self.tlog_writer = TlogWriter(
+                    self.tlog, self.tlog_max_bytes, wall_clock=bridge.wall_clock
+                )
                 bridge.sinks.append(self.tlog_writer)
         except OSError as exc:
             self.close()

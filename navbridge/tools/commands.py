@@ -1,7 +1,8 @@
 """The tools' command-line interface: ``record``, ``decode``, ``plot``, ``monitor`` and the
-``run`` flags ``--record``, ``--tlog``, ``--replay`` (the first two, and ``--record-max-size``,
-override the configuration's [record] section). Imports nothing heavy: each command's module
-(and numpy, matplotlib) is loaded only when that command runs, so ``navbridge --help`` is quick.
+``run`` flags ``--record``, ``--tlog``, ``--replay`` (the first two, ``--record-max-size`` and
+``--tlog-max-size`` override the configuration's [record] section). Imports nothing heavy: each
+command's module (and numpy, matplotlib) is loaded only when that command runs, so
+``navbridge --help`` is quick.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ def _speed(text: str) -> float:
 
 def add_run_arguments(run: argparse.ArgumentParser) -> None:
     """``navbridge run``'s flags for recording, replay and telemetry logs."""
-    from navbridge.tools.record import add_rotation_argument
+    from navbridge.tools.rotation import add_rotation_argument
 
     group = run.add_argument_group("recording and replay (see docs/tools.md)")
     group.add_argument(
@@ -51,6 +52,9 @@ def add_run_arguments(run: argparse.ArgumentParser) -> None:
         help="also write every MAVLink message sent to a telemetry log FILE (.tlog; default "
         "record.tlog)",
     )
+    add_rotation_argument(  # type: ignore[arg-type]
+        group, "--tlog-max-size", None, "record.tlog_max_size, else 64M", "telemetry log"
+    )
     group.add_argument(
         "--replay",
         type=Path,
@@ -68,7 +72,12 @@ def add_run_arguments(run: argparse.ArgumentParser) -> None:
 
 def record_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """The [record] keys that ``navbridge run``'s flags set, to merge into the file's table."""
-    flags = {"capture": args.record, "capture_max_size": args.record_max_size, "tlog": args.tlog}
+    flags = {
+        "capture": args.record,
+        "capture_max_size": args.record_max_size,
+        "tlog": args.tlog,
+        "tlog_max_size": args.tlog_max_size,
+    }
     return {key: value for key, value in flags.items() if value is not None}
 
 
@@ -92,6 +101,7 @@ def run_tools(args: argparse.Namespace, config: Config) -> Any:
         replay=replay,
         speed=None if args.max_speed else (args.speed or 1.0),
         tlog=record.tlog,
+        tlog_max_bytes=record.tlog_max_size,
     )
     tools.load()
     return tools

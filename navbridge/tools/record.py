@@ -3,8 +3,9 @@
 :class:`Recorder` is what ``navbridge run --record FILE`` hangs on the bridge's serial input and
 what ``navbridge record`` runs on a port of its own. It never overwrites a file: it writes to the
 first free name of ``FILE``, ``STEM.1.SUFFIX``, ``STEM.2.SUFFIX``, ... and, when a file would grow
-past ``max_bytes``, closes it and goes on in the next free name. Each file is a complete capture
-with its own header, so any one of them can be replayed or decoded alone.
+past ``max_bytes``, closes it and goes on in the next free name (``rotation.py``, which the tlog
+writer shares). Each file is a complete capture with its own header, so any one of them can be
+replayed or decoded alone.
 
 Every chunk is written at once, unbuffered: a daemon that is killed loses nothing it had read.
 """
@@ -16,7 +17,6 @@ import asyncio
 import contextlib
 import logging
 import os
-import re
 import signal
 import sys
 import time
@@ -25,37 +25,9 @@ from pathlib import Path
 from typing import BinaryIO
 
 from navbridge.tools.capture import HEADER_SIZE, pack_header, pack_records
+from navbridge.tools.rotation import DEFAULT_MAX_BYTES, add_rotation_argument, open_new
 
 log = logging.getLogger("navbridge.record")
-
-DEFAULT_MAX_BYTES = 64 * 1024 * 1024  # about 15 h of 122-byte frames at 10 Hz
-_SIZE = re.compile(r"(\d+(?:\.\d+)?)\s*([kmg]?)i?b?", re.IGNORECASE)
-_UNITS = {"": 1, "k": 1024, "m": 1024**2, "g": 1024**3}
-
-
-def parse_size(text: str) -> int:
-    """ "64M", "500k", "1G", "4096" -> bytes; 0 means no rotation."""
-    match = _SIZE.fullmatch(text.strip())
-    if match is None:
-        raise ValueError(f"{text!r} is not a size (e.g. 64M, 500k, 1G; 0 for no rotation)")
-    return check_size(int(float(match.group(1)) * _UNITS[match.group(2).lower()]), text)
-
-
-def check_size(size: int, text: str | None = None) -> int:
-    """``size`` in bytes if a capture file can rotate at it (0: never), else a ValueError."""
-    shown = repr(text) if text is not None else str(size)
-    if size < 0:
-        raise ValueError(f"{shown} is not a size (e.g. 64M, 500k, 1G; 0 for no rotation)")
-    if 0 < size < HEADER_SIZE + 1024:
-        raise ValueError(f"{shown} is too small for a capture file (at least 2k)")
-    return size
-
-
-def numbered(path: Path, n: int) -> Path:
-    """``flight.navcap`` -> ``flight.navcap`` (0), ``flight.1.navcap`` (1), ..."""
-    if n == 0:
-        return path
-    return path.with_name(f"{path.stem}.{n}{path.suffix}")
 
 
 class Recorder:
@@ -83,15 +55,7 @@ class Recorder:
         self._open()
 
     def _open(self) -> None:
-        while True:
-            path = numbered(self.path, self._next)
-            self._next += 1
-            try:
-                # "x": never overwrite a capture, e.g. the previous flight's after a restart.
-                file = open(path, "xb", buffering=0)  # noqa: SIM115 (closed in close/rotation)
-            except FileExistsError:
-                continue
-            break
+        file, path, self._next = open_new(self.path, self._next, buffering=0)
         self._start = self.clock()
         file.write(pack_header(round(self.wall_clock() * 1e6), self.baud))
         self._file = file
@@ -135,31 +99,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--duration", type=float, metavar="S", help="stop after S seconds (default: never)"
     )
-
-
-def add_rotation_argument(
-    parser: argparse.ArgumentParser,
-    flag: str,
-    default: int | None = DEFAULT_MAX_BYTES,
-    default_help: str = "64M",
-) -> None:
-    """The rotation flag. ``navbridge run`` passes ``default=None``: its default is the
-    configuration's record.capture_max_size, which the flag overrides only when given."""
-    parser.add_argument(
-        flag,
-        type=_size_arg,
-        default=default,
-        metavar="SIZE",
-        help="start a new capture file (FILE.1, FILE.2, ...) when one reaches SIZE, "
-        f"e.g. 500k, 64M, 1G; 0 = never (default {default_help})",
-    )
-
-
-def _size_arg(text: str) -> int:
-    try:
-        return parse_size(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 async def record(

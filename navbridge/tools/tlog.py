@@ -8,7 +8,9 @@ MAVLink packet as sent, each after an 8-byte big-endian UNIX time in microsecond
 once, whatever the number of endpoints, so the log holds exactly what the ground stations were
 sent. The time is the bridge's wall clock: the host's, or a replayed capture's (so a tlog made
 from a replay carries the times of the flight). Like the recorder it never overwrites a file:
-an existing FILE is kept and the log goes to FILE's first free numbered name (``STEM.1.tlog``).
+an existing FILE is kept and the log goes to FILE's first free numbered name (``STEM.1.tlog``),
+and when a file would grow past ``max_bytes`` it goes on in the next free name. It rotates only
+between records, so every file ends on a whole packet and reads back alone.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from navbridge.tools.record import numbered
+from navbridge.tools.rotation import DEFAULT_MAX_BYTES, open_new
 
 log = logging.getLogger("navbridge.tlog")
 
@@ -34,30 +36,36 @@ class TlogWriter:
     def __init__(
         self,
         path: Path,
+        max_bytes: int = DEFAULT_MAX_BYTES,
         wall_clock: Callable[[], float] = time.time,
         flush_clock: Callable[[], float] = time.monotonic,
     ) -> None:
+        self.max_bytes = max_bytes
         self.wall_clock = wall_clock
         self._flush_clock = flush_clock
-        n = 0
-        while True:
-            candidate = numbered(path, n)
-            try:
-                self._file = open(candidate, "xb")  # noqa: SIM115 (closed in close())
-            except FileExistsError:
-                n += 1
-                continue
-            break
-        self.path = candidate
+        self._base = path
+        self._next = 0  # the number to try next
+        self.files: list[Path] = []  # every file written, in order
         self.messages = 0
+        self._open()
         self._next_flush = flush_clock() + FLUSH_INTERVAL
-        log.info("telemetry log to %s", candidate)
+
+    def _open(self) -> None:
+        self._file, self.path, self._next = open_new(self._base, self._next)
+        self._size = 0
+        self.files.append(self.path)
+        log.info("telemetry log to %s", self.path)
 
     def __call__(self, packet: bytes, message: Any = None) -> None:
         """The Bridge sink: (packed bytes, the message)."""
         if self._file.closed:
             return
-        self._file.write(_TIMESTAMP.pack(round(self.wall_clock() * 1e6)) + packet)
+        record = _TIMESTAMP.pack(round(self.wall_clock() * 1e6)) + packet
+        if self.max_bytes and self._size and self._size + len(record) > self.max_bytes:
+            self._file.close()
+            self._open()
+        self._file.write(record)
+        self._size += len(record)
         self.messages += 1
         now = self._flush_clock()
         if now >= self._next_flush:

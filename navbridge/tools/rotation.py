@@ -1,0 +1,88 @@
+"""Size-based rotation into numbered files, shared by the capture recorder and the tlog writer.
+
+Both never overwrite a file: they write to the first free name of ``FILE``, ``STEM.1.SUFFIX``,
+``STEM.2.SUFFIX``, ... and, when a file would grow past its rotation size, go on in the next free
+name. A size is given as on the command line (``--record-max-size``, ``--tlog-max-size``, the
+[record] keys): bytes, or ``500k``, ``64M``, ``1G``; 0 means no rotation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+from typing import Any, BinaryIO
+
+from navbridge.tools.capture import HEADER_SIZE
+
+DEFAULT_MAX_BYTES = 64 * 1024 * 1024  # about 15 h of 122-byte frames at 10 Hz
+# The smallest rotation size: a capture header and a kilobyte of records. A tlog record is at
+# most 8 + 280 bytes (a signed MAVLink 2 packet), so a tlog file always holds several.
+MIN_BYTES = HEADER_SIZE + 1024
+_SIZE = re.compile(r"(\d+(?:\.\d+)?)\s*([kmg]?)i?b?", re.IGNORECASE)
+_UNITS = {"": 1, "k": 1024, "m": 1024**2, "g": 1024**3}
+
+
+def parse_size(text: str, what: str = "a capture file") -> int:
+    """ "64M", "500k", "1G", "4096" -> bytes; 0 means no rotation."""
+    match = _SIZE.fullmatch(text.strip())
+    if match is None:
+        raise ValueError(f"{text!r} is not a size (e.g. 64M, 500k, 1G; 0 for no rotation)")
+    return check_size(int(float(match.group(1)) * _UNITS[match.group(2).lower()]), text, what)
+
+
+def check_size(size: int, text: str | None = None, what: str = "a capture file") -> int:
+    """``size`` in bytes if ``what`` can rotate at it (0: never), else a ValueError."""
+    shown = repr(text) if text is not None else str(size)
+    if size < 0:
+        raise ValueError(f"{shown} is not a size (e.g. 64M, 500k, 1G; 0 for no rotation)")
+    if 0 < size < MIN_BYTES:
+        raise ValueError(f"{shown} is too small for {what} (at least 2k)")
+    return size
+
+
+def numbered(path: Path, n: int) -> Path:
+    """``flight.navcap`` -> ``flight.navcap`` (0), ``flight.1.navcap`` (1), ..."""
+    if n == 0:
+        return path
+    return path.with_name(f"{path.stem}.{n}{path.suffix}")
+
+
+def open_new(path: Path, n: int, **kwargs: Any) -> tuple[BinaryIO, Path, int]:
+    """The first of ``numbered(path, n)``, ``numbered(path, n + 1)``, ... that does not exist,
+    created and open for writing (``open``'s ``kwargs``); its name; the number to try next."""
+    while True:
+        candidate = numbered(path, n)
+        n += 1
+        try:
+            # "x": never overwrite, e.g. the previous flight's file after a restart.
+            file = open(candidate, "xb", **kwargs)  # noqa: SIM115 (the caller closes it)
+        except FileExistsError:
+            continue
+        return file, candidate, n
+
+
+def add_rotation_argument(
+    parser: argparse.ArgumentParser,
+    flag: str,
+    default: int | None = DEFAULT_MAX_BYTES,
+    default_help: str = "64M",
+    what: str = "capture file",
+) -> None:
+    """The rotation flag. ``navbridge run`` passes ``default=None``: its default is the
+    configuration's [record] key, which the flag overrides only when given."""
+    parser.add_argument(
+        flag,
+        type=lambda text: _size_arg(text, f"a {what}"),
+        default=default,
+        metavar="SIZE",
+        help=f"start a new {what} (FILE.1, FILE.2, ...) when one reaches SIZE, "
+        f"e.g. 500k, 64M, 1G; 0 = never (default {default_help})",
+    )
+
+
+def _size_arg(text: str, what: str) -> int:
+    try:
+        return parse_size(text, what)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
