@@ -230,3 +230,40 @@ def latest(messages: list[Any]) -> dict[str, Any]:
 
 def isclose(a: float, b: float, tol: float = 1e-6) -> bool:
     return math.isclose(a, b, rel_tol=0, abs_tol=tol)
+
+
+def tlog_records(path: Path) -> list[bytes]:
+    """The MAVLink 2 packets of a tlog, walked record by record (an 8-byte time, one packet);
+    the file must end on a whole record."""
+    data = path.read_bytes()
+    packets, at = [], 0
+    while at < len(data):
+        start = at + 8
+        assert data[start] == 0xFD, f"{path}: no MAVLink 2 packet at byte {start}"
+        end = start + 12 + data[start + 1] + (13 if data[start + 2] & 1 else 0)
+        assert end <= len(data), f"{path}: the last record is cut ({len(data) - at} bytes)"
+        packets.append(data[start:end])
+        at = end
+    return packets
+
+
+def read_tlog_alone(path: Path) -> list[Any]:
+    """Every message of one tlog file, through pymavlink's own reader; none may be bad."""
+    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    out = []
+    while (msg := log.recv_match()) is not None:
+        assert msg.get_type() != "BAD_DATA", f"{path}: {msg}"
+        out.append(msg)
+    log.close()
+    return out
+
+
+def tlog_parts(path: Path) -> list[Path]:
+    """A rotated tlog's files in order: ``path``, ``STEM.1.SUFFIX``, ... with no gap."""
+    parts = sorted(
+        path.parent.glob(f"{path.stem}*{path.suffix}"),
+        key=lambda p: int(p.name[len(path.stem) + 1 : -len(path.suffix)] or 0),
+    )
+    expected = [path] + [path.with_name(f"{path.stem}.{n}{path.suffix}") for n in range(1, 99)]
+    assert parts == expected[: len(parts)], parts
+    return parts

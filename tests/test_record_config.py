@@ -2,8 +2,9 @@
 
 A daemon configured with [record] capture and tlog (and no recording flag, as under systemd)
 writes both: the capture decodes, through ``navbridge decode``, to the frames the device sent,
-and pymavlink's own reader finds what the ground station was sent in the tlog. The flags
-override the section key by key; a bad value or a file that cannot be created is one line.
+and pymavlink's own reader finds what the ground station was sent in the tlog, in numbered files
+that each read alone once tlog_max_size rotates it. The flags override the section key by key;
+a bad value or a file that cannot be created is one line.
 """
 
 from __future__ import annotations
@@ -18,7 +19,16 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import BASE_FRAME, REPO, drain, nav_bytes, until_flowing
+from helpers import (
+    BASE_FRAME,
+    REPO,
+    drain,
+    nav_bytes,
+    read_tlog_alone,
+    tlog_parts,
+    tlog_records,
+    until_flowing,
+)
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
@@ -113,11 +123,12 @@ def test_the_flags_override_the_section_key_by_key(start_daemon, device, gcs, tm
         tmp_path,
         device,
         port,
-        f'capture = "{configured}"\ncapture_max_size = 0\ntlog = "{tlog}"\n',
+        f'capture = "{configured}"\ncapture_max_size = 0\ntlog = "{tlog}"\ntlog_max_size = "2k"\n',
     )
     daemon = start_daemon(
-        "run", "--config", str(config), "--record", str(flagged), "--record-max-size", "2k"
-    )
+        "run", "--config", str(config), "--record", str(flagged), "--record-max-size", "2k",
+        "--tlog-max-size", "0",
+    )  # fmt: skip
     stream(conn, device)
     assert daemon.stop() == 0, daemon.log
     # --record took the place of capture, --record-max-size of capture_max_size: 20 frames of
@@ -127,45 +138,83 @@ def test_the_flags_override_the_section_key_by_key(start_daemon, device, gcs, tm
     assert parts[0] == flagged and len(parts) > 1
     assert all(p.stat().st_size <= 2048 for p in parts)
     assert [f["counter"] for f in decoded(*parts)[-20:]] == list(range(100, 120))
+    # --tlog-max-size 0 took the place of tlog_max_size: the file's tlog, in one file.
+    assert tlog_parts(tlog) == [tlog] and tlog.stat().st_size > 2048
     assert attitude_rolls(read_tlog(tlog))[-20:] == ROLLS
+
+
+def test_the_configured_tlog_rotates(start_daemon, device, gcs, tmp_path) -> None:
+    conn, port = gcs
+    tlog = tmp_path / "nav.tlog"
+    config = write_config(tmp_path, device, port, f'tlog = "{tlog}"\ntlog_max_size = "2k"\n')
+    daemon = start_daemon("run", "--config", str(config))
+    received = stream(conn, device)
+    assert daemon.stop() == 0, daemon.log
+    # Numbered files of at most 2k, each whole and read alone, one log line each; in order they
+    # hold every message the ground station received.
+    parts = tlog_parts(tlog)
+    assert len(parts) > 1
+    logged = []
+    for part in parts:
+        assert f"telemetry log to {part}\n" in daemon.log
+        assert 0 < part.stat().st_size <= 2048
+        alone = read_tlog_alone(part)
+        assert [m.get_msgbuf() for m in alone] == tlog_records(part)
+        logged += alone
+    assert attitude_rolls(logged)[-20:] == ROLLS
+    got = [(m.get_type(), m.get_msgbuf()) for m in received]
+    sent = [(m.get_type(), m.get_msgbuf()) for m in logged]
+    assert len(got) > 20 and got == sent[len(sent) - len(got) :]
 
 
 def test_the_flags_merge_into_the_section(tmp_path) -> None:
     path = tmp_path / "navbridge.toml"
-    path.write_text('[record]\ncapture = "a.navcap"\ncapture_max_size = "1G"\ntlog = "a.tlog"\n')
+    path.write_text(
+        '[record]\ncapture = "a.navcap"\ncapture_max_size = "1G"\ntlog = "a.tlog"\n'
+        'tlog_max_size = "500k"\n'
+    )
     record = load_config(path).record
-    assert (record.capture, record.capture_max_size, record.tlog) == (
+    assert (record.capture, record.capture_max_size, record.tlog, record.tlog_max_size) == (
         Path("a.navcap"),
         1024**3,
         Path("a.tlog"),
+        500 * 1024,
     )
     # Unset, each key is off or the --record-max-size default.
     assert load_config(None).record.model_dump() == {
         "capture": None,
         "capture_max_size": 64 * 1024**2,
         "tlog": None,
+        "tlog_max_size": 64 * 1024**2,
     }
     for flags, expected in [
-        ([], ("a.navcap", 1024**3, "a.tlog")),
-        (["--record", "b.navcap"], ("b.navcap", 1024**3, "a.tlog")),
-        (["--record-max-size", "0"], ("a.navcap", 0, "a.tlog")),
-        (["--tlog", "b.tlog"], ("a.navcap", 1024**3, "b.tlog")),
+        ([], ("a.navcap", 1024**3, "a.tlog", 500 * 1024)),
+        (["--record", "b.navcap"], ("b.navcap", 1024**3, "a.tlog", 500 * 1024)),
+        (["--record-max-size", "0"], ("a.navcap", 0, "a.tlog", 500 * 1024)),
+        (["--tlog", "b.tlog"], ("a.navcap", 1024**3, "b.tlog", 500 * 1024)),
+        (["--tlog-max-size", "2k"], ("a.navcap", 1024**3, "a.tlog", 2048)),
     ]:
         args = build_parser().parse_args(["run", "--config", str(path), *flags])
         record = _config_for_run(args).record
-        assert (str(record.capture), record.capture_max_size, str(record.tlog)) == expected
+        got = (str(record.capture), record.capture_max_size, str(record.tlog), record.tlog_max_size)
+        assert got == expected
 
 
 def test_the_example_section_is_valid_once_uncommented(tmp_path) -> None:
     text = (REPO / "config" / "navbridge.toml").read_text()
     section = text.split("\n[record]\n", 1)[1].split("\n[", 1)[0]
     keys = re.findall(r"^#? ?([a-z_]+ = .*)$", section, re.MULTILINE)
-    assert {k.split(" = ")[0] for k in keys} == {"capture", "capture_max_size", "tlog"}
+    assert {k.split(" = ")[0] for k in keys} == {
+        "capture",
+        "capture_max_size",
+        "tlog",
+        "tlog_max_size",
+    }
     path = tmp_path / "example.toml"
     path.write_text("[record]\n" + "\n".join(keys) + "\n")
     record = load_config(path).record
     assert record.capture == Path("/var/lib/navbridge/nav.navcap")
-    assert record.capture_max_size == 64 * 1024**2
+    assert record.capture_max_size == record.tlog_max_size == 64 * 1024**2
 
 
 def run_navbridge(tmp_path: Path, *args: str) -> subprocess.CompletedProcess[str]:
@@ -196,6 +245,9 @@ def one_error_line(proc: subprocess.CompletedProcess[str]) -> str:
         ("capture = 5", "record.capture: 5 is not a path"),
         ("capture = ''", "record.capture: an empty path"),
         ("tlog = ['a.tlog']", "record.tlog:"),
+        ("tlog_max_size = -1", "record.tlog_max_size: -1 is not a size"),
+        ("tlog_max_size = 'big'", "record.tlog_max_size: 'big' is not a size"),
+        ("tlog_max_size = 100", "record.tlog_max_size: 100 is too small for a telemetry log"),
         ("capture_size = 1", "record.capture_size: unknown key"),
     ],
 )
