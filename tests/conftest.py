@@ -42,8 +42,12 @@ def start_daemon(tmp_path: Path) -> Iterator[Callable[..., Daemon]]:
     """Start the real daemon; every one started is stopped (and must exit 0) at teardown."""
     started: list[Daemon] = []
 
-    def start(*args: str, env: dict[str, str] | None = None) -> Daemon:
-        d = Daemon(args, tmp_path / f"daemon{len(started)}.log", env)
+    def start(
+        *args: str,
+        env: dict[str, str] | None = None,
+        preexec: Callable[[], None] | None = None,
+    ) -> Daemon:
+        d = Daemon(args, tmp_path / f"daemon{len(started)}.log", env, preexec)
         started.append(d)
         return d
 

@@ -142,9 +142,14 @@ class Daemon:
     """The real navbridge process."""
 
     def __init__(
-        self, args: Iterable[str], log_path: Path, env: dict[str, str] | None = None
+        self,
+        args: Iterable[str],
+        log_path: Path,
+        env: dict[str, str] | None = None,
+        preexec: Callable[[], None] | None = None,
     ) -> None:
-        """``env``: variables set for the daemon on top of this process's environment."""
+        """``env``: variables set for the daemon on top of this process's environment;
+        ``preexec``: run in the daemon's process before it starts (a resource limit, say)."""
         self.log_path = log_path
         self._log = open(log_path, "wb")  # noqa: SIM115
         self.args = [sys.executable, "-m", "navbridge", *args]
@@ -154,6 +159,7 @@ class Daemon:
             stderr=subprocess.STDOUT,
             cwd=REPO,
             env={**os.environ, **(env or {})},
+            preexec_fn=preexec,
         )
 
     @property

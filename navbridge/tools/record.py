@@ -8,6 +8,9 @@ writer shares). Each file is a complete capture with its own header, so any one 
 replayed or decoded alone.
 
 Every chunk is written at once, unbuffered: a daemon that is killed loses nothing it had read.
+A write that fails (the disk full, the file too large for the file system or the process's
+limit, the directory gone at a rotation) stops the recording with one line in the log; the
+bridge it hangs on goes on bridging.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ class Recorder:
         self.wall_clock = wall_clock
         self.files: list[Path] = []  # every file written, in order
         self.bytes_recorded = 0
+        self.failed = False  # a write failed and the recording stopped
         self._file: BinaryIO | None = None
         self._size = 0
         self._start = 0.0
@@ -69,18 +73,30 @@ class Recorder:
             return
         offset = max(0, round((self.clock() - self._start) * 1e6))
         records = pack_records(offset, data)
-        if self.max_bytes and self._size + len(records) > self.max_bytes:
-            self._file.close()
-            self._open()
-            records = pack_records(0, data)
-        self._file.write(records)
+        try:
+            if self.max_bytes and self._size + len(records) > self.max_bytes:
+                self._file.close()
+                self._open()
+                records = pack_records(0, data)
+            self._file.write(records)
+        except OSError as exc:
+            self._fail(exc)
+            return
         self._size += len(records)
         self.bytes_recorded += len(data)
 
+    def _fail(self, exc: OSError) -> None:
+        """Stop recording after a failed write or open, in one line; never raise."""
+        path = self.files[-1] if self.files else self.path
+        log.error("%s: %s: recording stopped", exc.filename or path, exc.strerror or exc)
+        self.failed = True
+        self.close()
+
     def close(self) -> None:
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        file, self._file = self._file, None
+        if file is not None:
+            with contextlib.suppress(OSError):  # unbuffered: nothing is left to lose
+                file.close()
 
 
 # -- navbridge record ---------------------------------------------------------------------------

@@ -10,11 +10,14 @@ sent. The time is the bridge's wall clock: the host's, or a replayed capture's (
 from a replay carries the times of the flight). Like the recorder it never overwrites a file:
 an existing FILE is kept and the log goes to FILE's first free numbered name (``STEM.1.tlog``),
 and when a file would grow past ``max_bytes`` it goes on in the next free name. It rotates only
-between records, so every file ends on a whole packet and reads back alone.
+between records, so every file ends on a whole packet and reads back alone. A write that fails
+(the disk full, a file size limit, the directory gone at a rotation) stops the log with one line;
+the bridge goes on.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import struct
 import time
@@ -47,6 +50,7 @@ class TlogWriter:
         self._next = 0  # the number to try next
         self.files: list[Path] = []  # every file written, in order
         self.messages = 0
+        self.failed = False  # a write failed and the log stopped
         self._open()
         self._next_flush = flush_clock() + FLUSH_INTERVAL
 
@@ -58,20 +62,33 @@ class TlogWriter:
 
     def __call__(self, packet: bytes, message: Any = None) -> None:
         """The Bridge sink: (packed bytes, the message)."""
-        if self._file.closed:
+        if self.failed or self._file.closed:
             return
         record = _TIMESTAMP.pack(round(self.wall_clock() * 1e6)) + packet
-        if self.max_bytes and self._size and self._size + len(record) > self.max_bytes:
+        try:
+            if self.max_bytes and self._size and self._size + len(record) > self.max_bytes:
+                self._file.close()
+                self._open()
+            self._file.write(record)
+            self._size += len(record)
+            self.messages += 1
+            now = self._flush_clock()
+            if now >= self._next_flush:
+                self._file.flush()
+                self._next_flush = now + FLUSH_INTERVAL
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        """Stop the log after a failed write or open, in one line; never raise."""
+        log.error("%s: %s: telemetry log stopped", exc.filename or self.path, exc.strerror or exc)
+        self.failed = True
+        with contextlib.suppress(OSError):  # the buffer's rest cannot be written either
             self._file.close()
-            self._open()
-        self._file.write(record)
-        self._size += len(record)
-        self.messages += 1
-        now = self._flush_clock()
-        if now >= self._next_flush:
-            self._file.flush()
-            self._next_flush = now + FLUSH_INTERVAL
 
     def close(self) -> None:
         if not self._file.closed:
-            self._file.close()
+            try:
+                self._file.close()  # flushes the buffer: the disk may be full by now
+            except OSError as exc:
+                self._fail(exc)

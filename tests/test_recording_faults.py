@@ -1,0 +1,90 @@
+"""Recording never stops the bridge: a capture or tlog whose writes fail (the disk full, a file
+too large) ends with one line in the log, and frames go on becoming MAVLink.
+
+The failure is real: the daemon runs under a file size limit (RLIMIT_FSIZE, as `ulimit -f`
+sets), past which the kernel refuses writes with EFBIG (Python ignores SIGXFSZ, so the write
+fails instead of the process being killed). A full disk (ENOSPC) takes the same path.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import time
+from pathlib import Path
+
+import pytest
+from helpers import drain, nav_bytes, until_flowing
+
+from navbridge.tools.record import Recorder
+from navbridge.tools.tlog import TlogWriter
+
+LIMIT = 16 * 1024  # bytes any file of the daemon may have; its own log stays far below
+
+
+def _file_size_limit() -> None:
+    resource.setrlimit(resource.RLIMIT_FSIZE, (LIMIT, LIMIT))
+
+
+def test_a_recording_past_the_disk_s_room_stops_and_the_bridge_goes_on(
+    start_daemon, device, gcs, tmp_path: Path
+) -> None:
+    conn, port = gcs
+    capture, tlog = tmp_path / "flight.navcap", tmp_path / "flight.tlog"
+    daemon = start_daemon(
+        "run", "--serial", device.path, "--out", f"udp:127.0.0.1:{port}",
+        "--record", str(capture), "--tlog", str(tlog),
+        preexec=_file_size_limit,
+    )  # fmt: skip
+    until_flowing(conn, device)
+    # ~130 bytes of capture and ~120 of tlog per frame: both files hit the limit well before.
+    for i in range(300):
+        device.write(nav_bytes(counter=1000 + i, roll=0.001 * i))
+        time.sleep(0.005)
+    time.sleep(0.3)
+    drain(conn, 0.3)
+    # Frames after both recordings stopped still reach the ground station.
+    for i in range(20):
+        device.write(nav_bytes(counter=2000 + i, roll=0.5 + 0.01 * i))
+        time.sleep(0.02)
+    after = [m for m in drain(conn, 1.0) if m.get_type() == "ATTITUDE"]
+    assert [round(m.roll, 4) for m in after][-20:] == [round(0.5 + 0.01 * i, 4) for i in range(20)]
+    assert daemon.stop() == 0, daemon.log
+
+    log = daemon.log
+    assert "Traceback" not in log, log
+    assert log.count(f"{capture}: File too large: recording stopped") == 1, log
+    assert log.count(f"{tlog}: File too large: telemetry log stopped") == 1, log
+    assert capture.stat().st_size <= LIMIT and tlog.stat().st_size <= LIMIT
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full")
+def test_a_tlog_whose_buffer_cannot_be_written_at_close_says_so_once(tmp_path: Path) -> None:
+    # /dev/full refuses every write with ENOSPC: the disk full, for real, at the last flush.
+    writer = TlogWriter(tmp_path / "t.tlog")
+    writer._file.close()
+    writer._file = open("/dev/full", "wb")  # noqa: SIM115 (closed by the writer)
+    writer(b"\xfd" + bytes(20))
+    assert not writer.failed  # still in the buffer
+    writer.close()
+    assert writer.failed
+    writer(b"\xfd" + bytes(20))  # and after that, nothing is tried again
+    assert writer.failed
+
+
+def test_a_recorder_whose_directory_is_gone_at_a_rotation_stops(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    folder = tmp_path / "rec"
+    folder.mkdir()
+    recorder = Recorder(folder / "c.navcap", 2048)
+    recorder.write(b"\xeb\x90" + bytes(1000))
+    (folder / "c.navcap").unlink()
+    folder.rmdir()  # the next file cannot be created
+    recorder.write(b"\xeb\x90" + bytes(1500))  # past 2k: a rotation
+    assert recorder.failed
+    recorder.write(b"\xeb\x90" + bytes(10))  # quietly nothing
+    recorder.close()
+    # One line, naming the file that could not be created.
+    stopped = [r.getMessage() for r in caplog.records if "recording stopped" in r.getMessage()]
+    assert stopped == [f"{folder / 'c.1.navcap'}: No such file or directory: recording stopped"]
