@@ -253,12 +253,15 @@ def tlog_records(path: Path) -> list[bytes]:
     return packets
 
 
-def read_tlog_alone(path: Path) -> list[Any]:
-    """Every message of one tlog file, through pymavlink's own reader; none may be bad."""
+def read_tlog(path: Path, strict: bool = False) -> list[Any]:
+    """Every message of a tlog, through pymavlink's own reader; with ``strict``, none may be
+    bad (a file that reads alone), else bad bytes are skipped."""
     log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
     out = []
     while (msg := log.recv_match()) is not None:
-        assert msg.get_type() != "BAD_DATA", f"{path}: {msg}"
+        if msg.get_type() == "BAD_DATA":
+            assert not strict, f"{path}: {msg}"
+            continue
         out.append(msg)
     log.close()
     return out

@@ -24,14 +24,13 @@ from helpers import (
     REPO,
     drain,
     nav_bytes,
-    read_tlog_alone,
+    read_tlog,
     tlog_parts,
     tlog_records,
     until_flowing,
 )
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil
 
 from navbridge.cli import _config_for_run, build_parser
 from navbridge.config import load_config
@@ -73,16 +72,6 @@ def decoded(*files: Path) -> list[dict[str, Any]]:
     assert proc.returncode == 0, proc.stderr
     rows = [json.loads(line) for line in proc.stdout.splitlines()]
     return [r for r in rows if r["type"] == "NavFrame"]
-
-
-def read_tlog(path: Path) -> list[Any]:
-    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
-    out = []
-    while (msg := log.recv_match()) is not None:
-        if msg.get_type() != "BAD_DATA":
-            out.append(msg)
-    log.close()
-    return out
 
 
 def attitude_rolls(messages: list[Any]) -> list[float]:
@@ -158,7 +147,7 @@ def test_the_configured_tlog_rotates(start_daemon, device, gcs, tmp_path) -> Non
     for part in parts:
         assert f"telemetry log to {part}\n" in daemon.log
         assert 0 < part.stat().st_size <= 2048
-        alone = read_tlog_alone(part)
+        alone = read_tlog(part, strict=True)
         assert [m.get_msgbuf() for m in alone] == tlog_records(part)
         logged += alone
     assert attitude_rolls(logged)[-20:] == ROLLS

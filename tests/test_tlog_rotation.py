@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import time
 
-from helpers import drain, nav_bytes, read_tlog_alone, tlog_parts, tlog_records, until_flowing
+from helpers import drain, nav_bytes, read_tlog, tlog_parts, tlog_records, until_flowing
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
@@ -43,7 +43,7 @@ def test_the_daemon_rotates_the_tlog_between_messages(start_daemon, device, gcs,
     logged = []
     for part in parts:
         assert 0 < part.stat().st_size <= 2048
-        alone = read_tlog_alone(part)
+        alone = read_tlog(part, strict=True)
         assert [m.get_msgbuf() for m in alone] == tlog_records(part)
         logged += alone
     # Together: every message sent, so every one the ground station received, in order.
@@ -78,11 +78,11 @@ def test_the_writer_skips_a_numbered_file_that_exists(tmp_path) -> None:
     assert [len(tlog_records(part)) for part in writer.files] == [42, 42, 42, 24]
     for part in writer.files:
         assert part.stat().st_size == 48 * len(tlog_records(part))
-        alone = read_tlog_alone(part)
+        alone = read_tlog(part, strict=True)
         assert [m.get_msgbuf() for m in alone] == tlog_records(part)
     together = [p for part in writer.files for p in tlog_records(part)]
     assert together == packets
-    first = read_tlog_alone(writer.files[1])[0]
+    first = read_tlog(writer.files[1], strict=True)[0]
     assert first._timestamp == 1_000_000 + len(tlog_records(tlog))
 
 

@@ -16,10 +16,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import REPO, drain, nav_bytes, until_flowing
+from helpers import REPO, drain, nav_bytes, read_tlog, until_flowing
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil
 
 from navbridge.tools.capture import HEADER_SIZE, parse
 
@@ -31,17 +30,6 @@ def values(msg: Any) -> tuple:
     if msg.get_type() == "ATTITUDE":
         return ("ATTITUDE", msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.yawspeed)
     return ("GLOBAL_POSITION_INT", msg.lat, msg.lon, msg.alt, msg.vx, msg.vy, msg.vz, msg.hdg)
-
-
-def read_tlog(path: Path) -> list[Any]:
-    """Every message of a tlog, through pymavlink's own reader."""
-    log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
-    out = []
-    while (msg := log.recv_match()) is not None:
-        if msg.get_type() != "BAD_DATA":
-            out.append(msg)
-    log.close()
-    return out
 
 
 def compared(messages: list[Any]) -> list[tuple]:
