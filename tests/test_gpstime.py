@@ -14,6 +14,7 @@ from navbridge.mavlink.gpstime import (
     SECONDS_PER_WEEK,
     frame_gps_time,
     gps_to_unix_usec,
+    nav_gps_time,
     resolve_gps_time,
     time_of_week_usec,
 )
@@ -227,15 +228,7 @@ def test_frames_either_side_of_a_rollover(
         expected = instant
     assert fields["gps_week"] == (1023 if side == "saturday" else 0)
     (frame,) = FrameDecoder().feed(encode_nav_frame(dataclasses.replace(base, **fields)))
-    t = frame_gps_time(
-        frame.gps_week,
-        frame.gps_day,
-        frame.gps_hh,
-        frame.gps_mm,
-        frame.gps_ss,
-        frame.gps_ms,
-        unix_now=instant + host_offset,
-    )
+    t = nav_gps_time(frame, unix_now=instant + host_offset)
     assert t is not None
     assert t.week == (week if side == "saturday" else week + 1)
     assert t.unix_usec == round(expected * 1_000_000)
