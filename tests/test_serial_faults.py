@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import fcntl
 import os
 import termios
 import threading
 import time
 from pathlib import Path
 
+import pytest
 from helpers import PtyDevice, Streamer, drain, isclose, nav_bytes, until_flowing, wait_for
 from uart import misread
 
@@ -29,6 +31,7 @@ MAV_STATE_ACTIVE = 4
 MAV_STATE_CRITICAL = 5
 
 SPEEDS = {getattr(termios, f"B{rate}"): rate for rate in BAUD_RATES}
+TIOCVHANGUP = 0x5437  # Linux's; Python's termios lacks the name
 
 
 def run(start_daemon, device, port, *extra):
@@ -239,4 +242,113 @@ async def test_writes_to_a_device_that_never_reads_are_bounded(tmp_path: Path) -
         task.cancel()
         with contextlib.suppress(asyncio.CancelledError):
             await task
+        dev.close()
+
+
+async def test_a_read_that_finds_nothing_is_not_an_unplug(tmp_path: Path, caplog) -> None:
+    """A pty can report readiness a moment before its bytes can be read; pyserial's VMIN=0
+    then makes the read return nothing, as an unplugged adapter's does. Made to happen here on
+    purpose: bytes arrive, the loop sees the port readable, and the input queue is flushed
+    (in a callback that runs just before the read, in the same loop iteration). The link must
+    stay up and go on reading, not drop the port for its reconnect interval."""
+    dev = PtyDevice(tmp_path / "pty")
+    received = bytearray()
+    link = SerialLink(dev.path, 115200, on_data=received.extend, reconnect_interval=30.0)
+    task = asyncio.create_task(link.run())
+    loop = asyncio.get_running_loop()
+    try:
+        while not link.connected:
+            await asyncio.sleep(0.01)
+        assert dev.slave is not None
+        slave = dev.slave
+        for _ in range(3):
+            dev.write(b"lost")
+            time.sleep(0.05)  # without yielding: the bytes are waiting when the loop next polls
+            loop.call_soon(termios.tcflush, slave, termios.TCIFLUSH)  # runs before the read
+            await asyncio.sleep(0)
+            await asyncio.sleep(0.05)
+        assert received == b""  # each time, the read found nothing
+        frame = nav_bytes()
+        dev.write(frame)
+        deadline = time.monotonic() + 5
+        while bytes(received) != frame and time.monotonic() < deadline:
+            await asyncio.sleep(0.01)
+        assert bytes(received) == frame
+        assert link.connected
+        assert link.connects == 1
+        assert link.empty_reads == 3
+        # Another program taking the bytes is the likely cause, and is said once.
+        warnings = [r for r in caplog.records if "another program is reading" in r.getMessage()]
+        assert len(warnings) == 1
+        assert not any("reconnecting" in r.getMessage() for r in caplog.records)
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        dev.close()
+
+
+async def test_a_tty_that_hangs_up_is_a_lost_device(tmp_path: Path) -> None:
+    """What an unplugged USB adapter's tty does: hung up, it reads 0 bytes and polls POLLHUP.
+    TIOCVHANGUP does that to a pty (it needs CAP_SYS_ADMIN: skipped without it)."""
+    dev = PtyDevice(tmp_path / "pty")
+    link = SerialLink(dev.path, 115200, on_data=lambda _: None, reconnect_interval=30.0)
+    task = asyncio.create_task(link.run())
+    try:
+        while not link.connected:
+            await asyncio.sleep(0.01)
+        assert dev.slave is not None
+        try:
+            fcntl.ioctl(dev.slave, TIOCVHANGUP)
+        except PermissionError:
+            pytest.skip("TIOCVHANGUP needs CAP_SYS_ADMIN")
+        deadline = time.monotonic() + 5
+        while link.connected and time.monotonic() < deadline:
+            await asyncio.sleep(0.01)
+        assert not link.connected
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+        dev.close()
+
+
+async def test_a_second_reader_of_the_port_waits_until_it_is_free(tmp_path: Path, caplog) -> None:
+    """Two navbridges on one device would each lose the frames the other read: the second
+    waits, saying the port is in use, and takes it over once the first lets go."""
+    dev = PtyDevice(tmp_path / "pty")
+    first = SerialLink(dev.path, 115200, on_data=lambda _: None)
+    received = bytearray()
+    second = SerialLink(dev.path, 115200, on_data=received.extend, reconnect_interval=0.1)
+    first_task = asyncio.create_task(first.run())
+    second_task = None
+    try:
+        while not first.connected:
+            await asyncio.sleep(0.01)
+        second_task = asyncio.create_task(second.run())
+        await asyncio.sleep(0.5)
+        assert not second.connected
+        waiting = [r.getMessage() for r in caplog.records if "waiting for" in r.getMessage()]
+        assert waiting == [
+            f"waiting for {dev.path}: in use by another program, which holds "
+            "its lock (another navbridge?)"
+        ]
+        first_task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await first_task
+        deadline = time.monotonic() + 5
+        while not second.connected and time.monotonic() < deadline:
+            await asyncio.sleep(0.01)
+        assert second.connected
+        frame = nav_bytes()
+        dev.write(frame)
+        while bytes(received) != frame and time.monotonic() < deadline:
+            await asyncio.sleep(0.01)
+        assert bytes(received) == frame
+    finally:
+        for task in (first_task, second_task):
+            if task is not None:
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
         dev.close()

@@ -14,6 +14,11 @@ Writes are bounded: a device that does not read its input (a wedged unit, a half
 would otherwise grow that buffer without limit, one command at a time. Beyond
 :data:`MAX_PENDING_WRITE` bytes queued, a write is dropped and counted (``writes_overflowed``);
 the ground station gets no answer from the device and retries, as over a lossy link.
+
+A device path is locked while it is open (pyserial's ``exclusive``: flock), so a second
+navbridge started on the same port waits, saying why, instead of sharing its bytes. A program
+that reads the port without locking it (ModemManager probing, a terminal) still takes bytes: a
+read that then finds nothing is not an unplug (only a hung-up tty is); it is said once.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import asyncio
 import concurrent.futures
 import logging
 import os
+import select
 import urllib.parse
 from collections.abc import Callable
 
@@ -34,6 +40,8 @@ log = logging.getLogger("navbridge.serial")
 _READ_SIZE = 4096
 # Bytes queued for the device beyond what the kernel took: ~580 7-byte commands.
 MAX_PENDING_WRITE = 4096
+# Reads in a row that return nothing from a port that has not hung up (see readable()).
+MAX_EMPTY_READS = 1000
 
 
 class _Protocol(asyncio.Protocol):
@@ -122,6 +130,8 @@ class SerialLink:
         self.bytes_written = 0
         self.writes_dropped = 0  # commands that found no device to go to
         self.writes_overflowed = 0  # commands dropped because the device does not read
+        self.empty_reads = 0  # reads that found their bytes gone (another reader of the port)
+        self._shared_logged = False
 
     def write(self, data: bytes) -> bool:
         """Queue ``data`` for the device without blocking; False when no device is open."""
@@ -182,14 +192,15 @@ class SerialLink:
         os.read of whatever has arrived. The reasons a session ends are pyserial's words.
         """
         loop = asyncio.get_running_loop()
-        port = await loop.run_in_executor(
-            None, lambda: serial.serial_for_url(self.port, baudrate=self.baud, timeout=0)
-        )
+        port = await loop.run_in_executor(None, self._open_exclusive)
         fd = port.fileno()
         lost: asyncio.Future[str] = loop.create_future()
         received = self._received
 
+        empty_reads = 0  # in a row, of a port that has not hung up
+
         def readable() -> None:
+            nonlocal empty_reads
             try:
                 data = os.read(fd, _READ_SIZE)
             except (BlockingIOError, InterruptedError):
@@ -199,11 +210,29 @@ class SerialLink:
                     lost.set_result(f"read failed: {exc}")
                 return
             if data:
+                empty_reads = 0
                 received(data)
-            elif not lost.done():
+                return
+            # pyserial leaves a tty at VMIN=0, where a read that finds nothing returns 0 bytes,
+            # not EAGAIN; and a pty reports readiness a moment before its bytes can be read.
+            # A hung-up tty (an unplugged adapter) also reads 0 bytes, but also polls as
+            # POLLHUP or POLLERR: that alone is the device gone. Endless empty reads of a port
+            # that never hangs up are a loss too, rather than a spinning loop.
+            empty_reads += 1
+            self.empty_reads += 1
+            if (_hung_up(fd) or empty_reads > MAX_EMPTY_READS) and not lost.done():
                 lost.set_result(
                     "device reports readiness to read but returned no data "
                     "(device disconnected or multiple access on port?)"
+                )
+            elif not self._shared_logged:
+                # What takes the bytes from under us is another reader of the same tty: the
+                # frames it gets are lost to the bridge. Said once per connection.
+                self._shared_logged = True
+                log.warning(
+                    "%s: bytes were taken before they could be read: another program is "
+                    "reading this port (ModemManager, gpsd, a terminal?); its frames are lost",
+                    self.port,
                 )
 
         fd_writer = _FdWriter(loop, fd, MAX_PENDING_WRITE)
@@ -222,6 +251,18 @@ class SerialLink:
             self._down()
             fd_writer.close()
             port.close()
+
+    def _open_exclusive(self) -> serial.Serial:
+        """The device, locked (flock) so that a second navbridge, or any program that locks its
+        ports as pyserial and minicom do, waits instead of sharing the bytes with us."""
+        try:
+            return serial.serial_for_url(self.port, baudrate=self.baud, timeout=0, exclusive=True)
+        except serial.SerialException as exc:
+            if "exclusively lock" in str(exc):
+                raise serial.SerialException(
+                    "in use by another program, which holds its lock (another navbridge?)"
+                ) from exc
+            raise
 
     async def _session_asyncio(self) -> str:
         loop = asyncio.get_running_loop()
@@ -303,6 +344,7 @@ class SerialLink:
             await loop.run_in_executor(None, port.close)
 
     def _up(self) -> None:
+        self._shared_logged = False
         self.connected = True
         self.connects += 1
         log.info("connected to %s at %d baud", self.port, self.baud)
@@ -314,6 +356,15 @@ class SerialLink:
         if self.connected:
             self.connected = False
             self._on_connected(False)
+
+
+def _hung_up(fd: int) -> bool:
+    """Whether ``fd`` polls as hung up or in error (a tty whose device went away)."""
+    poller = select.poll()
+    poller.register(fd, select.POLLIN)
+    return any(
+        mask & (select.POLLHUP | select.POLLERR | select.POLLNVAL) for _, mask in poller.poll(0)
+    )
 
 
 def _reason(exc: BaseException | None) -> str:
