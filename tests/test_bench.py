@@ -4,13 +4,14 @@ asserted: the figures depend on the machine; this checks that they are all there
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 from helpers import REPO
 
-from navbridge.bench.report import FIGURES
+from navbridge.bench.report import FIGURES, OPTIONAL_FIGURES
 
 STEP_FIELDS = (
     "rate_hz",
@@ -39,6 +40,10 @@ def test_quick_benchmark_writes_every_figure(tmp_path: Path) -> None:
     figures = result["figures"]
     missing = [name for name in FIGURES if figures.get(name) is None]
     assert not missing, missing
+    # The C floor is measured wherever there is a C compiler to build relay.c with.
+    if shutil.which("cc") or shutil.which("gcc"):
+        assert all(figures[name] is not None for name in OPTIONAL_FIGURES), figures
+        assert result["floor_c"]["delivered"] > 0
     assert set(result["targets"]) == {
         "ratio",
         "ratio_fast",

@@ -12,7 +12,8 @@ from typing import Any
 
 from navbridge.bench import core, daemon, floor, report
 
-DEFAULT_RAMP = (1000.0, 2000.0, 5000.0, 10000.0, 20000.0, 50000.0)
+# Up to the rate the pty no longer takes: there the daemon reads as fast as it can.
+DEFAULT_RAMP = (1000.0, 2000.0, 5000.0, 10000.0, 20000.0, 50000.0, 100000.0, 200000.0)
 # A load average above this many runnable tasks per core means others were using the machine.
 SHARED_LOAD = 0.5
 
@@ -36,11 +37,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--repeat", type=int, default=5, help="in-process loops: the best of N")
     args = p.parse_args(argv)
     args.ramp = [float(r) for r in args.ramp.split(",") if r.strip()]
+    args.tight_frames = 2000  # the baseline after each ramp step: ~0.1 s
     args.idle = 2.0
     args.warmup = 1.0
     if args.quick:
         args.seconds, args.ramp, args.ramp_seconds = 0.5, [1000.0], 0.3
         args.frames, args.repeat, args.idle, args.warmup = 400, 1, 0.2, 0.2
+        args.tight_frames = 200
     return args
 
 
@@ -68,13 +71,16 @@ def main(argv: list[str] | None = None) -> int:
             args.ramp_seconds,
             args.idle,
             args.warmup,
+            core.tight_baseline(args.tight_frames, args.repeat),
         )
-    print(f"navbridge bench: the floor (a bare relay) at {args.rate:g} Hz ...", flush=True)
-    floor_result = floor.measure(args.rate, args.seconds)
+        print(f"navbridge bench: the floors (bare relays) at {args.rate:g} Hz ...", flush=True)
+        floor_result = floor.measure(args.rate, args.seconds)
+        c_relay = floor.build_c_relay(Path(tmp))
+        floor_c = floor.measure(args.rate, args.seconds, c_relay) if c_relay else None
     print("navbridge bench: the core alone and pymavlink ...", flush=True)
     core_result = core.run(args.frames, args.repeat, args.rate)
     load_after = report.load_average()
-    fig = report.figures(measured, core_result, floor_result)
+    fig = report.figures(measured, core_result, floor_result, floor_c)
     reached = any(s.rate_hz >= report.TARGET_LOSSLESS_HZ for s in measured.steps) and (
         measured.max_lossless_hz >= report.TARGET_LOSSLESS_HZ
     )
@@ -100,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
             "daemon": measured.as_dict(),
             "core": core_result.as_dict(),
             "floor": floor_result.as_dict(),
+            "floor_c": None if floor_c is None else floor_c.as_dict(),
         }
     )
     json_path, md_path = report.write(result, args.out)

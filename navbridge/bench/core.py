@@ -117,6 +117,17 @@ def baselines(per_frame: list[list[MAVLinkMessage]], repeat: int) -> tuple[float
     return _best(pack, repeat) / n / 1e3, _best(encode_pack, repeat) / n / 1e3
 
 
+def tight_baseline(frames: int, repeat: int) -> Callable[[], float]:
+    """A measurement of pymavlink building and packing in a tight loop (µs per frame), short
+    enough to take after each step of the daemon's ramp."""
+    per_frame = sent_messages(FrameStream(200.0), frames)
+
+    def measure() -> float:
+        return baselines(per_frame, repeat)[1]
+
+    return measure
+
+
 def paced(rate: float, frames: int, ready: Callable[[], None] = lambda: None) -> float:
     """pymavlink building and packing a frame's messages ``rate`` times a second, sleeping in
     between: µs of this thread's CPU per frame, wake-ups included. ``python -m

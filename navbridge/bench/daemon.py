@@ -23,7 +23,7 @@ import subprocess
 import sys
 import time
 import tty
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -63,6 +63,9 @@ class Step:
     latency_ms_p50: float
     latency_ms_p99: float
     latency_ms_max: float
+    # pymavlink building and packing the same messages in a tight loop, measured in this
+    # process just after the step: the machine as the step met it (null for the first step).
+    baseline_tight_us: float | None = None
 
 
 @dataclass
@@ -387,8 +390,10 @@ def run(
     ramp_seconds: float,
     idle_seconds: float,
     warmup_seconds: float,
+    tight_baseline: Callable[[], float] | None = None,
 ) -> DaemonResult:
-    """The whole daemon measurement: start-up, idle, ``rate`` for ``seconds``, then the ramp."""
+    """The whole daemon measurement: start-up, idle, ``rate`` for ``seconds``, then the ramp;
+    ``tight_baseline`` (µs per frame) is measured after each step of the ramp."""
     bench = DaemonBench(workdir, workdir / "daemon.log")
     try:
         startup = bench.wait_heartbeat()
@@ -423,6 +428,8 @@ def run(
         for hz in ramp:
             bench._pause(0.2)
             step = bench.step(hz, ramp_seconds)
+            if tight_baseline is not None:
+                step.baseline_tight_us = tight_baseline()
             result.steps.append(step)
             if step.lost:
                 result.ramp_stopped = f"{step.lost} frames lost at {hz:g} Hz"

@@ -1,11 +1,15 @@
-"""The floor: what any asyncio bridge pays at a rate before it does any work.
+"""The floor: what any bridge pays at a rate before it does any work.
 
 ``python -m navbridge.bench.floor relay PTY PORT`` is the least a serial-to-UDP bridge in
 Python can do: an asyncio loop that wakes when the pty is readable, reads what is there and
 sends one datagram of the same size to ``127.0.0.1:PORT``. Nothing is decoded, translated or
-packed. ``measure`` streams the benchmark's frames into it at a rate and reads its CPU time the
-way the daemon's is read; the difference between the daemon and this is what navbridge itself
-costs, and this alone is what waking up ``rate`` times a second costs on the machine (a virtual
+packed. ``relay.c`` is the same relay in C (epoll, read, sendto), built with the machine's C
+compiler when it has one: what the machine itself charges for a wake-up, a read and a send,
+with no interpreter at all.
+
+``measure`` streams the benchmark's frames into a relay at a rate and reads its CPU time the
+way the daemon's is read. The daemon minus the asyncio floor is what navbridge itself costs;
+the C floor is the least any program, in any language, pays here at that rate (a virtual
 machine's wake-ups are dear: the caches are cold each time).
 """
 
@@ -13,17 +17,22 @@ from __future__ import annotations
 
 import asyncio
 import os
+import shlex
+import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 from navbridge.bench.daemon import GroundStation, Pty, cpu_ns
 from navbridge.bench.stream import FrameStream
 
 STARTUP_TIMEOUT = 10.0
+RELAY_C = Path(__file__).with_name("relay.c")
 
 
 @dataclass
@@ -57,13 +66,36 @@ async def _relay(path: str, port: int) -> None:
     await asyncio.Event().wait()  # until terminated
 
 
-def measure(rate: float, seconds: float) -> FloorResult:
-    """The relay fed ``rate`` frames a second for ``seconds``: its CPU per frame."""
+def python_relay() -> list[str]:
+    """The command of the asyncio relay (PTY and PORT are appended)."""
+    return [sys.executable, "-m", "navbridge.bench.floor", "relay"]
+
+
+def build_c_relay(directory: Path) -> list[str] | None:
+    """``relay.c`` compiled into ``directory``: its command, or None without a C compiler (or
+    when it does not build: the C floor is then not measured)."""
+    cc = shlex.split(os.environ.get("CC", "")) or [shutil.which("cc") or shutil.which("gcc") or ""]
+    if not cc[0]:
+        return None
+    binary = directory / "relay"
+    try:
+        subprocess.run(
+            [*cc, "-O2", "-o", str(binary), str(RELAY_C)],
+            check=True,
+            capture_output=True,
+            timeout=60,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return [str(binary)]
+
+
+def measure(rate: float, seconds: float, relay: list[str] | None = None) -> FloorResult:
+    """A relay (``relay``'s command; the asyncio one by default) fed ``rate`` frames a second
+    for ``seconds``: its CPU per frame."""
     pty = Pty()
     gcs = GroundStation()
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "navbridge.bench.floor", "relay", pty.path, str(gcs.port)]
-    )
+    proc = subprocess.Popen([*(relay or python_relay()), pty.path, str(gcs.port)])
     try:
         deadline = time.monotonic() + STARTUP_TIMEOUT
         while not any(data == b"ready" for data, _ in gcs.receive()):
@@ -110,7 +142,11 @@ def main(argv: list[str]) -> int:
         asyncio.run(_relay(argv[1], int(argv[2])))  # until SIGTERM
         return 0
     rate = float(argv[0]) if argv else 200.0
-    print(measure(rate, float(argv[1]) if len(argv) > 1 else 10.0))
+    seconds = float(argv[1]) if len(argv) > 1 else 10.0
+    print("asyncio:", measure(rate, seconds))
+    with tempfile.TemporaryDirectory() as tmp:
+        c_relay = build_c_relay(Path(tmp))
+        print("C:", measure(rate, seconds, c_relay) if c_relay else "no C compiler")
     return 0
 
 

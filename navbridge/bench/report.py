@@ -35,6 +35,7 @@ FIGURES = (
     "fast_rate_hz",
     "baseline_encode_pack_us",
     "baseline_pack_us",
+    "baseline_fast_us",
     "ratio_fast",
     "ratio_fast_pack",
     "latency_ms_p50",
@@ -55,6 +56,8 @@ FIGURES = (
     "floor_us_per_frame",
     "floor_cpu_share",
 )
+# Figures of the C floor: measured only where the machine has a C compiler (null otherwise).
+OPTIONAL_FIGURES = ("floor_c_us_per_frame", "floor_c_cpu_share")
 
 
 def machine() -> dict[str, Any]:
@@ -96,10 +99,18 @@ def load_average() -> list[float]:
         return []
 
 
-def figures(daemon: DaemonResult, core: CoreResult, floor: FloorResult) -> dict[str, Any]:
+def figures(
+    daemon: DaemonResult, core: CoreResult, floor: FloorResult, floor_c: FloorResult | None
+) -> dict[str, Any]:
     main = daemon.steps[0]
-    ramp = [s for s in daemon.steps[1:] if s.lost == 0 and s.achieved_hz >= 0.9 * s.rate_hz]
-    fast = max(ramp, key=lambda s: s.rate_hz) if ramp else main
+    # The fastest step is the one with the most frames a second that the pty took and the
+    # daemon delivered every one of: where the ramp ends because the pty fell behind, the
+    # daemon is reading as fast as it can (frames back to back, many to a read).
+    ramp = [s for s in daemon.steps[1:] if s.lost == 0]
+    fast = max(ramp, key=lambda s: s.achieved_hz) if ramp else main
+    # Compared with pymavlink as measured just after that step (the machine's speed drifts
+    # over minutes on a shared host); the in-process figure when there is none.
+    fast_baseline = fast.baseline_tight_us or core.baseline_encode_pack_us
     return {
         "cpu_us_per_frame_200hz": main.cpu_us_per_frame,
         "cpu_share_200hz": main.cpu_share,
@@ -107,10 +118,11 @@ def figures(daemon: DaemonResult, core: CoreResult, floor: FloorResult) -> dict[
         "baseline_paced_us": daemon.baseline_paced_us,
         "ratio": main.cpu_us_per_frame / daemon.baseline_paced_us,
         "cpu_us_per_frame_fast": fast.cpu_us_per_frame,
-        "fast_rate_hz": fast.rate_hz,
+        "fast_rate_hz": fast.achieved_hz,
         "baseline_encode_pack_us": core.baseline_encode_pack_us,
         "baseline_pack_us": core.baseline_pack_us,
-        "ratio_fast": fast.cpu_us_per_frame / core.baseline_encode_pack_us,
+        "baseline_fast_us": fast_baseline,
+        "ratio_fast": fast.cpu_us_per_frame / fast_baseline,
         "ratio_fast_pack": fast.cpu_us_per_frame / core.baseline_pack_us,
         "latency_ms_p50": main.latency_ms_p50,
         "latency_ms_p99": main.latency_ms_p99,
@@ -129,6 +141,8 @@ def figures(daemon: DaemonResult, core: CoreResult, floor: FloorResult) -> dict[
         "bulk_csv_frames_per_s": core.bulk_csv_frames_per_s,
         "floor_us_per_frame": floor.cpu_us_per_frame,
         "floor_cpu_share": floor.cpu_share,
+        "floor_c_us_per_frame": None if floor_c is None else floor_c.cpu_us_per_frame,
+        "floor_c_cpu_share": None if floor_c is None else floor_c.cpu_share,
     }
 
 
@@ -159,6 +173,12 @@ def markdown(result: dict[str, Any]) -> str:
     met = result["targets"]
     m = result["machine"]
     rate = result["settings"]["rate_hz"]
+    c_floor = (
+        f"{_n(fig['floor_c_us_per_frame'])} µs per frame, "
+        f"{_n(fig['floor_c_cpu_share'] * 100, 2)} % of a core"
+        if fig.get("floor_c_us_per_frame") is not None
+        else "not measured (no C compiler)"
+    )
     lines = [
         f"Measured on {m['cpu']} ({m['cores']} cores), Python {m['python']}, pymavlink "
         f"{m['pymavlink']}, commit {m['commit'] or '?'}; load average "
@@ -170,11 +190,13 @@ def markdown(result: dict[str, Any]) -> str:
         f"| CPU per frame at {rate:g} Hz (the whole daemon) | {_n(fig['cpu_us_per_frame_200hz'])}"
         f" µs | ratio ≤ 1.0: {_n(fig['ratio'], 2)}, {_met(met['ratio'])} | pymavlink building "
         f"and packing the same messages at {rate:g} Hz: {_n(fig['baseline_paced_us'])} µs |",
-        f"| CPU per frame at {fig['fast_rate_hz']:g} Hz (the whole daemon) | "
+        f"| CPU per frame at {_n(fig['fast_rate_hz'], 0)} frames/s, the fastest step (the whole "
+        f"daemon) | "
         f"{_n(fig['cpu_us_per_frame_fast'])} µs | ratio ≤ 1.0: {_n(fig['ratio_fast'], 2)}, "
-        f"{_met(met['ratio_fast'])} | pymavlink building and packing, tight loop: "
-        f"{_n(fig['baseline_encode_pack_us'])} µs (packing alone "
-        f"{_n(fig['baseline_pack_us'])} µs: ratio {_n(fig['ratio_fast_pack'], 2)}) |",
+        f"{_met(met['ratio_fast'])} | pymavlink building and packing, tight loop, just after"
+        f" that step: {_n(fig['baseline_fast_us'])} µs (later, in process: building and "
+        f"packing {_n(fig['baseline_encode_pack_us'])} µs, packing alone "
+        f"{_n(fig['baseline_pack_us'])} µs) |",
         f"| CPU share at {rate:g} Hz | {_n(fig['cpu_share_200hz'] * 100, 2)} % of a core | ≤ 1 %:"
         f" {_met(met['cpu_share_200hz'])} | idle (no frames): "
         f"{_n(fig['idle_cpu_share'] * 100, 2)} % |",
@@ -182,6 +204,8 @@ def markdown(result: dict[str, Any]) -> str:
         f"decoded) | {_n(fig['floor_us_per_frame'])} µs per frame, "
         f"{_n(fig['floor_cpu_share'] * 100, 2)} % of a core | | what waking up at all costs "
         f"here |",
+        f"| the floor in C at {rate:g} Hz: the same relay without Python (`relay.c`: epoll, "
+        f"read, sendto) | {c_floor} | | the least any program pays here |",
         f"| latency, last byte into the pty to ATTITUDE at the ground station, {rate:g} Hz | "
         f"p50 {_n(fig['latency_ms_p50'], 3)} ms, p99 {_n(fig['latency_ms_p99'], 3)} ms, max "
         f"{_n(fig['latency_ms_max'], 3)} ms | p99 ≤ 1 ms: {_met(met['latency_p99'])} | |",
@@ -202,15 +226,16 @@ def markdown(result: dict[str, Any]) -> str:
         f"to CSV: {_n(fig['bulk_csv_frames_per_s'], 0)} frames/s |",
         "",
         "| rate asked | taken by the pty | sent | delivered | lost | CPU per frame | CPU share |"
-        " latency p50 / p99 / max |",
-        "|---|---|---|---|---|---|---|---|",
+        " latency p50 / p99 / max | pymavlink, tight loop, just after |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in result["daemon"]["steps"]:
         lines.append(
             f"| {s['rate_hz']:g} Hz | {_n(s['achieved_hz'], 0)} Hz | {s['sent']} | "
             f"{s['delivered']} | {s['lost']} | {_n(s['cpu_us_per_frame'])} µs | "
             f"{_n(s['cpu_share'] * 100, 2)} % | {_n(s['latency_ms_p50'], 3)} / "
-            f"{_n(s['latency_ms_p99'], 3)} / {_n(s['latency_ms_max'], 3)} ms |"
+            f"{_n(s['latency_ms_p99'], 3)} / {_n(s['latency_ms_max'], 3)} ms | "
+            f"{_n(s.get('baseline_tight_us'))} µs |".replace("| n/a µs |", "| |")
         )
     return "\n".join(lines) + "\n"
 
