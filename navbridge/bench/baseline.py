@@ -1,21 +1,23 @@
-"""``python -m navbridge.bench.baseline RATE FRAMES``: the paced pymavlink baseline in a process
-of its own (``core.paced``); prints ``{"paced_us": ...}``."""
+"""``python -m navbridge.bench.baseline pymavlink|bridge RATE FRAMES``: a paced loop in a process
+of its own (``core.paced``: pymavlink building and packing; ``core.paced_bridge``: navbridge's
+decode, translate and pack); prints ``{"paced_us": ...}``."""
 
 from __future__ import annotations
 
 import json
 import sys
 
-from navbridge.bench.core import paced
+from navbridge.bench.core import paced, paced_bridge
 
 
 def main(argv: list[str]) -> int:
-    rate, frames = float(argv[0]), int(argv[1])
+    kind, rate, frames = argv[0], float(argv[1]), int(argv[2])
+    loop = {"pymavlink": paced, "bridge": paced_bridge}[kind]
 
     def ready() -> None:
         print("ready", flush=True)
 
-    print(json.dumps({"paced_us": paced(rate, frames, ready)}))
+    print(json.dumps({"paced_us": loop(rate, frames, ready)}))
     return 0
 
 

@@ -150,6 +150,32 @@ def paced(rate: float, frames: int, ready: Callable[[], None] = lambda: None) ->
     return (time.thread_time_ns() - start_cpu) / max(len(built), 1) / 1e3
 
 
+def paced_bridge(rate: float, frames: int, ready: Callable[[], None] = lambda: None) -> float:
+    """The bridge's own work (``Bridge.on_serial_data``: decode, translate, pack; no sockets)
+    ``rate`` times a second, sleeping in between exactly as :func:`paced` does: µs of this
+    thread's CPU per frame, wake-ups included. Beside :func:`paced`, it compares navbridge's
+    work with pymavlink's when both find their caches cold."""
+    from navbridge.app import Bridge
+
+    stream = FrameStream(rate)
+    data = stream.frames(0, frames)
+    bridge = Bridge(Config())
+    feed = bridge.on_serial_data
+    for chunk in stream.frames(frames, round(rate)):  # a second of frames first, as paced's
+        feed(chunk)  # messages are built before it starts
+    period = 1.0 / rate
+    ready()
+    start_cpu = time.thread_time_ns()
+    due = time.monotonic()
+    for chunk in data:
+        feed(chunk)
+        due += period
+        pause = due - time.monotonic()
+        if pause > 0:
+            time.sleep(pause)
+    return (time.thread_time_ns() - start_cpu) / max(len(data), 1) / 1e3
+
+
 def decoding(stream: FrameStream, count: int, repeat: int) -> tuple[float, float, float]:
     """(frames/s and MB/s of one big feed, µs per frame of one feed per frame)."""
     frames = stream.frames(0, count)

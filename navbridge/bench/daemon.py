@@ -80,6 +80,7 @@ class DaemonResult:
     pymavlink_rejected: int = 0  # packets of the 200 Hz step that pymavlink refused
     pymavlink_checked: int = 0
     baseline_paced_us: float = 0.0  # core.paced, run beside the first step
+    bridge_paced_us: float = 0.0  # core.paced_bridge, likewise
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -399,19 +400,27 @@ def run(
         startup = bench.wait_heartbeat()
         idle = bench.idle_share(idle_seconds)
         bench.warm_up(rate, warmup_seconds)
-        # pymavlink alone at the same rate, at the same time: the same machine for both.
+        # pymavlink alone, and navbridge's own work alone, at the same rate and at the same
+        # time, each in a process of its own: the same machine for all three.
         frames = str(round(rate * seconds))
-        baseline = subprocess.Popen(
-            [sys.executable, "-m", "navbridge.bench.baseline", str(rate), frames],
-            stdout=subprocess.PIPE,
-            text=True,
-        )
-        assert baseline.stdout is not None
-        baseline.stdout.readline()  # "ready": its messages are built, its loop starts now
+        paced = {
+            kind: subprocess.Popen(
+                [sys.executable, "-m", "navbridge.bench.baseline", kind, str(rate), frames],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            for kind in ("pymavlink", "bridge")
+        }
+        for proc in paced.values():
+            assert proc.stdout is not None
+            proc.stdout.readline()  # "ready": set up, its loop starts now
         main = bench.step(rate, seconds, keep=True)
-        out, _ = baseline.communicate(timeout=seconds + STARTUP_TIMEOUT)
-        if baseline.returncode != 0:
-            raise RuntimeError("the paced pymavlink baseline failed")
+        paced_us: dict[str, float] = {}
+        for kind, proc in paced.items():
+            out, _ = proc.communicate(timeout=seconds + STARTUP_TIMEOUT)
+            if proc.returncode != 0:
+                raise RuntimeError(f"the paced {kind} loop failed")
+            paced_us[kind] = json.loads(out)["paced_us"]
         checked, refused = bench.check_with_pymavlink()
         result = DaemonResult(
             startup_s=startup,
@@ -421,7 +430,8 @@ def run(
             steps=[main],
             pymavlink_checked=checked,
             pymavlink_rejected=refused,
-            baseline_paced_us=json.loads(out)["paced_us"],
+            baseline_paced_us=paced_us["pymavlink"],
+            bridge_paced_us=paced_us["bridge"],
         )
         result.max_lossless_hz = rate if main.lost == 0 else 0.0
         result.ramp_stopped = f"the ramp ended at its last rate ({ramp[-1]:g} Hz)" if ramp else ""

@@ -31,6 +31,8 @@ FIGURES = (
     "idle_cpu_share",
     "baseline_paced_us",
     "ratio",
+    "bridge_paced_us",
+    "ratio_paced_work",
     "cpu_us_per_frame_fast",
     "fast_rate_hz",
     "baseline_encode_pack_us",
@@ -117,6 +119,8 @@ def figures(
         "idle_cpu_share": daemon.idle_cpu_share,
         "baseline_paced_us": daemon.baseline_paced_us,
         "ratio": main.cpu_us_per_frame / daemon.baseline_paced_us,
+        "bridge_paced_us": daemon.bridge_paced_us,
+        "ratio_paced_work": daemon.bridge_paced_us / daemon.baseline_paced_us,
         "cpu_us_per_frame_fast": fast.cpu_us_per_frame,
         "fast_rate_hz": fast.achieved_hz,
         "baseline_encode_pack_us": core.baseline_encode_pack_us,
@@ -197,6 +201,10 @@ def markdown(result: dict[str, Any]) -> str:
         f" that step: {_n(fig['baseline_fast_us'])} µs (later, in process: building and "
         f"packing {_n(fig['baseline_encode_pack_us'])} µs, packing alone "
         f"{_n(fig['baseline_pack_us'])} µs) |",
+        f"| navbridge's work alone at {rate:g} Hz (decode, translate, pack; no sockets, no "
+        f"event loop), paced as the baseline | {_n(fig['bridge_paced_us'])} µs | ratio "
+        f"{_n(fig['ratio_paced_work'], 2)} | the same pymavlink baseline: "
+        f"{_n(fig['baseline_paced_us'])} µs |",
         f"| CPU share at {rate:g} Hz | {_n(fig['cpu_share_200hz'] * 100, 2)} % of a core | ≤ 1 %:"
         f" {_met(met['cpu_share_200hz'])} | idle (no frames): "
         f"{_n(fig['idle_cpu_share'] * 100, 2)} % |",
