@@ -64,7 +64,8 @@ class Step:
     latency_ms_p99: float
     latency_ms_max: float
     # pymavlink building and packing the same messages in a tight loop, measured in this
-    # process just after the step: the machine as the step met it (null for the first step).
+    # process just before and just after the step, the quicker of the two: the machine as the
+    # step met it (null for the first step).
     baseline_tight_us: float | None = None
 
 
@@ -394,7 +395,7 @@ def run(
     tight_baseline: Callable[[], float] | None = None,
 ) -> DaemonResult:
     """The whole daemon measurement: start-up, idle, ``rate`` for ``seconds``, then the ramp;
-    ``tight_baseline`` (µs per frame) is measured after each step of the ramp."""
+    ``tight_baseline`` (µs per frame) is measured around each step of the ramp."""
     bench = DaemonBench(workdir, workdir / "daemon.log")
     try:
         startup = bench.wait_heartbeat()
@@ -437,9 +438,12 @@ def run(
         result.ramp_stopped = f"the ramp ended at its last rate ({ramp[-1]:g} Hz)" if ramp else ""
         for hz in ramp:
             bench._pause(0.2)
+            before = tight_baseline() if tight_baseline is not None else None
             step = bench.step(hz, ramp_seconds)
-            if tight_baseline is not None:
-                step.baseline_tight_us = tight_baseline()
+            if tight_baseline is not None and before is not None:
+                # The quicker of just before and just after: a moment the machine was slow
+                # never flatters the daemon.
+                step.baseline_tight_us = min(before, tight_baseline())
             result.steps.append(step)
             if step.lost:
                 result.ramp_stopped = f"{step.lost} frames lost at {hz:g} Hz"

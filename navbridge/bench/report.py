@@ -110,7 +110,7 @@ def figures(
     # daemon is reading as fast as it can (frames back to back, many to a read).
     ramp = [s for s in daemon.steps[1:] if s.lost == 0]
     fast = max(ramp, key=lambda s: s.achieved_hz) if ramp else main
-    # Compared with pymavlink as measured just after that step (the machine's speed drifts
+    # Compared with pymavlink as measured around that step (the machine's speed drifts
     # over minutes on a shared host); the in-process figure when there is none.
     fast_baseline = fast.baseline_tight_us or core.baseline_encode_pack_us
     return {
@@ -197,8 +197,8 @@ def markdown(result: dict[str, Any]) -> str:
         f"| CPU per frame at {_n(fig['fast_rate_hz'], 0)} frames/s, the fastest step (the whole "
         f"daemon) | "
         f"{_n(fig['cpu_us_per_frame_fast'])} µs | ratio ≤ 1.0: {_n(fig['ratio_fast'], 2)}, "
-        f"{_met(met['ratio_fast'])} | pymavlink building and packing, tight loop, just after"
-        f" that step: {_n(fig['baseline_fast_us'])} µs (later, in process: building and "
+        f"{_met(met['ratio_fast'])} | pymavlink building and packing, tight loop, around "
+        f"that step: {_n(fig['baseline_fast_us'])} µs (later, in process: building and "
         f"packing {_n(fig['baseline_encode_pack_us'])} µs, packing alone "
         f"{_n(fig['baseline_pack_us'])} µs) |",
         f"| navbridge's work alone at {rate:g} Hz (decode, translate, pack; no sockets, no "
@@ -234,7 +234,7 @@ def markdown(result: dict[str, Any]) -> str:
         f"to CSV: {_n(fig['bulk_csv_frames_per_s'], 0)} frames/s |",
         "",
         "| rate asked | taken by the pty | sent | delivered | lost | CPU per frame | CPU share |"
-        " latency p50 / p99 / max | pymavlink, tight loop, just after |",
+        " latency p50 / p99 / max | pymavlink, tight loop, around it |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in result["daemon"]["steps"]:
