@@ -82,6 +82,8 @@ class DaemonResult:
     pymavlink_checked: int = 0
     baseline_paced_us: float = 0.0  # core.paced, run beside the first step
     bridge_paced_us: float = 0.0  # core.paced_bridge, likewise
+    # Every tight-loop measurement of pymavlink around the ramp's steps, in order.
+    tight_samples_us: list[float] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -441,9 +443,11 @@ def run(
             before = tight_baseline() if tight_baseline is not None else None
             step = bench.step(hz, ramp_seconds)
             if tight_baseline is not None and before is not None:
+                after = tight_baseline()
+                result.tight_samples_us += [before, after]
                 # The quicker of just before and just after: a moment the machine was slow
                 # never flatters the daemon.
-                step.baseline_tight_us = min(before, tight_baseline())
+                step.baseline_tight_us = min(before, after)
             result.steps.append(step)
             if step.lost:
                 result.ramp_stopped = f"{step.lost} frames lost at {hz:g} Hz"

@@ -7,6 +7,7 @@ import json
 import math
 import os
 import platform
+import statistics
 import subprocess
 import time
 from pathlib import Path
@@ -38,6 +39,7 @@ FIGURES = (
     "baseline_encode_pack_us",
     "baseline_pack_us",
     "baseline_fast_us",
+    "baseline_fast_samples",
     "ratio_fast",
     "ratio_fast_pack",
     "latency_ms_p50",
@@ -110,9 +112,12 @@ def figures(
     # daemon is reading as fast as it can (frames back to back, many to a read).
     ramp = [s for s in daemon.steps[1:] if s.lost == 0]
     fast = max(ramp, key=lambda s: s.achieved_hz) if ramp else main
-    # Compared with pymavlink as measured around that step (the machine's speed drifts
-    # over minutes on a shared host); the in-process figure when there is none.
-    fast_baseline = fast.baseline_tight_us or core.baseline_encode_pack_us
+    # Compared with pymavlink's typical speed over the ramp: the median of the tight loops
+    # measured around its steps. Within seconds a shared host's speed swings by half (one short
+    # loop can meet a slow moment, another a quick one); the median of a dozen does not. The
+    # in-process figure when there are none.
+    samples = daemon.tight_samples_us
+    fast_baseline = statistics.median(samples) if samples else core.baseline_encode_pack_us
     return {
         "cpu_us_per_frame_200hz": main.cpu_us_per_frame,
         "cpu_share_200hz": main.cpu_share,
@@ -126,6 +131,7 @@ def figures(
         "baseline_encode_pack_us": core.baseline_encode_pack_us,
         "baseline_pack_us": core.baseline_pack_us,
         "baseline_fast_us": fast_baseline,
+        "baseline_fast_samples": len(samples),
         "ratio_fast": fast.cpu_us_per_frame / fast_baseline,
         "ratio_fast_pack": fast.cpu_us_per_frame / core.baseline_pack_us,
         "latency_ms_p50": main.latency_ms_p50,
@@ -197,8 +203,9 @@ def markdown(result: dict[str, Any]) -> str:
         f"| CPU per frame at {_n(fig['fast_rate_hz'], 0)} frames/s, the fastest step (the whole "
         f"daemon) | "
         f"{_n(fig['cpu_us_per_frame_fast'])} µs | ratio ≤ 1.0: {_n(fig['ratio_fast'], 2)}, "
-        f"{_met(met['ratio_fast'])} | pymavlink building and packing, tight loop, around "
-        f"that step: {_n(fig['baseline_fast_us'])} µs (later, in process: building and "
+        f"{_met(met['ratio_fast'])} | pymavlink building and packing, tight loop, the median "
+        f"of {fig['baseline_fast_samples']} measured around the ramp's steps: "
+        f"{_n(fig['baseline_fast_us'])} µs (later, in process: building and "
         f"packing {_n(fig['baseline_encode_pack_us'])} µs, packing alone "
         f"{_n(fig['baseline_pack_us'])} µs) |",
         f"| navbridge's work alone at {rate:g} Hz (decode, translate, pack; no sockets, no "
