@@ -243,6 +243,7 @@ class DaemonBench:
         written_ns = [0] * count
         arrived_ns: dict[int, int] = {}
         datagrams = packet_count = 0
+        received: list[tuple[bytes, int]] = []
         self.gcs.kept = [] if keep else None
 
         pid = self.proc.pid
@@ -291,9 +292,10 @@ class DaemonBench:
                 if pending_pos >= len(pending):
                     pending = memoryview(b"")
             if done_i >= count:
-                if drain_deadline is None:
-                    drain_deadline = time.monotonic_ns() + int(DRAIN_TIMEOUT * 1e9)
-                if len(arrived_ns) >= count or time.monotonic_ns() >= drain_deadline:
+                # The drain's clock starts once the backlog kept while writing is parsed.
+                if drain_deadline is not None and (
+                    len(arrived_ns) >= count or time.monotonic_ns() >= drain_deadline
+                ):
                     break
                 timeout_ms = 20
             elif pending:
@@ -306,14 +308,22 @@ class DaemonBench:
             if pending:
                 with contextlib.suppress(KeyError):
                     self.poller.unregister(master)
-            for data, stamp in self.gcs.receive():
-                datagrams += 1
-                for msgid, offset, length in packets(data):
-                    packet_count += 1
-                    if msgid == MSG_ATTITUDE:
-                        k = int(attitude_k(data, offset, length)) - first
-                        if 0 <= k < count and k not in arrived_ns:
-                            arrived_ns[k] = stamp
+            # Kept as they come and parsed once the frames are all written: parsing every
+            # packet while writing would make this process, not the daemon, what limits the
+            # fastest steps. The kernel's receive stamps make the wait harmless to latency.
+            received.extend(self.gcs.receive())
+            if done_i >= count:
+                for data, stamp in received:
+                    datagrams += 1
+                    for msgid, offset, length in packets(data):
+                        packet_count += 1
+                        if msgid == MSG_ATTITUDE:
+                            k = int(attitude_k(data, offset, length)) - first
+                            if 0 <= k < count and k not in arrived_ns:
+                                arrived_ns[k] = stamp
+                received.clear()
+                if drain_deadline is None:
+                    drain_deadline = time.monotonic_ns() + int(DRAIN_TIMEOUT * 1e9)
         cpu = cpu_ns(pid) - cpu_before
         wall = time.monotonic_ns() - start_mono
         latencies = sorted(
