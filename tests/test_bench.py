@@ -64,3 +64,12 @@ def test_quick_benchmark_writes_every_figure(tmp_path: Path) -> None:
     table = (tmp_path / "results.md").read_text()
     assert "| CPU per frame at 200 Hz (the whole daemon) |" in table
     assert table in proc.stdout  # printed as written
+
+
+def test_the_readme_table_is_the_benchmark_output() -> None:
+    """The README's performance table is bench/results.md as the benchmark wrote it."""
+    results = (REPO / "bench" / "results.md").read_text()
+    readme = (REPO / "README.md").read_text()
+    assert results.strip() in readme
+    written = json.loads((REPO / "bench" / "results.json").read_text())
+    assert written["machine"]["commit"] in results
