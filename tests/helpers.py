@@ -26,6 +26,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil
 
+from navbridge.bench.children import die_with_parent
 from navbridge.nav.encoder import encode_nav_frame
 from navbridge.nav.frames import NavFrame
 from navbridge.sim.samples import LEVEL_FLIGHT
@@ -138,6 +139,17 @@ class Streamer:
         self._thread.join()
 
 
+def _then_die_with_parent(preexec: Callable[[], None] | None) -> Callable[[], None]:
+    """``preexec``, then PR_SET_PDEATHSIG: a daemon outlives no test run, even a killed one."""
+
+    def run() -> None:
+        if preexec is not None:
+            preexec()
+        die_with_parent()
+
+    return run
+
+
 class Daemon:
     """The real navbridge process."""
 
@@ -159,7 +171,7 @@ class Daemon:
             stderr=subprocess.STDOUT,
             cwd=REPO,
             env={**os.environ, **(env or {})},
-            preexec_fn=preexec,
+            preexec_fn=_then_die_with_parent(preexec),
         )
 
     @property

@@ -22,6 +22,8 @@ from typing import Any
 
 import aiomqtt
 
+from navbridge.bench.children import die_with_parent
+
 
 def mosquitto_binary() -> str | None:
     for candidate in ("/usr/sbin/mosquitto", shutil.which("mosquitto")):
@@ -60,7 +62,10 @@ class Broker:
     def start(self, timeout: float = 10.0) -> None:
         log = open(self.log_path, "ab")  # noqa: SIM115 (the process owns it)
         self.proc = subprocess.Popen(
-            [self.binary, "-c", str(self.conf)], stdout=log, stderr=subprocess.STDOUT
+            [self.binary, "-c", str(self.conf)],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            preexec_fn=die_with_parent,
         )
         log.close()
         deadline = time.monotonic() + timeout

@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from navbridge.bench.children import die_with_parent
 from navbridge.bench.stream import (
     MSG_ATTITUDE,
     MSG_HEARTBEAT,
@@ -186,6 +187,7 @@ class DaemonBench:
             [sys.executable, "-m", "navbridge", "run", "--config", str(config)],
             stdout=self._log,
             stderr=subprocess.STDOUT,
+            preexec_fn=die_with_parent,
         )
         self.poller = select.poll()
         self.poller.register(self.gcs.sock, select.POLLIN)
@@ -421,6 +423,7 @@ def run(
                 [sys.executable, "-m", "navbridge.bench.baseline", kind, str(rate), frames],
                 stdout=subprocess.PIPE,
                 text=True,
+                preexec_fn=die_with_parent,
             )
             for kind in ("pymavlink", "bridge")
         }

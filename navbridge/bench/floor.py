@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from navbridge.bench.children import die_with_parent
 from navbridge.bench.daemon import GroundStation, Pty, cpu_ns
 from navbridge.bench.stream import FrameStream
 
@@ -95,7 +96,9 @@ def measure(rate: float, seconds: float, relay: list[str] | None = None) -> Floo
     for ``seconds``: its CPU per frame."""
     pty = Pty()
     gcs = GroundStation()
-    proc = subprocess.Popen([*(relay or python_relay()), pty.path, str(gcs.port)])
+    proc = subprocess.Popen(
+        [*(relay or python_relay()), pty.path, str(gcs.port)], preexec_fn=die_with_parent
+    )
     try:
         deadline = time.monotonic() + STARTUP_TIMEOUT
         while not any(data == b"ready" for data, _ in gcs.receive()):
