@@ -246,11 +246,12 @@ async def test_writes_to_a_device_that_never_reads_are_bounded(tmp_path: Path) -
 
 
 async def test_a_read_that_finds_nothing_is_not_an_unplug(tmp_path: Path, caplog) -> None:
-    """A pty can report readiness a moment before its bytes can be read; pyserial's VMIN=0
-    then makes the read return nothing, as an unplugged adapter's does. Made to happen here on
-    purpose: bytes arrive, the loop sees the port readable, and the input queue is flushed
-    (in a callback that runs just before the read, in the same loop iteration). The link must
-    stay up and go on reading, not drop the port for its reconnect interval."""
+    """Another reader of the tty (ModemManager probing, a terminal) can take the bytes the
+    poll announced; pyserial's VMIN=0 then makes the read return nothing, as an unplugged
+    adapter's does. Made to happen here on purpose: bytes arrive, the loop sees the port
+    readable, and the input queue is flushed (in a callback that runs just before the read, in
+    the same loop iteration). The link must stay up and go on reading, not drop the port for
+    its reconnect interval."""
     dev = PtyDevice(tmp_path / "pty")
     received = bytearray()
     link = SerialLink(dev.path, 115200, on_data=received.extend, reconnect_interval=30.0)

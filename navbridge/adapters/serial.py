@@ -214,10 +214,10 @@ class SerialLink:
                 received(data)
                 return
             # pyserial leaves a tty at VMIN=0, where a read that finds nothing returns 0 bytes,
-            # not EAGAIN; and a pty reports readiness a moment before its bytes can be read.
-            # A hung-up tty (an unplugged adapter) also reads 0 bytes, but also polls as
-            # POLLHUP or POLLERR: that alone is the device gone. Endless empty reads of a port
-            # that never hangs up are a loss too, rather than a spinning loop.
+            # not EAGAIN: it does when another reader of the same tty took the bytes the poll
+            # announced. A hung-up tty (an unplugged adapter) also reads 0 bytes, but also
+            # polls as POLLHUP or POLLERR: that alone is the device gone. Endless empty reads of
+            # a port that never hangs up are a loss too, rather than a spinning loop.
             empty_reads += 1
             self.empty_reads += 1
             if (_hung_up(fd) or empty_reads > MAX_EMPTY_READS) and not lost.done():
@@ -253,8 +253,8 @@ class SerialLink:
             port.close()
 
     def _open_exclusive(self) -> serial.Serial:
-        """The device, locked (flock) so that a second navbridge, or any program that locks its
-        ports as pyserial and minicom do, waits instead of sharing the bytes with us."""
+        """The device, locked (flock) so that a second navbridge, or any program that flocks
+        its port as pyserial's exclusive mode does, waits instead of sharing the bytes with us."""
         try:
             return serial.serial_for_url(self.port, baudrate=self.baud, timeout=0, exclusive=True)
         except serial.SerialException as exc:
