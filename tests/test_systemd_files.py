@@ -127,6 +127,7 @@ def test_rule_examples_parse_and_name_the_device():
         assert ("SUBSYSTEM", "==", "tty") in pairs
         assert ("SYMLINK", "+=", "navbridge") in pairs
         assert ("GROUP", "=", "dialout") in pairs
+        assert ("ENV", "=", "1") in pairs and "ENV{ID_MM_DEVICE_IGNORE}" in line  # ModemManager
         vendors |= {v for k, op, v in pairs if k == "ATTRS" and op == "=="}
     assert {"0403", "10c4", "1a86"} <= vendors
 
