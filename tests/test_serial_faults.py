@@ -18,6 +18,7 @@ import os
 import termios
 import threading
 import time
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 
 import pytest
@@ -212,36 +213,56 @@ def test_a_device_that_does_not_read_never_stalls_the_frames(start_daemon, devic
     assert device.received.count(b"\xeb\x90\x07\xcc\x04") >= 4  # then the queued polls
 
 
+@contextlib.asynccontextmanager
+async def running(link: SerialLink, connected: bool = True) -> AsyncIterator[asyncio.Task[None]]:
+    """``link.run()`` as a task for the block; entered once the link is up, unless told not to
+    wait (``connected=False``); cancelled at its end."""
+    task = asyncio.create_task(link.run())
+    try:
+        if connected:
+            assert await until(lambda: link.connected), "the link never connected"
+        yield task
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+
+
+async def until(condition: Callable[[], bool], timeout: float = 5.0) -> bool:
+    """Whether ``condition`` came true within ``timeout`` s, the loop running meanwhile."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        await asyncio.sleep(0.01)
+    return True
+
+
 async def test_writes_to_a_device_that_never_reads_are_bounded(tmp_path: Path) -> None:
     """SerialLink itself on a real pty: a flood of writes the device never takes is bounded by
     MAX_PENDING_WRITE (the rest dropped and counted) while every frame sent is still read."""
     dev = PtyDevice(tmp_path / "stuck")
     received = bytearray()
     link = SerialLink(dev.path, 115200, on_data=received.extend)
-    task = asyncio.create_task(link.run())
     try:
-        while not link.connected:
-            await asyncio.sleep(0.01)
-        assert dev.slave is not None
-        termios.tcflow(dev.slave, termios.TCOOFF)
-        command = b"\xeb\x90\x07\xcc\x04\x52\x02"
-        frame = nav_bytes()
-        for _ in range(20):
-            for _ in range(500):
-                link.write(command)
-            dev.write(frame)
-            await asyncio.sleep(0.01)  # the loop reads between bursts of writes
-        while len(received) < 20 * len(frame):
-            await asyncio.sleep(0.01)
-        assert bytes(received) == frame * 20
-        accepted = link.bytes_written // len(command)
-        assert link.writes_overflowed == 10_000 - accepted
-        assert link.bytes_written <= MAX_PENDING_WRITE + 4096  # the bound, plus the kernel's take
-        termios.tcflow(dev.slave, termios.TCOON)
+        async with running(link):
+            assert dev.slave is not None
+            termios.tcflow(dev.slave, termios.TCOOFF)
+            command = b"\xeb\x90\x07\xcc\x04\x52\x02"
+            frame = nav_bytes()
+            for _ in range(20):
+                for _ in range(500):
+                    link.write(command)
+                dev.write(frame)
+                await asyncio.sleep(0.01)  # the loop reads between bursts of writes
+            await until(lambda: len(received) >= 20 * len(frame), timeout=30)
+            assert bytes(received) == frame * 20
+            accepted = link.bytes_written // len(command)
+            assert link.writes_overflowed == 10_000 - accepted
+            # The bound, plus what the kernel took.
+            assert link.bytes_written <= MAX_PENDING_WRITE + 4096
+            termios.tcflow(dev.slave, termios.TCOON)
     finally:
-        task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await task
         dev.close()
 
 
@@ -255,37 +276,30 @@ async def test_a_read_that_finds_nothing_is_not_an_unplug(tmp_path: Path, caplog
     dev = PtyDevice(tmp_path / "pty")
     received = bytearray()
     link = SerialLink(dev.path, 115200, on_data=received.extend, reconnect_interval=30.0)
-    task = asyncio.create_task(link.run())
     loop = asyncio.get_running_loop()
     try:
-        while not link.connected:
-            await asyncio.sleep(0.01)
-        assert dev.slave is not None
-        slave = dev.slave
-        for _ in range(3):
-            dev.write(b"lost")
-            time.sleep(0.05)  # without yielding: the bytes are waiting when the loop next polls
-            loop.call_soon(termios.tcflush, slave, termios.TCIFLUSH)  # runs before the read
-            await asyncio.sleep(0)
-            await asyncio.sleep(0.05)
-        assert received == b""  # each time, the read found nothing
-        frame = nav_bytes()
-        dev.write(frame)
-        deadline = time.monotonic() + 5
-        while bytes(received) != frame and time.monotonic() < deadline:
-            await asyncio.sleep(0.01)
-        assert bytes(received) == frame
-        assert link.connected
-        assert link.connects == 1
-        assert link.empty_reads == 3
+        async with running(link):
+            assert dev.slave is not None
+            slave = dev.slave
+            for _ in range(3):
+                dev.write(b"lost")
+                time.sleep(0.05)  # without yielding: the bytes wait for the loop's next poll
+                loop.call_soon(termios.tcflush, slave, termios.TCIFLUSH)  # runs before the read
+                await asyncio.sleep(0)
+                await asyncio.sleep(0.05)
+            assert received == b""  # each time, the read found nothing
+            frame = nav_bytes()
+            dev.write(frame)
+            await until(lambda: bytes(received) == frame)
+            assert bytes(received) == frame
+            assert link.connected
+            assert link.connects == 1
+            assert link.empty_reads == 3
         # Another program taking the bytes is the likely cause, and is said once.
-        warnings = [r for r in caplog.records if "another program is reading" in r.getMessage()]
-        assert len(warnings) == 1
-        assert not any("reconnecting" in r.getMessage() for r in caplog.records)
+        said = [r.getMessage() for r in caplog.records]
+        assert len([m for m in said if "another program is reading" in m]) == 1
+        assert not any("reconnecting" in m for m in said)
     finally:
-        task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await task
         dev.close()
 
 
@@ -294,23 +308,15 @@ async def test_a_tty_that_hangs_up_is_a_lost_device(tmp_path: Path) -> None:
     TIOCVHANGUP does that to a pty (it needs CAP_SYS_ADMIN: skipped without it)."""
     dev = PtyDevice(tmp_path / "pty")
     link = SerialLink(dev.path, 115200, on_data=lambda _: None, reconnect_interval=30.0)
-    task = asyncio.create_task(link.run())
     try:
-        while not link.connected:
-            await asyncio.sleep(0.01)
-        assert dev.slave is not None
-        try:
-            fcntl.ioctl(dev.slave, TIOCVHANGUP)
-        except PermissionError:
-            pytest.skip("TIOCVHANGUP needs CAP_SYS_ADMIN")
-        deadline = time.monotonic() + 5
-        while link.connected and time.monotonic() < deadline:
-            await asyncio.sleep(0.01)
-        assert not link.connected
+        async with running(link):
+            assert dev.slave is not None
+            try:
+                fcntl.ioctl(dev.slave, TIOCVHANGUP)
+            except PermissionError:
+                pytest.skip("TIOCVHANGUP needs CAP_SYS_ADMIN")
+            assert await until(lambda: not link.connected)
     finally:
-        task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await task
         dev.close()
 
 
@@ -321,35 +327,21 @@ async def test_a_second_reader_of_the_port_waits_until_it_is_free(tmp_path: Path
     first = SerialLink(dev.path, 115200, on_data=lambda _: None)
     received = bytearray()
     second = SerialLink(dev.path, 115200, on_data=received.extend, reconnect_interval=0.1)
-    first_task = asyncio.create_task(first.run())
-    second_task = None
     try:
-        while not first.connected:
-            await asyncio.sleep(0.01)
-        second_task = asyncio.create_task(second.run())
-        await asyncio.sleep(0.5)
-        assert not second.connected
-        waiting = [r.getMessage() for r in caplog.records if "waiting for" in r.getMessage()]
-        assert waiting == [
-            f"waiting for {dev.path}: in use by another program, which holds "
-            "its lock (another navbridge?)"
-        ]
-        first_task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await first_task
-        deadline = time.monotonic() + 5
-        while not second.connected and time.monotonic() < deadline:
-            await asyncio.sleep(0.01)
-        assert second.connected
-        frame = nav_bytes()
-        dev.write(frame)
-        while bytes(received) != frame and time.monotonic() < deadline:
-            await asyncio.sleep(0.01)
-        assert bytes(received) == frame
+        async with running(first) as first_task, running(second, connected=False):
+            await asyncio.sleep(0.5)
+            assert not second.connected
+            waiting = [r.getMessage() for r in caplog.records if "waiting for" in r.getMessage()]
+            assert waiting == [
+                f"waiting for {dev.path}: in use by another program, which holds "
+                "its lock (another navbridge?)"
+            ]
+            first_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await first_task
+            assert await until(lambda: second.connected)
+            frame = nav_bytes()
+            dev.write(frame)
+            assert await until(lambda: bytes(received) == frame)
     finally:
-        for task in (first_task, second_task):
-            if task is not None:
-                task.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await task
         dev.close()
