@@ -4,7 +4,6 @@ asserted: the figures depend on the machine; this checks that they are all there
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 import time
@@ -12,6 +11,7 @@ from pathlib import Path
 
 from helpers import REPO
 
+from navbridge.bench.floor import build_c_relay
 from navbridge.bench.report import FIGURES, OPTIONAL_FIGURES
 
 STEP_FIELDS = (
@@ -41,8 +41,8 @@ def test_quick_benchmark_writes_every_figure(tmp_path: Path) -> None:
     figures = result["figures"]
     missing = [name for name in FIGURES if figures.get(name) is None]
     assert not missing, missing
-    # The C floor is measured wherever there is a C compiler to build relay.c with.
-    if shutil.which("cc") or shutil.which("gcc"):
+    # The C floor is measured wherever relay.c builds (a C compiler and libc's headers).
+    if build_c_relay(tmp_path):
         assert all(figures[name] is not None for name in OPTIONAL_FIGURES), figures
         assert result["floor_c"]["delivered"] > 0
     assert set(result["targets"]) == {
