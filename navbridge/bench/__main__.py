@@ -37,7 +37,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--repeat", type=int, default=5, help="in-process loops: the best of N")
     args = p.parse_args(argv)
     args.ramp = [float(r) for r in args.ramp.split(",") if r.strip()]
-    args.tight_frames = 2000  # the baseline after each ramp step: ~0.1 s
+    args.tight_frames = 2000  # the baseline before and after each ramp step: ~0.1 s each
     args.idle = 2.0
     args.warmup = 1.0
     if args.quick:

@@ -119,7 +119,7 @@ def baselines(per_frame: list[list[MAVLinkMessage]], repeat: int) -> tuple[float
 
 def tight_baseline(frames: int, repeat: int) -> Callable[[], float]:
     """A measurement of pymavlink building and packing in a tight loop (µs per frame), short
-    enough to take after each step of the daemon's ramp."""
+    enough to take before and after each step of the daemon's ramp."""
     per_frame = sent_messages(FrameStream(200.0), frames)
 
     def measure() -> float:
@@ -161,8 +161,9 @@ def paced_bridge(rate: float, frames: int, ready: Callable[[], None] = lambda: N
     data = stream.frames(0, frames)
     bridge = Bridge(Config())
     feed = bridge.on_serial_data
-    for chunk in stream.frames(frames, round(rate)):  # a second of frames first, as paced's
-        feed(chunk)  # messages are built before it starts
+    # A second of frames before the clock starts: paced() builds its messages first too.
+    for chunk in stream.frames(frames, round(rate)):
+        feed(chunk)
     period = 1.0 / rate
     ready()
     start_cpu = time.thread_time_ns()

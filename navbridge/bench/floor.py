@@ -149,7 +149,7 @@ def main(argv: list[str]) -> int:
     print("asyncio:", measure(rate, seconds))
     with tempfile.TemporaryDirectory() as tmp:
         c_relay = build_c_relay(Path(tmp))
-        print("C:", measure(rate, seconds, c_relay) if c_relay else "no C compiler")
+        print("C:", measure(rate, seconds, c_relay) if c_relay else "relay.c did not build")
     return 0
 
 

@@ -60,7 +60,7 @@ FIGURES = (
     "floor_us_per_frame",
     "floor_cpu_share",
 )
-# Figures of the C floor: measured only where the machine has a C compiler (null otherwise).
+# Figures of the C floor: measured only where relay.c builds (null otherwise).
 OPTIONAL_FIGURES = ("floor_c_us_per_frame", "floor_c_cpu_share")
 
 
@@ -187,7 +187,7 @@ def markdown(result: dict[str, Any]) -> str:
         f"{_n(fig['floor_c_us_per_frame'])} µs per frame, "
         f"{_n(fig['floor_c_cpu_share'] * 100, 2)} % of a core"
         if fig.get("floor_c_us_per_frame") is not None
-        else "not measured (no C compiler)"
+        else "not measured (relay.c did not build: no C compiler here?)"
     )
     lines = [
         f"Measured on {m['cpu']} ({m['cores']} cores), Python {m['python']}, pymavlink "
@@ -245,12 +245,13 @@ def markdown(result: dict[str, Any]) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for s in result["daemon"]["steps"]:
+        tight = s.get("baseline_tight_us")
         lines.append(
             f"| {s['rate_hz']:g} Hz | {_n(s['achieved_hz'], 0)} Hz | {s['sent']} | "
             f"{s['delivered']} | {s['lost']} | {_n(s['cpu_us_per_frame'])} µs | "
             f"{_n(s['cpu_share'] * 100, 2)} % | {_n(s['latency_ms_p50'], 3)} / "
             f"{_n(s['latency_ms_p99'], 3)} / {_n(s['latency_ms_max'], 3)} ms | "
-            f"{_n(s.get('baseline_tight_us'))} µs |".replace("| n/a µs |", "| |")
+            f"{'|' if tight is None else f'{_n(tight)} µs |'}"
         )
     return "\n".join(lines) + "\n"
 
