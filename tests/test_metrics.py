@@ -271,6 +271,7 @@ def test_mqtt_counters_with_a_real_broker(start_daemon, device, gcs, tmp_path):
         assert value(samples, "navbridge_mqtt_connects_total") == 1
         assert published >= 5
         assert value(samples, "navbridge_mqtt_dropped_total") == 0
+        assert value(samples, "navbridge_mqtt_commands_refused_total") == 0
     finally:
         broker.stop()
 

@@ -330,6 +330,52 @@ async def test_garbage_on_the_command_topic_is_ignored(
         await asyncio.to_thread(wait_for, conn, "ATTITUDE")
 
 
+async def test_a_flood_of_commands_reaches_the_device_only_as_far_as_the_rate_limit(
+    start_daemon, device, broker, config_file
+) -> None:
+    from navbridge.mqtt.service import COMMAND_BURST, COMMAND_RATE
+
+    flood = 2000
+    d = run(start_daemon, device, broker, config_file)
+    async with Subscriber(broker.port, f"{BASE}/#") as sub:
+        await sub.wait_for(STATUS, online)
+        began = time.monotonic()
+        for i in range(flood):
+            await sub.publish(CMD, "start" if i % 2 == 0 else "cancel")
+
+        def accepted() -> int:
+            return d.log.count("mqtt: magcal ")
+
+        # Every command handled: each one either acted on (a log line) or counted as refused.
+        await sub.wait_for(
+            STATUS,
+            lambda r: (
+                r.json()["online"]
+                and accepted() + r.json()["mqtt"].get("commands_refused", 0) == flood
+            ),
+            timeout=60,
+        )
+        elapsed = time.monotonic() - began
+        refused = flood - accepted()
+        # What the bucket lets through while the flood lasted, at most.
+        allowed = COMMAND_BURST + COMMAND_RATE * elapsed
+        assert accepted() <= allowed
+        # The refusals: one line at once, then a summary per interval, adding up.
+        await wait_for_log(d, "more commands on cmd/magcal in the last")
+        lines = [line for line in d.log.splitlines() if "mqtt: refused" in line]
+        assert 2 <= len(lines) <= 2 + elapsed / 10
+        counted = [int(line.split("refused ")[1].split()[0]) for line in lines[1:]]
+        assert 1 + sum(counted) == refused
+        magcal_publishes = sum(r.topic == MAGCAL for r in sub.received)
+    device.read_available()
+    frames = bytes(device.received)
+    on_the_line = frames.count(START_FRAME) + frames.count(CANCEL_FRAME)
+    assert 0 < on_the_line <= allowed  # was: one 0xCC frame per publish
+    assert magcal_publishes <= 2 * allowed  # was: thousands, each retained
+    assert len(d.log.splitlines()) < 100
+    no_traceback(d.log)
+
+
 # ---------------------------------------------------------------------------------------------
 # broker restart, broker absent
 

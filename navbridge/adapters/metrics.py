@@ -210,6 +210,11 @@ class BridgeCollector(Collector):
         yield CounterMetricFamily(
             "navbridge_mqtt_connects", "Connections made to the broker", value=link.stats.connects
         )
+        yield CounterMetricFamily(
+            "navbridge_mqtt_commands_refused",
+            "Messages on cmd/magcal over the commands' rate limit: dropped unread",
+            value=bridge.mqtt.command_limit.stats.dropped,
+        )
 
 
 def _gauge(name: str, doc: str, value: float) -> GaugeMetricFamily:

@@ -271,6 +271,9 @@ class MqttCounters(_Payload):
     dropped: int = Field(description="nav messages dropped, oldest first, as the queue was full")
     queued: int = Field(description="nav messages waiting for the broker")
     connects: int = Field(description="successful connections to the broker")
+    commands_refused: int = Field(
+        description="messages on cmd/magcal dropped unread, over the commands' rate limit"
+    )
 
 
 class StatusPayload(_Payload):

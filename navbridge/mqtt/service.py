@@ -5,6 +5,13 @@ when the frame is not due (decimation to ``mqtt.rate``) that is one comparison. 
 snapshots are made when the bridge sends a calibration message (MAG_CAL_PROGRESS, MAG_CAL_REPORT,
 a STATUSTEXT, a MAG_CAL COMMAND_ACK), whichever side started the calibration, coalesced to one
 per event-loop turn, and only published when something other than the time changed.
+
+Commands on cmd/magcal pass the same kind of token bucket as MAVLink's requests
+(mavlink/request_limit.py), one of their own: each costs a 0xCC frame on the serial line and a
+retained ``magcal`` publish, so a flood of them (a looping script, anyone who may publish on the
+broker) must not become a flood of either. A command over the limit is dropped and counted
+(``status.mqtt.commands_refused``, the metrics); the log says so in one line, then in one
+summary line per interval while it lasts (adapters/log_summary.py).
 """
 
 from __future__ import annotations
@@ -14,9 +21,11 @@ import logging
 import math
 from typing import TYPE_CHECKING, Any
 
+from navbridge.adapters.log_summary import LogSummary
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.gpstime import nav_gps_time
 from navbridge.mavlink.rates import RateLimiter
+from navbridge.mavlink.request_limit import RequestLimiter
 from navbridge.mqtt.commands import COMMAND_IDS, CommandError, parse_magcal_command
 from navbridge.mqtt.payloads import (
     ahrs_name,
@@ -46,6 +55,11 @@ _MAGCAL_MESSAGES = frozenset(
 _COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
 _ACTION_OF = {command: action for action, command in COMMAND_IDS.items()}
 _SHOWN_PAYLOAD = 60  # characters of a rejected command shown in the log
+# A dashboard's start, cancel and accept, a script's retries: a handful at a time. MQTT does not
+# say who published, so there is one bucket for the topic.
+COMMAND_BURST = 20.0
+COMMAND_RATE = 1.0  # per second
+_TOPIC = "cmd/magcal"
 
 
 class MqttService:
@@ -66,6 +80,17 @@ class MqttService:
         self._last_command: dict[str, Any] | None = None
         self._magcal_scheduled = False
         self._magcal_published: dict[str, Any] | None = None
+        self.command_limit = RequestLimiter(
+            COMMAND_RATE, COMMAND_BURST, COMMAND_RATE, COMMAND_BURST, max_sources=1
+        )
+        self._refusals = LogSummary(
+            log,
+            logging.WARNING,
+            lambda count, seconds: (
+                f"mqtt: refused {count} more commands on cmd/magcal in the last {seconds:.0f} s"
+            ),
+            first=1,
+        )
         self.link = MqttLink(
             config,
             status=self.status,
@@ -138,6 +163,7 @@ class MqttService:
                 "dropped": link.outbox.dropped,
                 "queued": len(link.outbox),
                 "connects": link.stats.connects,
+                "commands_refused": self.command_limit.stats.dropped,
             },
         )
 
@@ -145,6 +171,16 @@ class MqttService:
 
     def on_command(self, payload: bytes, retained: bool) -> None:
         """A message on cmd/magcal: drive the same MagCalMachine as MAVLink does."""
+        bridge = self.bridge
+        if not self.command_limit.allow(_TOPIC, bridge.clock()):
+            self._refusals.event(
+                "mqtt: refused a command on cmd/magcal: more than %g in a row or %g per second;"
+                " the refusals are counted, one line every %.0f s while they last",
+                COMMAND_BURST,
+                COMMAND_RATE,
+                self._refusals.interval,
+            )
+            return
         shown = payload[:_SHOWN_PAYLOAD].decode("utf-8", "replace")
         if retained:
             # A retained command would replay at every (re)connect: a calibration started by
@@ -156,7 +192,6 @@ class MqttService:
         except CommandError as exc:
             log.warning("mqtt: ignored cmd/magcal %r: %s", shown, exc)
             return
-        bridge = self.bridge
         result, out = bridge.magcal.command(request.command, request.params, bridge.clock())
         bridge.apply_magcal(out)
         self._last_command = command_result(request.action, result, "mqtt", bridge.wall_clock())
@@ -206,4 +241,5 @@ class MqttService:
         await self.link.run()
 
     def stop(self) -> None:
+        self._refusals.close()  # what was refused since the last summary
         self.link.stop()
