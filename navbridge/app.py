@@ -140,7 +140,7 @@ class Bridge:
             reconnect_interval=config.serial.reconnect_interval,
         )
         self.endpoints = [
-            UdpEndpoint(ep, self.on_datagram, clock, mav.peer_timeout)
+            UdpEndpoint(ep, self.on_datagram, clock, mav.peer_timeout, mav.max_peers)
             for ep in mav.parsed_endpoints()
         ]
         self._parsers = {id(ep): _parser() for ep in self.endpoints}
@@ -305,10 +305,16 @@ class Bridge:
         # A datagram holds whole packets; a partial tail must not poison the next datagram.
         _reset(parser)
         now = self.clock()
+        peer = False
         for msg in messages:
             if msg.get_type() == "BAD_DATA":
                 self.inbound.bad += 1
                 continue
+            if not peer:
+                # A packet that parsed (CRC good, and past signing when it is on) makes its
+                # sender a udpin peer; garbage does not. Before the answers, which go to it too.
+                endpoint.heard(addr)
+                peer = True
             self.inbound.messages += 1
             if (
                 msg.get_srcSystem() == self.system_id

@@ -217,6 +217,9 @@ class MavlinkConfig(_Model):
     QUADROTOR, GROUND_ROVER, SURFACE_BOAT...) or a number."""
     peer_timeout: Annotated[float, Field(gt=0)] = 10.0
     """udpin endpoints stop sending to a peer not heard from for this many seconds."""
+    max_peers: Annotated[int, Field(ge=1, le=1024, strict=True)] = 16
+    """How many peers each udpin endpoint sends to; a new one beyond it drops the one heard
+    from longest ago."""
     rates: RatesConfig = Field(default_factory=RatesConfig)
     endpoint_limits: list[EndpointLimit] = Field(default_factory=list)
     signing_key_file: Path | None = None

@@ -187,12 +187,18 @@ class BridgeCollector(Collector):
         peers = GaugeMetricFamily(
             "navbridge_udp_peers", "Where each endpoint sends now", labels=["endpoint"]
         )
+        peers_dropped = CounterMetricFamily(
+            "navbridge_udp_peers_dropped",
+            "udpin peers dropped for a new one, mavlink.max_peers being reached, by endpoint",
+            labels=["endpoint"],
+        )
         for ep in bridge.endpoints:
             label = [str(ep.endpoint)]
             sent.add_metric(label, ep.datagrams_out)
             errors.add_metric(label, ep.send_errors)
             peers.add_metric(label, len(ep.peers()))
-        yield from (sent, errors, peers)
+            peers_dropped.add_metric(label, ep.peers_dropped)
+        yield from (sent, errors, peers, peers_dropped)
 
     def _mqtt(self, bridge: Bridge) -> Iterator[Metric]:
         assert bridge.mqtt is not None

@@ -6,7 +6,12 @@
 timeout (mavlink-router's Server mode, pymavlink's ``udpin:``): nothing goes out until a ground
 station has sent something, typically its HEARTBEAT.
 
-Every datagram received is handed over raw; parsing MAVLink is the bridge's business.
+Every datagram received is handed over raw; parsing MAVLink is the bridge's business, and so is
+saying who is a peer (:meth:`UdpEndpoint.heard`): only a sender of a valid MAVLink packet, so a
+stray or hostile byte gets nothing back. A udpin endpoint sends to at most ``max_peers`` of them;
+a new one beyond that drops the one heard from longest ago (counted in ``peers_dropped``).
+Arrivals and departures are logged one line each while few, in summaries under a flood
+(adapters/log_summary.py): each new peer costs a datagram per message sent, not a log line too.
 """
 
 from __future__ import annotations
@@ -14,8 +19,10 @@ from __future__ import annotations
 import asyncio
 import logging
 import socket
+from collections import OrderedDict
 from collections.abc import Callable
 
+from navbridge.adapters.log_summary import LogSummary
 from navbridge.config import Endpoint
 
 log = logging.getLogger("navbridge.udp")
@@ -44,17 +51,37 @@ class UdpEndpoint:
         on_datagram: Callable[[bytes, UdpEndpoint, Address], None],
         clock: Callable[[], float],
         peer_timeout: float = 10.0,
+        max_peers: int = 16,
     ) -> None:
         self.endpoint = endpoint
         self._on_datagram = on_datagram
         self._clock = clock
         self.peer_timeout = peer_timeout
+        self.max_peers = max_peers
         self._transport: asyncio.DatagramTransport | None = None
-        self._peers: dict[Address, float] = {}  # udpin: peer -> when last heard
+        # udpin: peer -> when last heard, the one heard from longest ago first.
+        self._peers: OrderedDict[Address, float] = OrderedDict()
         self._target: Address | None = None
         self.datagrams_in = 0
         self.datagrams_out = 0
         self.send_errors = 0
+        self.peers_dropped = 0  # peers dropped for a new one, max_peers being reached
+        self._arrivals = LogSummary(
+            log,
+            logging.INFO,
+            lambda count, seconds: (
+                f"{endpoint}: {count} more new peers in the last {seconds:.0f} s; sending to "
+                f"{len(self._peers)} (max_peers {max_peers}), {self.peers_dropped} dropped so far"
+            ),
+        )
+        self._departures = LogSummary(
+            log,
+            logging.INFO,
+            lambda count, seconds: (
+                f"{endpoint}: {count} more peers dropped or silent, no longer sent to, in the last "
+                f"{seconds:.0f} s"
+            ),
+        )
 
     async def open(self) -> None:
         """Bind the socket; raises OSError (address in use, bad host) for the caller to report."""
@@ -100,29 +127,58 @@ class UdpEndpoint:
         horizon = self._clock() - self.peer_timeout
         for addr, heard in list(self._peers.items()):
             if heard < horizon:
-                del self._peers[addr]
-                log.info(
-                    "%s: peer %s silent for %.0f s, no longer sending to it",
-                    self.endpoint,
-                    _fmt(addr),
-                    self.peer_timeout,
-                )
+                self._forget(addr)
                 continue
             transport.sendto(data, addr)
             self.datagrams_out += 1
 
+    def heard(self, addr: Address) -> None:
+        """A valid MAVLink packet came from ``addr``: on a udpin endpoint, a peer from now on."""
+        if self._target is not None:
+            return
+        now = self._clock()
+        peers = self._peers
+        if addr in peers:
+            peers[addr] = now
+            peers.move_to_end(addr)
+            return
+        if len(peers) >= self.max_peers:
+            horizon = now - self.peer_timeout
+            for old, heard in list(peers.items()):
+                if heard >= horizon:
+                    break  # in order of hearing: the rest are newer still
+                self._forget(old)
+        while len(peers) >= self.max_peers:
+            old, _ = peers.popitem(last=False)
+            self.peers_dropped += 1
+            self._departures.event(
+                "%s: peer %s dropped for a new one (max_peers %d)",
+                self.endpoint,
+                _fmt(old),
+                self.max_peers,
+            )
+        peers[addr] = now
+        self._arrivals.event("%s: new peer %s", self.endpoint, _fmt(addr))
+
+    def _forget(self, addr: Address) -> None:
+        del self._peers[addr]
+        self._departures.event(
+            "%s: peer %s silent for %.0f s, no longer sending to it",
+            self.endpoint,
+            _fmt(addr),
+            self.peer_timeout,
+        )
+
     def _received(self, data: bytes, addr: Address) -> None:
         self.datagrams_in += 1
-        if self._target is None:
-            if addr not in self._peers:
-                log.info("%s: new peer %s", self.endpoint, _fmt(addr))
-            self._peers[addr] = self._clock()
         self._on_datagram(data, self, addr)
 
     def close(self) -> None:
         if self._transport is not None:
             self._transport.close()
             self._transport = None
+        self._arrivals.close()
+        self._departures.close()
 
 
 def _fmt(addr: Address) -> str:
