@@ -236,6 +236,24 @@ def test_unplug_and_replug_through_a_symlink(start_daemon, device, gcs):
         wait_for(conn, "HEARTBEAT", condition=lambda m: m.system_status == MAV_STATE_ACTIVE)
 
 
+def test_start_up_says_the_port_opened_and_no_false_loss(start_daemon, device, gcs):
+    """A ground station connected before the daemon starts sees no CRITICAL "lost" for a port
+    that had not opened yet; a real unplug afterwards is still reported."""
+    conn, port = gcs
+    run(start_daemon, device, port)
+    texts = []
+    wait_for(
+        conn,
+        "STATUSTEXT",
+        condition=lambda m: texts.append((m.severity, m.text)) or "serial port open" in m.text,
+    )
+    assert all("lost" not in text for _, text in texts), texts
+    until_flowing(conn, device)
+    device.unplug()
+    lost = wait_for(conn, "STATUSTEXT", condition=lambda m: "serial port lost" in m.text)
+    assert lost.severity == 2  # MAV_SEVERITY_CRITICAL
+
+
 def test_port_missing_at_start_is_waited_for(start_daemon, tmp_path, gcs):
     from helpers import PtyDevice
 

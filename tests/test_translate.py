@@ -871,6 +871,19 @@ def test_serial_port_lost_and_regained() -> None:
     assert severities == [M.MAV_SEVERITY_CRITICAL, M.MAV_SEVERITY_NOTICE]
 
 
+def test_a_port_not_open_yet_at_start_is_not_lost() -> None:
+    """The daemon's first tick comes before the port opens: no alarm for a loss that was not."""
+    t = translator()
+    out: list = []
+    for i in range(20):
+        out += tick(t, BOOT + i / 10, connected=False)
+    for i in range(5):
+        out += tick(t, BOOT + 2.0 + i / 10, connected=True)
+        out += feed(t, nav(), now=BOOT + 2.05 + i / 10)
+    out += tick(t, BOOT + 3.0, connected=False)  # and then a real unplug
+    assert texts(out) == ["NAV: serial port open", "NAV: serial port lost"]
+
+
 def test_port_back_but_device_silent() -> None:
     t = translator()
     out = _run(t, [nav()] * 3)

@@ -79,7 +79,9 @@ frame's redundancy selection and fix state are the baseline and not announced. W
 reveals (including "receiving device data" after a silence) comes back from ``on_frame``, what
 the passage of time or the port reveals from ``tick``. While the port is lost, the device's
 silence is not announced separately; after the port reopens the device has
-``device.silent_timeout`` to start talking before it is.
+``device.silent_timeout`` to start talking before it is. A port that has not opened yet (the
+daemon's first tick comes before the port opens) is awaited, not lost: its opening is the first
+news.
 
 ``summary`` describes the latest state for status displays; its ages are relative to the latest
 ``now`` given to ``on_frame`` or ``tick``, since the translator never reads a clock.
@@ -303,6 +305,8 @@ class Translator:
         # Link state.
         self._now = boot_time  # the latest time we were given, for ``summary``
         self._connected = True
+        # Whether the port has been seen open: one that never was cannot be lost, only awaited.
+        self._port_opened = False
         self._silent = False
         self._silence_reported = False
         self._silence_ref = boot_time  # silence is counted from here or the last frame
@@ -714,6 +718,8 @@ class Translator:
             self._close_rate_window(now)
         if connected != self._connected:
             self._on_connection_change(connected, now, out)
+        if connected:
+            self._port_opened = True
         if (
             connected
             and not self._silence_reported
@@ -783,7 +789,9 @@ class Translator:
         else:
             self._go_silent()
             self._silence_reported = True  # the port's loss says it all
-            out.append(self.statustext("NAV: serial port lost", SEVERITY_CRITICAL))
+            # A frame came through it, so it was open even if no tick saw it so.
+            if self._port_opened or self._frame is not None:
+                out.append(self.statustext("NAV: serial port lost", SEVERITY_CRITICAL))
 
     def _system_status(self) -> int:
         frame = self._frame
