@@ -12,6 +12,7 @@ import dataclasses
 import math
 import os
 import signal
+import socket
 import subprocess
 import sys
 import termios
@@ -196,6 +197,13 @@ def ground_station() -> tuple[Any, int]:
     """pymavlink listening on a free loopback port: (connection, port)."""
     conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255)
     return conn, conn.port.getsockname()[1]
+
+
+def free_udp_port() -> int:
+    """A loopback UDP port free now, for a client that binds it itself (MAVProxy, MAVSDK)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def wait_for(

@@ -202,6 +202,30 @@ def test_request_message_before_and_after_the_first_frame() -> None:
     assert answer.messages[1].get_type() == "AUTOPILOT_VERSION"
 
 
+@pytest.mark.parametrize(
+    "ask",
+    [
+        command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION),  # MAVSDK
+        command(mavlink.MAV_CMD_GET_HOME_POSITION),
+    ],
+)
+def test_home_position_on_request_once_home_is_known(ask) -> None:
+    t, h = bridge()
+    assert ack_of(h.handle(wire(ask), NOW)) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    t.on_frame(nav_frame(gps_status=2), NOW, UNIX)  # a 2D fix is no home
+    answer = h.handle(wire(ask), NOW)
+    assert ack_of(answer) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert len(answer.messages) == 1
+    frame = nav_frame(gps_status=3)
+    t.on_frame(frame, NOW + 1, UNIX)
+    answer = h.handle(wire(ask), NOW + 2)
+    assert ack_of(answer) == mavlink.MAV_RESULT_ACCEPTED
+    home = answer.messages[1]
+    assert home.get_type() == "HOME_POSITION"
+    assert (home.latitude, home.longitude) == (round(frame.lat * 1e7), round(frame.lon * 1e7))
+    assert home.altitude == round(frame.alt * 1000)
+
+
 def test_request_data_stream_sets_a_group_and_stops_it() -> None:
     t, h = bridge()
     extended_status = mavlink.MAV_DATA_STREAM_EXTENDED_STATUS

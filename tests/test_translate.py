@@ -237,6 +237,35 @@ def test_relative_alt_zero_until_home() -> None:
     assert t.summary["home_alt"] == pytest.approx(110.0)
 
 
+def test_home_position_is_sent_once_when_home_is_set() -> None:
+    t = translator()
+    assert not of_type(feed(t, nav(gps_status=2), now=BOOT + 1), "HOME_POSITION")  # 2D: no home
+    assert t.home_position(BOOT + 1) is None
+    msgs = feed(t, nav(lat=-33.8688123, lon=151.2093456, alt=58.25), now=BOOT + 2)
+    home = one(msgs, "HOME_POSITION")
+    assert (home.latitude, home.longitude, home.altitude) == (-338688123, 1512093456, 58250)
+    assert (home.x, home.y, home.z) == (0.0, 0.0, 0.0)
+    assert list(home.q) == [1.0, 0.0, 0.0, 0.0]
+    assert (home.approach_x, home.approach_y, home.approach_z) == (0.0, 0.0, 0.0)
+    # Home stays where it was: later frames, a silence and a new fix send no other.
+    later = feed(t, nav(lat=-33.9, alt=70.0), now=BOOT + 3)
+    for i in range(30):
+        later += tick(t, BOOT + 3.1 + i / 10)
+    later += feed(t, nav(lat=-34.0), now=BOOT + 7)
+    assert not of_type(later, "HOME_POSITION")
+    (asked,) = over_the_wire([t.home_position(BOOT + 8)])
+    assert (asked.latitude, asked.longitude, asked.altitude) == (-338688123, 1512093456, 58250)
+
+
+def test_home_needs_a_position_and_beside_an_autopilot_is_not_announced() -> None:
+    t = translator()
+    assert not of_type(feed(t, nav(lat=95.0), now=BOOT + 1), "HOME_POSITION")  # no position
+    assert t.home_position(BOOT + 1) is None
+    component = translator(identity="component")
+    assert not of_type(feed(component, nav(), now=BOOT + 1), "HOME_POSITION")
+    assert component.home_position(BOOT + 1) is not None  # answered when asked
+
+
 def test_altitude_message() -> None:
     alt = one(feed(translator(), nav(), now=BOOT + 2.5), "ALTITUDE")
     assert alt.time_usec == 2_500_000
@@ -588,6 +617,7 @@ def test_default_rates() -> None:
         "GPS_RAW_INT": 10,
         "ALTITUDE": 50,
         "SCALED_PRESSURE": 10,
+        "HOME_POSITION": 1,  # when home is set, at the first 3D fix
     }
 
 

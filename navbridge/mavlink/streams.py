@@ -12,6 +12,10 @@
   ACCEPTED and the message once, for AUTOPILOT_VERSION and every message we stream;
   TEMPORARILY_REJECTED for a frame-based message before the first frame; UNSUPPORTED for others
   (PROTOCOL_VERSION, COMPONENT_INFORMATION... which ground stations try and can do without).
+- HOME_POSITION, by REQUEST_MESSAGE 242 or MAV_CMD_GET_HOME_POSITION (410): ACCEPTED and the
+  message once home is known (the first 3D fix); before that TEMPORARILY_REJECTED, "try again
+  later", which is what it is: MAVSDK asks again every 2 s until it has home, and the bridge
+  also sends HOME_POSITION by itself the moment home is set (translate.py).
 - REQUEST_DATA_STREAM (the legacy way, which MAVProxy sends at connection for its streamrate):
   sets the rate of a group of messages as ArduPilot groups them; HEARTBEAT and GPS_INPUT are in
   no group.
@@ -41,16 +45,19 @@ CMD_GET_MESSAGE_INTERVAL = mavlink.MAV_CMD_GET_MESSAGE_INTERVAL
 CMD_SET_MESSAGE_INTERVAL = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
 CMD_REQUEST_MESSAGE = mavlink.MAV_CMD_REQUEST_MESSAGE
 CMD_REQUEST_AUTOPILOT_CAPABILITIES = mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+CMD_GET_HOME_POSITION = mavlink.MAV_CMD_GET_HOME_POSITION
 HANDLED = frozenset(
     (
         CMD_GET_MESSAGE_INTERVAL,
         CMD_SET_MESSAGE_INTERVAL,
         CMD_REQUEST_MESSAGE,
         CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+        CMD_GET_HOME_POSITION,
     )
 )
 
 AUTOPILOT_VERSION_ID = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+HOME_POSITION_ID = mavlink.MAVLINK_MSG_ID_HOME_POSITION
 CAPABILITIES = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
@@ -147,6 +154,8 @@ class StreamControl:
         """One of HANDLED: its MAV_RESULT and the messages that follow its ACK."""
         if command == CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             return ACCEPTED, [self.autopilot_version()]
+        if command == CMD_GET_HOME_POSITION:
+            return self._request(HOME_POSITION_ID, now, unix_now)
         msg_id = _msg_id(params[0])
         if msg_id is None:
             return DENIED, []
@@ -183,6 +192,9 @@ class StreamControl:
     ) -> tuple[int, list[MAVLinkMessage]]:
         if msg_id == AUTOPILOT_VERSION_ID:
             return ACCEPTED, [self.autopilot_version()]
+        if msg_id == HOME_POSITION_ID:
+            home = self._translator.home_position(now)
+            return (TEMPORARILY_REJECTED, []) if home is None else (ACCEPTED, [home])
         name = self._emitted.get(msg_id)
         if name is None:
             return UNSUPPORTED, []

@@ -44,8 +44,11 @@ Position: the INS lat/lon are not a position until the device has reported a 2D 
 (gps_status ≥ 2) since the translator started, since the device came back from silence, or
 since its AHRS re-initialised; until then GLOBAL_POSITION_INT and GPS_RAW_INT carry lat = lon =
 0. A latitude outside ±90° or longitude outside ±180° is no position either. Home is the INS
-altitude of the first frame with a 3D fix (gps_status ≥ 3); it is kept through silences (the
-vehicle's home does not move when a cable is unplugged).
+position (lat, lon, alt) of the first frame with a 3D fix (gps_status ≥ 3) and a position; it is
+kept through silences (the vehicle's home does not move when a cable is unplugged), so it is set
+once a run. As the vehicle, HOME_POSITION goes out when it is set (lat/lon/alt of home, x/y/z 0,
+q = [1, 0, 0, 0], time_usec the bridge's boot time in µs); ``home_position`` builds it on request
+(streams.py), also beside an autopilot, where announcing it unasked is the autopilot's job.
 
 GPS time (``gpstime.py``): the clock fields are trusted once the device has reported a fix
 since the translator started or came back from silence; before that a receiver's clock fields
@@ -144,6 +147,7 @@ _AttitudeQuaternion = constructor(_ml.MAVLink_attitude_quaternion_message)
 _ScaledPressure = constructor(_ml.MAVLink_scaled_pressure_message)
 _SysStatus = constructor(_ml.MAVLink_sys_status_message)
 _SystemTime = constructor(_ml.MAVLink_system_time_message)
+_HomePosition = _ml.MAVLink_home_position_message
 _Statustext = _ml.MAVLink_statustext_message
 
 SEVERITY_CRITICAL = _ml.MAV_SEVERITY_CRITICAL
@@ -293,6 +297,7 @@ class Translator:
         self._position_valid = False
         self._gps_trusted = False  # the clock fields mean something (see the docstring)
         self._home_alt: float | None = None
+        self._home: tuple[int, int, int] | None = None  # lat, lon degE7 and alt mm of home
         self._gps_sent: tuple[Any, ...] | None = None  # the GPS part last sent in GPS_RAW_INT
         self._lat_e7 = self._lon_e7 = 0  # the position last sent (0/0: none)
 
@@ -403,15 +408,15 @@ class Translator:
             self._gps_trusted = True
         lat = frame.lat
         lon = frame.lon
+        alt = frame.alt
+        home = self._home_alt
         if self._position_valid and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0:
             lat_e7 = round(lat * 1e7)
             lon_e7 = round(lon * 1e7)
+            if home is None and fix >= FIX_FOR_HOME and -math.inf < alt < math.inf:
+                home = self._set_home(lat_e7, lon_e7, alt, now, out)
         else:
             lat_e7 = lon_e7 = 0
-        alt = frame.alt
-        home = self._home_alt
-        if home is None and fix >= FIX_FOR_HOME and -math.inf < alt < math.inf:
-            home = self._home_alt = alt
         if self._gps_trusted and (frame.gps_ms != self._time_ms or frame.gps_ss != self._time_ss):
             self._time_ms = frame.gps_ms
             self._time_ss = frame.gps_ss
@@ -457,6 +462,41 @@ class Translator:
         if not limiter.never and limiter.ready(now):
             out.append(self._gps_input_message(frame, unix_now, fix, lat_e7, lon_e7))
         return out
+
+    def _set_home(
+        self, lat_e7: int, lon_e7: int, alt: float, now: float, out: list[MAVLinkMessage]
+    ) -> float:
+        """Home is here: kept for the run, and announced (as the vehicle) at once, so that a
+        ground station need not ask."""
+        self._home_alt = alt
+        self._home = (lat_e7, lon_e7, clamp_int(alt * 1000.0, INT32_MIN, INT32_MAX, 0))
+        if self.identity.is_vehicle:
+            # Beside an autopilot, home is the autopilot's to announce; ours only on request.
+            message = self.home_position(now)
+            if message is not None:
+                out.append(message)
+        return alt
+
+    def home_position(self, now: float) -> MAVLinkMessage | None:
+        """HOME_POSITION (mavlink-mapping.md), or None while there is no home yet."""
+        home = self._home
+        if home is None:
+            return None
+        lat_e7, lon_e7, alt_mm = home
+        # x/y/z: the local frame's origin is home itself; q: no rotation; no approach vector.
+        return _HomePosition(
+            lat_e7,
+            lon_e7,
+            alt_mm,
+            0.0,
+            0.0,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+            self._boot_usec(now),
+        )
 
     def message(
         self, name: str, now: float, unix_now: float, stats: DecoderStats

@@ -1,0 +1,59 @@
+"""The client libraries companion computers and ground stations are built on, against the real
+daemon: MAVSDK (its native Python binding, no server process) and MAVProxy under pexpect.
+
+The daemon runs with its built-in simulated device (a real pty, a 3D fix from the start). Every
+wait is for a condition with a generous timeout; nothing asserts how long anything took.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+from helpers import free_udp_port, ground_station, wait_for
+
+
+def simulated(start_daemon, *ports: int):
+    args = ["run", "--simulate"]
+    for port in ports:
+        args += ["--out", f"udp:127.0.0.1:{port}"]
+    return start_daemon(*args)
+
+
+# -- MAVSDK ------------------------------------------------------------------------------------
+
+
+def test_mavsdk_reports_home_and_health_all_ok(start_daemon):
+    """The usual app start-up: wait for health_all_ok (gyro, accel and mag calibrated, local and
+    global position, home), then read home. MAVSDK connects after home was set, so it has home
+    only by asking for it (REQUEST_MESSAGE HOME_POSITION, every 2 s until it has it)."""
+    mavsdk = pytest.importorskip("mavsdk", reason="no MAVSDK wheel for this platform")
+    from mavsdk.plugins.telemetry import Telemetry
+
+    probe, probe_port = ground_station()
+    mavsdk_port = free_udp_port()
+    sdk = mavsdk.Mavsdk(
+        mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
+    )
+    try:
+        simulated(start_daemon, probe_port, mavsdk_port)
+        # A 3D fix has been through the bridge: home is set before MAVSDK listens.
+        wait_for(probe, "GPS_RAW_INT", timeout=15, condition=lambda m: m.fix_type >= 3)
+        assert sdk.add_any_connection(f"udpin://127.0.0.1:{mavsdk_port}") == (
+            mavsdk.ConnectionResult.SUCCESS
+        )
+        system = sdk.first_autopilot(15.0)
+        assert system is not None, "MAVSDK found no autopilot"
+        telemetry = Telemetry(system)
+        deadline = time.monotonic() + 20.0
+        while not telemetry.health_all_ok():
+            assert time.monotonic() < deadline, vars(telemetry.health())
+            time.sleep(0.1)
+        home = telemetry.home()
+        announced = wait_for(probe, "HOME_POSITION")  # what the probe was sent unasked
+        assert home.latitude_deg == pytest.approx(announced.latitude * 1e-7, abs=1e-7)
+        assert home.longitude_deg == pytest.approx(announced.longitude * 1e-7, abs=1e-7)
+        assert home.absolute_altitude_m == pytest.approx(announced.altitude * 1e-3, abs=1e-3)
+    finally:
+        sdk.destroy()
+        probe.close()
