@@ -7,10 +7,16 @@ wait is for a condition with a generous timeout; nothing asserts how long anythi
 
 from __future__ import annotations
 
+import os
+import sys
 import time
+from pathlib import Path
 
+import pexpect
 import pytest
 from helpers import free_udp_port, ground_station, wait_for
+
+MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
 
 
 def simulated(start_daemon, *ports: int):
@@ -57,3 +63,41 @@ def test_mavsdk_reports_home_and_health_all_ok(start_daemon):
     finally:
         sdk.destroy()
         probe.close()
+
+
+# -- MAVProxy ----------------------------------------------------------------------------------
+
+
+def test_mavproxy_gets_the_parameters_without_an_ftp_timeout_or_a_fence_breach(
+    start_daemon, tmp_path
+):
+    """With its default modules MAVProxy first asks for the parameters by MAVFTP: a NAK makes it
+    fall back to PARAM_REQUEST_LIST at once, where unanswered it retries for about 12 s. Its
+    fence module says "fence breach" when SYS_STATUS's GEOFENCE health bit is clear."""
+    port = free_udp_port()
+    mpx = pexpect.spawn(
+        str(MAVPROXY),
+        [f"--master=udpin:127.0.0.1:{port}", "--nodtr", "--no-state", "--streamrate", "-1"],
+        cwd=str(tmp_path),
+        encoding="utf-8",
+        timeout=30,
+        env={**os.environ, "MAVLINK20": "1"},
+    )
+    try:
+        mpx.expect("Waiting for heartbeat")
+        simulated(start_daemon, port)
+        mpx.expect("Detected vehicle 1:1")
+        seen = mpx.before
+        outcome = mpx.expect(
+            [r"Received (\d+) parameters", "FTP: request timed out", "fence breach"]
+        )
+        seen += mpx.before + mpx.after
+        assert outcome == 0, seen
+        assert int(mpx.match.group(1)) > 0
+        mpx.sendline("status")  # a round trip: whatever came meanwhile has been printed
+        mpx.expect("Counters:")
+        seen += mpx.before
+    finally:
+        mpx.terminate(force=True)
+    assert "fence breach" not in seen
+    assert "FTP" not in seen

@@ -52,6 +52,7 @@ MAG = M.MAV_SYS_STATUS_SENSOR_3D_MAG
 BARO = M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
 GPS = M.MAV_SYS_STATUS_SENSOR_GPS
 AHRS = M.MAV_SYS_STATUS_AHRS
+NO_BREACH = M.MAV_SYS_STATUS_GEOFENCE  # healthy: there is no fence to breach
 
 # A vehicle in Sydney (southern and eastern hemispheres), level, AHRS normal, 3D fix.
 DEFAULTS: dict[str, Any] = {f.name: 0 for f in dataclasses.fields(NavFrame)}
@@ -700,7 +701,7 @@ def test_sys_status_before_any_frame() -> None:
     s = one(tick(translator(), BOOT + 0.1), "SYS_STATUS")
     assert s.onboard_control_sensors_present == 0
     assert s.onboard_control_sensors_enabled == 0
-    assert s.onboard_control_sensors_health == 0
+    assert s.onboard_control_sensors_health == NO_BREACH
     assert (s.voltage_battery, s.current_battery, s.battery_remaining) == (65535, -1, -1)
 
 
@@ -711,7 +712,7 @@ def test_sys_status_healthy() -> None:
     assert s.onboard_control_sensors_present == GYRO | ACCEL | MAG | BARO | GPS | AHRS
     assert s.onboard_control_sensors_present == SENSORS_PRESENT
     assert s.onboard_control_sensors_enabled == SENSORS_PRESENT
-    assert s.onboard_control_sensors_health == SENSORS_PRESENT
+    assert s.onboard_control_sensors_health == SENSORS_PRESENT | NO_BREACH
 
 
 @pytest.mark.parametrize(
@@ -732,7 +733,7 @@ def test_sys_status_faults(state: int, unhealthy: int) -> None:
     feed(t, nav(state=state), now=BOOT + 0.5)
     s = one(tick(t, BOOT + 0.6), "SYS_STATUS")
     assert s.onboard_control_sensors_present == SENSORS_PRESENT
-    assert s.onboard_control_sensors_health == SENSORS_PRESENT & ~unhealthy
+    assert s.onboard_control_sensors_health == SENSORS_PRESENT & ~unhealthy | NO_BREACH
 
 
 def test_sys_status_nothing_healthy_while_silent() -> None:
@@ -740,7 +741,7 @@ def test_sys_status_nothing_healthy_while_silent() -> None:
     feed(t, nav(), now=BOOT + 0.5)
     s = one(tick(t, BOOT + 2.0), "SYS_STATUS")
     assert s.onboard_control_sensors_present == SENSORS_PRESENT
-    assert s.onboard_control_sensors_health == 0
+    assert s.onboard_control_sensors_health == NO_BREACH
 
 
 def test_sys_status_drops() -> None:

@@ -17,6 +17,8 @@ autopilot's answer, and a mission download our MISSION_COUNT 0.
 - MISSION_REQUEST_LIST: MISSION_COUNT 0 of the type asked for (the bridge has no mission, fence
   or rally points), which ground stations ask for while connecting.
 - TIMESYNC requests (tc1 = 0): answered with tc1 = our clock in ns, ts1 echoed.
+- FILE_TRANSFER_PROTOCOL (MAVFTP): ftp.py, a NAK at once (the bridge keeps no files), so that
+  MAVProxy falls back to the parameter protocol instead of waiting for its FTP to time out.
 - SETUP_SIGNING: ignored and counted. The key comes from the configuration only; a ground
   station cannot change it (MAVProxy's ``signing setup`` still works, since it also keeps the
   key locally).
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from navbridge.mavlink import ftp as _ftp
 from navbridge.mavlink import streams as _streams
 from navbridge.mavlink.authority import COMMAND_MESSAGES, Authority
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
@@ -43,6 +46,7 @@ _PARAM_SET = mavlink.MAVLINK_MSG_ID_PARAM_SET
 _REQUEST_DATA_STREAM = mavlink.MAVLINK_MSG_ID_REQUEST_DATA_STREAM
 _TIMESYNC = mavlink.MAVLINK_MSG_ID_TIMESYNC
 _SETUP_SIGNING = mavlink.MAVLINK_MSG_ID_SETUP_SIGNING
+_FILE_TRANSFER_PROTOCOL = mavlink.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL
 
 _TARGETED = frozenset(
     (
@@ -52,6 +56,7 @@ _TARGETED = frozenset(
         _PARAM_SET,
         _REQUEST_DATA_STREAM,
         _SETUP_SIGNING,
+        _FILE_TRANSFER_PROTOCOL,
     )
 )
 
@@ -71,6 +76,7 @@ class CommandStats:
     denied: int = 0  # commands (of any kind) refused for their sender or signature
     not_for_us: int = 0
     setup_signing: int = 0  # ignored: the key comes from the configuration
+    ftp: int = 0  # MAVFTP requests, each refused at once (no files)
 
 
 class CommandHandler:
@@ -142,6 +148,13 @@ class CommandHandler:
                     )
                 ]
             )
+        if msg_id == _FILE_TRANSFER_PROTOCOL:
+            # Reading, not commanding (nothing is ever written), so no authority check.
+            reply = _ftp.answer(msg)
+            if reply is None:
+                return None
+            self.stats.ftp += 1
+            return Answer([reply])
         if msg_id == _REQUEST_DATA_STREAM:
             if not refused and self.streams is not None:
                 self.streams.request_data_stream(

@@ -66,11 +66,12 @@ millisecond for a HEARTBEAT helps no ground station):
   ABSOLUTE_PRESSURE, GPS and AHRS present and enabled. Healthy: each sensor unless its fault bit
   is set (the magnetometer also while it needs calibration); GPS with a 3D fix or better (a 2D
   fix is not a healthy GPS for a vehicle); AHRS when its state is normal. While the device is
-  silent or the port is lost nothing is healthy. Battery: "not sent" (voltage UINT16_MAX,
-  current −1, remaining −1). errors_comm = frames dropped since start (clamped to UINT16_MAX),
-  drop_rate_comm = dropped / (decoded + dropped) since the previous SYS_STATUS in 0.01 % units;
-  errors_count1..4 = bad checksums, bad lengths, unknown ids, odd lengths (the decoder's own
-  counters; the fields are autopilot-specific).
+  silent or the port is lost none of these is healthy. GEOFENCE is never present but always
+  healthy: there is no fence, so no breach (a clear bit is a breach to MAVProxy). Battery: "not
+  sent" (voltage UINT16_MAX, current −1, remaining −1). errors_comm = frames dropped since start
+  (clamped to UINT16_MAX), drop_rate_comm = dropped / (decoded + dropped) since the previous
+  SYS_STATUS in 0.01 % units; errors_count1..4 = bad checksums, bad lengths, unknown ids, odd
+  lengths (the decoder's own counters; the fields are autopilot-specific).
 - SYSTEM_TIME: the last resolved GPS time (UTC) advanced by the monotonic time since the frame
   whose clock fields changed to it, else 0.
 
@@ -166,6 +167,9 @@ _SENSOR_AHRS = _ml.MAV_SYS_STATUS_AHRS
 SENSORS_PRESENT = (
     _SENSOR_GYRO | _SENSOR_ACCEL | _SENSOR_MAG | _SENSOR_BARO | _SENSOR_GPS | _SENSOR_AHRS
 )
+# Healthy, though neither present nor enabled: there is no fence, so it is not breached. A
+# clear bit reads as a breach (MAVProxy says "fence breach"); ArduPilot sets it the same way.
+_GEOFENCE_NOT_BREACHED = _ml.MAV_SYS_STATUS_GEOFENCE
 
 # The gps_status a frame must report for a position (2D) and for home and GPS health (3D).
 # Plain ints: every frame compares with them, and int with int is Python's quickest comparison.
@@ -879,7 +883,7 @@ class Translator:
         return _SysStatus(
             present,
             present,
-            self._sensor_health() & present,
+            self._sensor_health() & present | _GEOFENCE_NOT_BREACHED,
             0,  # load: not measured
             UINT16_MAX,  # voltage_battery: not sent
             -1,  # current_battery: not sent
