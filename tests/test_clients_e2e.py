@@ -33,8 +33,11 @@ def test_mavsdk_reports_home_and_health_all_ok(start_daemon):
     """The usual app start-up: wait for health_all_ok (gyro, accel and mag calibrated, local and
     global position, home), then read home. MAVSDK connects after home was set, so it has home
     only by asking for it (REQUEST_MESSAGE HOME_POSITION, every 2 s until it has it)."""
-    mavsdk = pytest.importorskip("mavsdk", reason="no MAVSDK wheel for this platform")
-    from mavsdk.plugins.telemetry import Telemetry
+    try:
+        import mavsdk
+        from mavsdk.plugins.telemetry import Telemetry
+    except Exception as exc:  # no wheel here (ImportError), or its native library did not load
+        pytest.skip(f"MAVSDK cannot be imported on this platform: {exc!r}")
 
     probe, probe_port = ground_station()
     mavsdk_port = free_udp_port()

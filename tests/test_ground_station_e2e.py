@@ -113,9 +113,12 @@ def test_qgroundcontrol_connection_sequence_completes(start_daemon, device, gcs,
     assert version.flight_sw_version != 0
 
     # 2. What QGroundControl asks next and can do without.
-    # PROTOCOL_VERSION, COMPONENT_METADATA, AVAILABLE_MODES (not in this dialect), HOME_POSITION.
-    for msg_id in (300, 397, 435, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+    # PROTOCOL_VERSION, COMPONENT_METADATA, AVAILABLE_MODES (not in this dialect).
+    for msg_id in (300, 397, 435):
         assert command(conn, REQUEST_MESSAGE, msg_id).result == UNSUPPORTED
+    # HOME_POSITION: not yet, with no frame (no fix) so far; asked again later.
+    home = command(conn, REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION)
+    assert home.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 
     # 3. Every parameter, with one count and every index once.
     params = all_params(conn)
