@@ -52,6 +52,7 @@ MAG = M.MAV_SYS_STATUS_SENSOR_3D_MAG
 BARO = M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
 GPS = M.MAV_SYS_STATUS_SENSOR_GPS
 AHRS = M.MAV_SYS_STATUS_AHRS
+NO_BREACH = M.MAV_SYS_STATUS_GEOFENCE  # healthy: there is no fence to breach
 
 # A vehicle in Sydney (southern and eastern hemispheres), level, AHRS normal, 3D fix.
 DEFAULTS: dict[str, Any] = {f.name: 0 for f in dataclasses.fields(NavFrame)}
@@ -235,6 +236,35 @@ def test_relative_alt_zero_until_home() -> None:
     assert one(later, "GLOBAL_POSITION_INT").relative_alt == 25500
     assert one(later, "ALTITUDE").altitude_relative == pytest.approx(25.5)
     assert t.summary["home_alt"] == pytest.approx(110.0)
+
+
+def test_home_position_is_sent_once_when_home_is_set() -> None:
+    t = translator()
+    assert not of_type(feed(t, nav(gps_status=2), now=BOOT + 1), "HOME_POSITION")  # 2D: no home
+    assert t.home_position(BOOT + 1) is None
+    msgs = feed(t, nav(lat=-33.8688123, lon=151.2093456, alt=58.25), now=BOOT + 2)
+    home = one(msgs, "HOME_POSITION")
+    assert (home.latitude, home.longitude, home.altitude) == (-338688123, 1512093456, 58250)
+    assert (home.x, home.y, home.z) == (0.0, 0.0, 0.0)
+    assert list(home.q) == [1.0, 0.0, 0.0, 0.0]
+    assert (home.approach_x, home.approach_y, home.approach_z) == (0.0, 0.0, 0.0)
+    # Home stays where it was: later frames, a silence and a new fix send no other.
+    later = feed(t, nav(lat=-33.9, alt=70.0), now=BOOT + 3)
+    for i in range(30):
+        later += tick(t, BOOT + 3.1 + i / 10)
+    later += feed(t, nav(lat=-34.0), now=BOOT + 7)
+    assert not of_type(later, "HOME_POSITION")
+    (asked,) = over_the_wire([t.home_position(BOOT + 8)])
+    assert (asked.latitude, asked.longitude, asked.altitude) == (-338688123, 1512093456, 58250)
+
+
+def test_home_needs_a_position_and_beside_an_autopilot_is_not_announced() -> None:
+    t = translator()
+    assert not of_type(feed(t, nav(lat=95.0), now=BOOT + 1), "HOME_POSITION")  # no position
+    assert t.home_position(BOOT + 1) is None
+    component = translator(identity="component")
+    assert not of_type(feed(component, nav(), now=BOOT + 1), "HOME_POSITION")
+    assert component.home_position(BOOT + 1) is not None  # answered when asked
 
 
 def test_altitude_message() -> None:
@@ -588,6 +618,7 @@ def test_default_rates() -> None:
         "GPS_RAW_INT": 10,
         "ALTITUDE": 50,
         "SCALED_PRESSURE": 10,
+        "HOME_POSITION": 1,  # when home is set, at the first 3D fix
     }
 
 
@@ -670,7 +701,7 @@ def test_sys_status_before_any_frame() -> None:
     s = one(tick(translator(), BOOT + 0.1), "SYS_STATUS")
     assert s.onboard_control_sensors_present == 0
     assert s.onboard_control_sensors_enabled == 0
-    assert s.onboard_control_sensors_health == 0
+    assert s.onboard_control_sensors_health == NO_BREACH
     assert (s.voltage_battery, s.current_battery, s.battery_remaining) == (65535, -1, -1)
 
 
@@ -681,7 +712,7 @@ def test_sys_status_healthy() -> None:
     assert s.onboard_control_sensors_present == GYRO | ACCEL | MAG | BARO | GPS | AHRS
     assert s.onboard_control_sensors_present == SENSORS_PRESENT
     assert s.onboard_control_sensors_enabled == SENSORS_PRESENT
-    assert s.onboard_control_sensors_health == SENSORS_PRESENT
+    assert s.onboard_control_sensors_health == SENSORS_PRESENT | NO_BREACH
 
 
 @pytest.mark.parametrize(
@@ -702,7 +733,7 @@ def test_sys_status_faults(state: int, unhealthy: int) -> None:
     feed(t, nav(state=state), now=BOOT + 0.5)
     s = one(tick(t, BOOT + 0.6), "SYS_STATUS")
     assert s.onboard_control_sensors_present == SENSORS_PRESENT
-    assert s.onboard_control_sensors_health == SENSORS_PRESENT & ~unhealthy
+    assert s.onboard_control_sensors_health == SENSORS_PRESENT & ~unhealthy | NO_BREACH
 
 
 def test_sys_status_nothing_healthy_while_silent() -> None:
@@ -710,7 +741,7 @@ def test_sys_status_nothing_healthy_while_silent() -> None:
     feed(t, nav(), now=BOOT + 0.5)
     s = one(tick(t, BOOT + 2.0), "SYS_STATUS")
     assert s.onboard_control_sensors_present == SENSORS_PRESENT
-    assert s.onboard_control_sensors_health == 0
+    assert s.onboard_control_sensors_health == NO_BREACH
 
 
 def test_sys_status_drops() -> None:
@@ -869,6 +900,19 @@ def test_serial_port_lost_and_regained() -> None:
     assert texts(out) == ["NAV: serial port lost", "NAV: serial port open"]
     severities = [m.severity for m in of_type(out, "STATUSTEXT")]
     assert severities == [M.MAV_SEVERITY_CRITICAL, M.MAV_SEVERITY_NOTICE]
+
+
+def test_a_port_not_open_yet_at_start_is_not_lost() -> None:
+    """The daemon's first tick comes before the port opens: no alarm for a loss that was not."""
+    t = translator()
+    out: list = []
+    for i in range(20):
+        out += tick(t, BOOT + i / 10, connected=False)
+    for i in range(5):
+        out += tick(t, BOOT + 2.0 + i / 10, connected=True)
+        out += feed(t, nav(), now=BOOT + 2.05 + i / 10)
+    out += tick(t, BOOT + 3.0, connected=False)  # and then a real unplug
+    assert texts(out) == ["NAV: serial port open", "NAV: serial port lost"]
 
 
 def test_port_back_but_device_silent() -> None:

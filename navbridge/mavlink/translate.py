@@ -44,8 +44,11 @@ Position: the INS lat/lon are not a position until the device has reported a 2D 
 (gps_status ≥ 2) since the translator started, since the device came back from silence, or
 since its AHRS re-initialised; until then GLOBAL_POSITION_INT and GPS_RAW_INT carry lat = lon =
 0. A latitude outside ±90° or longitude outside ±180° is no position either. Home is the INS
-altitude of the first frame with a 3D fix (gps_status ≥ 3); it is kept through silences (the
-vehicle's home does not move when a cable is unplugged).
+position (lat, lon, alt) of the first frame with a 3D fix (gps_status ≥ 3) and a position; it is
+kept through silences (the vehicle's home does not move when a cable is unplugged), so it is set
+once a run. As the vehicle, HOME_POSITION goes out when it is set (lat/lon/alt of home, x/y/z 0,
+q = [1, 0, 0, 0], time_usec the bridge's boot time in µs); ``home_position`` builds it on request
+(streams.py), also beside an autopilot, where announcing it unasked is the autopilot's job.
 
 GPS time (``gpstime.py``): the clock fields are trusted once the device has reported a fix
 since the translator started or came back from silence; before that a receiver's clock fields
@@ -63,11 +66,12 @@ millisecond for a HEARTBEAT helps no ground station):
   ABSOLUTE_PRESSURE, GPS and AHRS present and enabled. Healthy: each sensor unless its fault bit
   is set (the magnetometer also while it needs calibration); GPS with a 3D fix or better (a 2D
   fix is not a healthy GPS for a vehicle); AHRS when its state is normal. While the device is
-  silent or the port is lost nothing is healthy. Battery: "not sent" (voltage UINT16_MAX,
-  current −1, remaining −1). errors_comm = frames dropped since start (clamped to UINT16_MAX),
-  drop_rate_comm = dropped / (decoded + dropped) since the previous SYS_STATUS in 0.01 % units;
-  errors_count1..4 = bad checksums, bad lengths, unknown ids, odd lengths (the decoder's own
-  counters; the fields are autopilot-specific).
+  silent or the port is lost none of these is healthy. GEOFENCE is never present but always
+  healthy: there is no fence, so no breach (a clear bit is a breach to MAVProxy). Battery: "not
+  sent" (voltage UINT16_MAX, current −1, remaining −1). errors_comm = frames dropped since start
+  (clamped to UINT16_MAX), drop_rate_comm = dropped / (decoded + dropped) since the previous
+  SYS_STATUS in 0.01 % units; errors_count1..4 = bad checksums, bad lengths, unknown ids, odd
+  lengths (the decoder's own counters; the fields are autopilot-specific).
 - SYSTEM_TIME: the last resolved GPS time (UTC) advanced by the monotonic time since the frame
   whose clock fields changed to it, else 0.
 
@@ -79,7 +83,9 @@ frame's redundancy selection and fix state are the baseline and not announced. W
 reveals (including "receiving device data" after a silence) comes back from ``on_frame``, what
 the passage of time or the port reveals from ``tick``. While the port is lost, the device's
 silence is not announced separately; after the port reopens the device has
-``device.silent_timeout`` to start talking before it is.
+``device.silent_timeout`` to start talking before it is. A port that has not opened yet (the
+daemon's first tick comes before the port opens) is awaited, not lost: its opening is the first
+news.
 
 ``summary`` describes the latest state for status displays; its ages are relative to the latest
 ``now`` given to ``on_frame`` or ``tick``, since the translator never reads a clock.
@@ -142,6 +148,7 @@ _AttitudeQuaternion = constructor(_ml.MAVLink_attitude_quaternion_message)
 _ScaledPressure = constructor(_ml.MAVLink_scaled_pressure_message)
 _SysStatus = constructor(_ml.MAVLink_sys_status_message)
 _SystemTime = constructor(_ml.MAVLink_system_time_message)
+_HomePosition = _ml.MAVLink_home_position_message
 _Statustext = _ml.MAVLink_statustext_message
 
 SEVERITY_CRITICAL = _ml.MAV_SEVERITY_CRITICAL
@@ -160,6 +167,9 @@ _SENSOR_AHRS = _ml.MAV_SYS_STATUS_AHRS
 SENSORS_PRESENT = (
     _SENSOR_GYRO | _SENSOR_ACCEL | _SENSOR_MAG | _SENSOR_BARO | _SENSOR_GPS | _SENSOR_AHRS
 )
+# Healthy, though neither present nor enabled: there is no fence, so it is not breached. A
+# clear bit reads as a breach (MAVProxy says "fence breach"); ArduPilot sets it the same way.
+_GEOFENCE_NOT_BREACHED = _ml.MAV_SYS_STATUS_GEOFENCE
 
 # The gps_status a frame must report for a position (2D) and for home and GPS health (3D).
 # Plain ints: every frame compares with them, and int with int is Python's quickest comparison.
@@ -291,6 +301,7 @@ class Translator:
         self._position_valid = False
         self._gps_trusted = False  # the clock fields mean something (see the docstring)
         self._home_alt: float | None = None
+        self._home: tuple[int, int, int] | None = None  # lat, lon degE7 and alt mm of home
         self._gps_sent: tuple[Any, ...] | None = None  # the GPS part last sent in GPS_RAW_INT
         self._lat_e7 = self._lon_e7 = 0  # the position last sent (0/0: none)
 
@@ -303,6 +314,8 @@ class Translator:
         # Link state.
         self._now = boot_time  # the latest time we were given, for ``summary``
         self._connected = True
+        # Whether the port has been seen open: one that never was cannot be lost, only awaited.
+        self._port_opened = False
         self._silent = False
         self._silence_reported = False
         self._silence_ref = boot_time  # silence is counted from here or the last frame
@@ -399,15 +412,15 @@ class Translator:
             self._gps_trusted = True
         lat = frame.lat
         lon = frame.lon
+        alt = frame.alt
+        home = self._home_alt
         if self._position_valid and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0:
             lat_e7 = round(lat * 1e7)
             lon_e7 = round(lon * 1e7)
+            if home is None and fix >= FIX_FOR_HOME and -math.inf < alt < math.inf:
+                home = self._set_home(lat_e7, lon_e7, alt, now, out)
         else:
             lat_e7 = lon_e7 = 0
-        alt = frame.alt
-        home = self._home_alt
-        if home is None and fix >= FIX_FOR_HOME and -math.inf < alt < math.inf:
-            home = self._home_alt = alt
         if self._gps_trusted and (frame.gps_ms != self._time_ms or frame.gps_ss != self._time_ss):
             self._time_ms = frame.gps_ms
             self._time_ss = frame.gps_ss
@@ -453,6 +466,41 @@ class Translator:
         if not limiter.never and limiter.ready(now):
             out.append(self._gps_input_message(frame, unix_now, fix, lat_e7, lon_e7))
         return out
+
+    def _set_home(
+        self, lat_e7: int, lon_e7: int, alt: float, now: float, out: list[MAVLinkMessage]
+    ) -> float:
+        """Home is here: kept for the run, and announced (as the vehicle) at once, so that a
+        ground station need not ask."""
+        self._home_alt = alt
+        self._home = (lat_e7, lon_e7, clamp_int(alt * 1000.0, INT32_MIN, INT32_MAX, 0))
+        if self.identity.is_vehicle:
+            # Beside an autopilot, home is the autopilot's to announce; ours only on request.
+            message = self.home_position(now)
+            if message is not None:
+                out.append(message)
+        return alt
+
+    def home_position(self, now: float) -> MAVLinkMessage | None:
+        """HOME_POSITION (mavlink-mapping.md), or None while there is no home yet."""
+        home = self._home
+        if home is None:
+            return None
+        lat_e7, lon_e7, alt_mm = home
+        # x/y/z: the local frame's origin is home itself; q: no rotation; no approach vector.
+        return _HomePosition(
+            lat_e7,
+            lon_e7,
+            alt_mm,
+            0.0,
+            0.0,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+            self._boot_usec(now),
+        )
 
     def message(
         self, name: str, now: float, unix_now: float, stats: DecoderStats
@@ -714,6 +762,8 @@ class Translator:
             self._close_rate_window(now)
         if connected != self._connected:
             self._on_connection_change(connected, now, out)
+        if connected:
+            self._port_opened = True
         if (
             connected
             and not self._silence_reported
@@ -783,7 +833,9 @@ class Translator:
         else:
             self._go_silent()
             self._silence_reported = True  # the port's loss says it all
-            out.append(self.statustext("NAV: serial port lost", SEVERITY_CRITICAL))
+            # A frame came through it, so it was open even if no tick saw it so.
+            if self._port_opened or self._frame is not None:
+                out.append(self.statustext("NAV: serial port lost", SEVERITY_CRITICAL))
 
     def _system_status(self) -> int:
         frame = self._frame
@@ -831,7 +883,7 @@ class Translator:
         return _SysStatus(
             present,
             present,
-            self._sensor_health() & present,
+            self._sensor_health() & present | _GEOFENCE_NOT_BREACHED,
             0,  # load: not measured
             UINT16_MAX,  # voltage_battery: not sent
             -1,  # current_battery: not sent
