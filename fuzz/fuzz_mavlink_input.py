@@ -24,7 +24,8 @@ A crash is any exception leaving ``on_datagram``/``tick``, anything the bridge l
   MAV_CMD_DO_START/ACCEPT/CANCEL_MAG_CAL for us (an independent parse of the datagram with
   pymavlink decides), and a 0x01 (start) only after a START. (A 0x02 may follow a START: a
   START while one runs restarts it, and a calibration that times out is cancelled.)
-- the request limiter's table stays bounded.
+- the request limiter's table stays bounded;
+- HEARTBEAT is never off nor slower than its floor, whatever the datagram asked.
 
 pymavlink's parser is instrumented too: coverage of its packet parsing guides the mutations.
 """
@@ -44,7 +45,7 @@ with atheris.instrument_imports(include=["navbridge", "pymavlink"]):
     from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 
     from navbridge.app import Bridge
-    from navbridge.config import Config
+    from navbridge.config import HEARTBEAT_MIN_HZ, Config
     from navbridge.mavlink.dialect import mavlink
     from navbridge.mavlink.request_limit import MAX_SOURCES
     from navbridge.nav.encoder import encode_magcal_command, encode_magcal_status
@@ -102,6 +103,7 @@ def seeds() -> list[bytes]:
         m.MAVLink_command_long_message(1, 1, ACCEPT, 0, 0, 0, 0, 0, 0, 0, 0),
         m.MAVLink_command_long_message(0, 0, CANCEL, 0, 0, 0, 0, 0, 0, 0, 0),
         m.MAVLink_command_long_message(1, 1, SET_INTERVAL, 0, 30, 1e5, 0, 0, 0, 0, 0),
+        m.MAVLink_command_long_message(1, 1, SET_INTERVAL, 0, 0, 3.4e38, 0, 0, 0, 0, 0),
         m.MAVLink_command_long_message(1, 1, m.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0),
         m.MAVLink_command_int_message(1, 1, 0, START, 0, 0, 7, 1, 1, 0, 0, 0, 0),
         m.MAVLink_param_request_list_message(1, 1),
@@ -187,6 +189,8 @@ def test_one_input(data: bytes) -> None:
     now[0] += 6.0
     bridge.tick()
 
+    if not bridge.translator.rate("heartbeat") >= HEARTBEAT_MIN_HZ:
+        raise AssertionError(f"HEARTBEAT at {bridge.translator.rate('heartbeat')} Hz")
     if not written:
         return
     commands = _commands_for_us(data)

@@ -98,6 +98,12 @@ def _parse_rate(value: Any) -> Any:
 # A message rate: Hz (at most that often), 0 = off, or "frame" (inf) = with every device frame.
 Rate = Annotated[float, BeforeValidator(_parse_rate), Field(ge=0)]
 
+# HEARTBEAT is never off and never slower than this: routers and ground stations tell a live
+# component from a dead one by it (mavlink-router, QGroundControl and MAVSDK time out after a
+# few seconds without one). Every path that sets a rate keeps to it.
+HEARTBEAT_MIN_HZ = 0.2
+HeartbeatRate = Annotated[float, BeforeValidator(_parse_rate), Field(ge=HEARTBEAT_MIN_HZ)]
+
 
 def _parse_baud(value: Any) -> int | str:
     # One message for every wrong value (pydantic's union errors name int and literal apart).
@@ -142,13 +148,14 @@ class RatesConfig(_Model):
     altitude: Rate = 5.0
     attitude_quaternion: Rate = 0.0
     scaled_pressure: Rate = 1.0
-    heartbeat: Rate = 1.0
+    heartbeat: HeartbeatRate = 1.0
     sys_status: Rate = 1.0
     system_time: Rate = 1.0
 
 
 class EndpointLimit(_Model):
-    """Caps for one endpoint (Hz, 0 = never): a slow radio link can get less than the others.
+    """Caps for one endpoint (Hz, 0 = never; HEARTBEAT at least HEARTBEAT_MIN_HZ): a slow radio
+    link can get less than the others.
 
     A message not named here goes to the endpoint at the bridge's rate; one named goes at most
     at this rate, whatever a ground station asks for."""
@@ -162,7 +169,7 @@ class EndpointLimit(_Model):
     altitude: Rate | None = None
     attitude_quaternion: Rate | None = None
     scaled_pressure: Rate | None = None
-    heartbeat: Rate | None = None
+    heartbeat: HeartbeatRate | None = None
     sys_status: Rate | None = None
     system_time: Rate | None = None
     gps_input: Rate | None = None

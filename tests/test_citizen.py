@@ -13,6 +13,7 @@ import pytest
 from helpers import nav_frame
 
 from navbridge.config import DeviceConfig, MagcalConfig, MavlinkConfig
+from navbridge.mavlink import streams as streams_module
 from navbridge.mavlink.authority import Authority
 from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import mavlink
@@ -113,7 +114,8 @@ def test_param_set_changes_the_rate_and_refusals_are_counted() -> None:
     assert param_set("RATE_ATTITUDE", -2.0) == -1.0  # out of range: unchanged
     assert param_set("RATE_ATTITUDE", math.nan) == -1.0
     assert param_set("RATE_HEARTBEAT", 0.0) == 1.0  # HEARTBEAT cannot be turned off
-    assert h.params.stats.sets == 2 and h.params.stats.refused == 3
+    assert param_set("RATE_HEARTBEAT", 0.1) == 1.0  # nor slowed below 0.2 Hz
+    assert h.params.stats.sets == 2 and h.params.stats.refused == 4
     h.handle(wire(mavlink.MAVLink_param_set_message(1, 1, b"NO_SUCH", 1.0, REAL32)), NOW)
     assert h.params.stats.unknown == 1
 
@@ -139,12 +141,14 @@ def test_message_interval_semantics() -> None:
 
 def test_an_interval_longer_than_int32_is_answered_and_packs() -> None:
     # Found by the MAVLink input fuzzer: 13354863616 µs (3.7 h) overflowed interval_us (int32).
-    t, h = bridge()
-    set_ = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    # Such an interval is DENIED (MESSAGE_INTERVAL could not say it); a rate that slow can
+    # still come from RATE_ATTITUDE, and its interval is then the longest int32 µs.
+    _, h = bridge()
+    set_, get = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL
     answer = h.handle(wire(command(set_, ATTITUDE, 13_354_863_616)), NOW)
-    assert ack_of(answer) == mavlink.MAV_RESULT_ACCEPTED
-    assert t.rate("attitude") == 1e6 / 13_354_863_616
-    reply = answer.messages[1]
+    assert ack_of(answer) == mavlink.MAV_RESULT_DENIED
+    h.handle(wire(mavlink.MAVLink_param_set_message(1, 1, b"RATE_ATTITUDE", 1e-4, REAL32)), NOW)
+    reply = h.handle(wire(command(get, ATTITUDE)), NOW).messages[1]
     assert reply.interval_us == 2**31 - 1
     reply.pack(mavlink.MAVLink(None, 1, 1))  # a ground station can be told
     # And a MAVLink 2 message id beyond MESSAGE_INTERVAL's uint16 field (fuzzer again).
@@ -182,6 +186,74 @@ def test_an_interval_shorter_than_any_frame_means_every_frame_and_its_parameter_
         msg.pack(packer)
     h.handle(wire(command(set_, ATTITUDE, 1001.0)), NOW)
     assert t.rate("attitude") == 1e6 / 1001.0
+
+
+HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+
+
+@pytest.mark.parametrize(
+    "interval",
+    [2147483647, 3.4e38, -1, 6_000_000, 5_000_001, math.nan, math.inf, -math.inf, -0.5, 1e10],
+)
+def test_heartbeat_is_never_turned_off_or_slowed_below_its_floor(interval: float) -> None:
+    t, h = bridge()
+    set_ = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    for msg in (
+        command(set_, HEARTBEAT, interval),
+        mavlink.MAVLink_command_int_message(
+            1, 1, 0, set_, 0, 0, HEARTBEAT, interval, 0, 0, 0, 0, 0
+        ),
+    ):
+        answer = h.handle(wire(msg), NOW)
+        assert ack_of(answer) == mavlink.MAV_RESULT_DENIED and len(answer.messages) == 1
+        assert t.rate("heartbeat") == 1.0
+    # And nothing else sets it: REQUEST_DATA_STREAM has HEARTBEAT in no group.
+    h.handle(wire(mavlink.MAVLink_request_data_stream_message(1, 1, 0, 0, 0)), NOW)
+    assert t.rate("heartbeat") == 1.0
+    with pytest.raises(ValueError):
+        t.set_rate("heartbeat", 0.1)
+
+
+def test_heartbeat_intervals_down_to_the_floor_and_back_to_the_default() -> None:
+    t, h = bridge()
+    set_ = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    answer = h.handle(wire(command(set_, HEARTBEAT, 5_000_000)), NOW)
+    assert ack_of(answer) == mavlink.MAV_RESULT_ACCEPTED and t.rate("heartbeat") == 0.2
+    assert answer.messages[1].interval_us == 5_000_000
+    assert ack_of(h.handle(wire(command(set_, HEARTBEAT, 100_000)), NOW)) == 0
+    assert t.rate("heartbeat") == 10.0
+    assert ack_of(h.handle(wire(command(set_, HEARTBEAT, 0)), NOW)) == 0  # the default
+    assert t.rate("heartbeat") == 1.0
+
+
+@pytest.mark.parametrize(
+    ("interval", "result", "hz"),
+    [
+        (0, mavlink.MAV_RESULT_ACCEPTED, 5.0),  # the configured rate
+        (-1, mavlink.MAV_RESULT_ACCEPTED, 0.0),  # off
+        # The longest int32 µs a float32 parameter carries; 2147483647 arrives as 2**31, longer
+        # than MESSAGE_INTERVAL.interval_us can say.
+        (2147483520, mavlink.MAV_RESULT_ACCEPTED, 1e6 / 2147483520),
+        (2147483647, mavlink.MAV_RESULT_DENIED, 4.0),
+        (3.4e38, mavlink.MAV_RESULT_DENIED, 4.0),
+        (math.nan, mavlink.MAV_RESULT_DENIED, 4.0),
+        (math.inf, mavlink.MAV_RESULT_DENIED, 4.0),
+        (-math.inf, mavlink.MAV_RESULT_DENIED, 4.0),
+    ],
+)
+def test_interval_edge_cases_for_every_other_message(interval, result, hz) -> None:
+    t, h = bridge()
+    set_ = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+    for name, msg_id in streams_module.RATE_MESSAGE_IDS.items():
+        if name in ("heartbeat", "gps_input"):
+            continue
+        t.set_rate(name, 4.0)
+        answer = h.handle(wire(command(set_, msg_id, interval)), NOW)
+        assert ack_of(answer) == result, name
+        expected = t.configured_rate(name) if interval == 0 else hz
+        assert t.rate(name) == expected, name
+        for reply in answer.messages[1:]:
+            reply.pack(mavlink.MAVLink(None, 1, 1))  # every answer can be sent
 
 
 def test_request_message_before_and_after_the_first_frame() -> None:

@@ -10,6 +10,8 @@ apart); who may command is checked by the ACKs a ground station gets.
 from __future__ import annotations
 
 import struct
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -209,6 +211,44 @@ def test_message_intervals_take_effect(start_daemon, device, gcs, tmp_path):
         assert command(conn, SET_INTERVAL, hb, -1).result == DENIED
         raw_imu = mavlink.MAVLINK_MSG_ID_RAW_IMU
         assert command(conn, SET_INTERVAL, raw_imu, 100_000).result == UNSUPPORTED
+
+
+@pytest.mark.parametrize("interval", [2147483647, 3.4e38, -1, 6_000_000])
+def test_nobody_can_silence_the_heartbeat(start_daemon, device, gcs, tmp_path, interval):
+    # Off (-1), off in disguise (35 min, 3.4e38 µs) or slower than 0.2 Hz: DENIED, and the
+    # HEARTBEATs keep coming, CRITICAL once the device is silent (it never sends here).
+    conn, port = gcs
+    start(start_daemon, tmp_path, device, port)
+    wait_for(conn, "HEARTBEAT")
+    hb = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+    assert command(conn, SET_INTERVAL, hb, interval).result == DENIED
+    conn.mav.param_set_send(1, 1, b"RATE_HEARTBEAT", 1e6 / interval if interval > 0 else 0, REAL32)
+    assert wait_for(conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == "RATE_HEARTBEAT")
+    conn.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_ALL, 0, 0)
+    drain(conn, 0.5)
+    critical = mavlink.MAV_STATE_CRITICAL
+    for _ in range(3):
+        wait_for(conn, "HEARTBEAT", 10.0, lambda m: m.system_status == critical)
+    assert command(conn, GET_INTERVAL, hb).result == ACCEPTED
+    now = wait_for(conn, "MESSAGE_INTERVAL", 5.0, lambda m: m.message_id == hb)
+    assert now.interval_us == 1_000_000
+
+
+def test_a_configuration_cannot_silence_the_heartbeat(tmp_path, device):
+    for extra in (
+        "[mavlink.rates]\nheartbeat = 0\n",
+        '[[mavlink.endpoint_limits]]\nendpoint = "udp:127.0.0.1:14550"\nheartbeat = 0.1\n',
+    ):
+        path = write_config(tmp_path, device, 14550, extra)
+        done = subprocess.run(
+            [sys.executable, "-m", "navbridge", "check-config", str(path)],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+        assert done.returncode == 78, done
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and "heartbeat" in lines[0] and "0.2" in lines[0], lines
 
 
 def test_timesync_is_answered(start_daemon, device, gcs, tmp_path):

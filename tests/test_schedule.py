@@ -174,10 +174,14 @@ def test_while_the_port_is_lost_only_the_periodic_messages_are_due() -> None:
     assert t.next_due(BOOT + 0.5) == pytest.approx(BOOT + 0.6)
 
 
-def test_nothing_due_means_none() -> None:
-    t = translator(heartbeat=0.0, sys_status=0.0, system_time=0.0)
+def test_the_heartbeat_is_due_when_nothing_else_is() -> None:
+    # HEARTBEAT cannot be off (at least 0.2 Hz), so even with every other periodic message off
+    # and no serial port there is a next tick, and it sends a HEARTBEAT.
+    t = translator(heartbeat=0.2, sys_status=0.0, system_time=0.0)
     t.tick(BOOT, UNIX, False, stats())
-    assert t.next_due(BOOT) is None
+    assert t.next_due(BOOT) == pytest.approx(BOOT + 5.0)
+    msgs = over_the_wire(t.tick(BOOT + 5.0, UNIX, False, stats()))
+    assert of_type(msgs, "HEARTBEAT")
 
 
 # -- the line watch -----------------------------------------------------------------------------

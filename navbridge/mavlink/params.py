@@ -15,7 +15,7 @@ QGroundControl and MAVProxy decode for an autopilot that is not ArduPilot.
 The set (``bridge_params``), in index order:
 
 - ``RATE_*`` (REAL32, Hz): each message's rate, as [mavlink.rates]; 0 = off, -1 = with every
-  device frame. RATE_HEARTBEAT cannot be turned off (routers forget a silent component).
+  device frame. RATE_HEARTBEAT is at least HEARTBEAT_MIN_HZ (routers forget a silent component).
 - ``SYSID_THISMAV``, ``SYSID_COMPID``, ``SYSID_MAV_TYPE`` (INT32, read-only): the identity.
   Changing it under a connected ground station would make it lose the vehicle; it comes from
   the configuration.
@@ -30,6 +30,7 @@ import struct
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from navbridge.config import HEARTBEAT_MIN_HZ
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.magcal import MagCalMachine
@@ -165,7 +166,6 @@ RATE_PARAMS = (
     ("RATE_GPS_INPUT", "gps_input"),
 )
 RATE_MAX = MAX_RATE_HZ  # Hz: faster than any device frame rate, so the same as every frame
-HEARTBEAT_MIN = 0.2  # Hz
 
 
 def _rate_param(name: str, rate: str, translator: Translator) -> Param:
@@ -177,7 +177,7 @@ def _rate_param(name: str, rate: str, translator: Translator) -> Param:
         translator.set_rate(rate, math.inf if value == EVERY_FRAME else value)
 
     if rate == "heartbeat":
-        return Param(name, REAL32, get, set_, HEARTBEAT_MIN, RATE_MAX)
+        return Param(name, REAL32, get, set_, HEARTBEAT_MIN_HZ, RATE_MAX)
     return _RateParam(name, REAL32, get, set_, 0.0, RATE_MAX)
 
 

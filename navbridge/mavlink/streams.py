@@ -1,10 +1,12 @@
 """Stream control: what a ground station may ask of the messages the bridge emits. No I/O.
 
 - MAV_CMD_SET_MESSAGE_INTERVAL (511): p1 message id, p2 interval µs (-1 off, 0 the configured
-  rate, > 0 that interval). Changes the bridge's rate for every endpoint at once (the per-endpoint
-  caps of [[mavlink.endpoint_limits]] still apply on top). ACCEPTED and a MESSAGE_INTERVAL with
-  the rate now in force; UNSUPPORTED for a message we never emit; DENIED for turning HEARTBEAT off
-  (a router forgets a component it stops hearing).
+  rate, > 0 that interval, at most int32 µs). Changes the bridge's rate for every endpoint at
+  once (the per-endpoint caps of [[mavlink.endpoint_limits]] still apply on top). ACCEPTED and a
+  MESSAGE_INTERVAL with the rate now in force; UNSUPPORTED for a message we never emit; DENIED
+  for an interval that is none (NaN, ±inf, negative other than -1, above int32 µs) and for
+  HEARTBEAT off or slower than HEARTBEAT_MIN_HZ (a router forgets a component it stops
+  hearing, and a silent bridge looks dead).
 - MAV_CMD_GET_MESSAGE_INTERVAL (510): ACCEPTED and a MESSAGE_INTERVAL: -1 off, the interval in
   µs, for "with every frame" the measured frame interval, 0 ("not available") for a message
   we do not emit or before the first frame.
@@ -27,6 +29,7 @@ import math
 from collections.abc import Callable
 
 from navbridge import __version__
+from navbridge.config import HEARTBEAT_MIN_HZ
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats
@@ -163,9 +166,13 @@ class StreamControl:
         name = self._emitted.get(msg_id)
         if name is None:
             return UNSUPPORTED, []
-        # -1 disables, 0 restores the default, anything else must be a positive interval: a
-        # value between -1 and 0 is neither (and would be a negative rate).
+        # -1 disables, 0 restores the default, anything else must be a positive interval of
+        # at most int32 µs, as MESSAGE_INTERVAL.interval_us (and ArduPilot, PX4) carry it: a
+        # value between -1 and 0 is neither (and would be a negative rate), NaN and ±inf mean
+        # nothing, and 3.4e38 µs is "off" in disguise.
         if not math.isfinite(interval) or (interval < 0 and interval != -1):
+            return DENIED, []
+        if interval > _INT32_MAX:
             return DENIED, []
         if interval == -1:
             hz = 0.0
@@ -173,7 +180,9 @@ class StreamControl:
             hz = self._translator.configured_rate(name)
         else:
             hz = _USEC / interval
-        if name == "heartbeat" and hz == 0:
+        if name == "heartbeat" and hz < HEARTBEAT_MIN_HZ:
+            # Off or slower than the floor: a router would forget the bridge, and nobody could
+            # tell a dead bridge from a live one.
             return DENIED, []
         self._translator.set_rate(name, hz)
         return ACCEPTED, [self._interval_message(msg_id)]

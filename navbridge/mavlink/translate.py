@@ -91,7 +91,7 @@ import math
 from operator import attrgetter
 from typing import Any
 
-from navbridge.config import DeviceConfig, MavlinkConfig
+from navbridge.config import HEARTBEAT_MIN_HZ, DeviceConfig, MavlinkConfig
 from navbridge.mavlink.dialect import MAVLinkMessage, constructor
 from navbridge.mavlink.dialect import mavlink as _ml
 from navbridge.mavlink.gps_input import gps_input_message
@@ -333,9 +333,12 @@ class Translator:
         return self._configured[name]
 
     def set_rate(self, name: str, hz: float) -> None:
-        """Change a message's rate from now on; raises KeyError/ValueError for a bad one."""
+        """Change a message's rate from now on; raises KeyError/ValueError for a bad one,
+        HEARTBEAT below HEARTBEAT_MIN_HZ included (callers refuse that before they get here)."""
         if name not in self._configured:
             raise KeyError(name)
+        if name == "heartbeat" and not hz >= HEARTBEAT_MIN_HZ:
+            raise ValueError(f"HEARTBEAT at {hz} Hz: it is never below {HEARTBEAT_MIN_HZ} Hz")
         hz = _every_frame_above_max(hz)
         limiter = RateLimiter(hz)
         self._limiters[name] = limiter
