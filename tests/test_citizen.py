@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import struct
 
 import pytest
 from helpers import nav_frame
@@ -19,7 +18,7 @@ from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import mavlink
 from navbridge.mavlink.endpoint_limits import endpoint_caps
 from navbridge.mavlink.magcal import MagCalMachine
-from navbridge.mavlink.params import INT32, REAL32, bridge_params, decode_value, encode_value
+from navbridge.mavlink.params import REAL32, bridge_params
 from navbridge.mavlink.signing import (
     START_MARGIN,
     SignedParser,
@@ -81,11 +80,19 @@ def ack_of(answer) -> int:
 # -- parameters ------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("value", [0, 1, -1, 255, 2**31 - 1, -(2**31)])
-def test_int32_parameters_travel_bytewise(value: int) -> None:
-    wire_value = encode_value(INT32, value)
-    assert struct.pack("<f", wire_value) == struct.pack("<i", value)
-    assert decode_value(INT32, wire_value) == value
+def test_every_parameter_is_a_float_whose_value_is_the_value() -> None:
+    # QGroundControl and MAVSDK read an INT32 bytewise, MAVProxy as a float, for a vehicle that
+    # is neither ArduPilot nor PX4: only a REAL32 reads the same in all of them.
+    _, h = bridge()
+    listed = h.handle(wire(mavlink.MAVLink_param_request_list_message(1, 0)), NOW).messages
+    assert {m.param_type for m in listed} == {REAL32}
+    values = {m.param_id: m.param_value for m in listed}
+    assert values["SYSID_THISMAV"] == 1.0 and values["SYSID_COMPID"] == 1.0
+    assert values["SYSID_MAV_TYPE"] == mavlink.MAV_TYPE_GENERIC and values["DEV_DUAL_ANTENNA"] == 0
+    answer = h.handle(wire(command(mavlink.MAV_CMD_REQUEST_MESSAGE, 148)), NOW)
+    caps = answer.messages[1].capabilities
+    assert caps & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    assert not caps & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
 
 
 def test_every_parameter_has_the_count_and_its_own_index() -> None:
@@ -96,8 +103,6 @@ def test_every_parameter_has_the_count_and_its_own_index() -> None:
     assert {m.param_count for m in values} == {len(values)}
     assert all(len(m.param_id) <= 16 for m in values)
     assert "RATE_GPS_INPUT" not in {m.param_id for m in values}  # GPS_INPUT is off
-    kinds = {m.param_id: m.param_type for m in values}
-    assert kinds["RATE_ATTITUDE"] == REAL32 and kinds["SYSID_THISMAV"] == INT32
 
 
 def test_param_set_changes_the_rate_and_refusals_are_counted() -> None:
@@ -118,6 +123,36 @@ def test_param_set_changes_the_rate_and_refusals_are_counted() -> None:
     assert h.params.stats.sets == 2 and h.params.stats.refused == 4
     h.handle(wire(mavlink.MAVLink_param_set_message(1, 1, b"NO_SUCH", 1.0, REAL32)), NOW)
     assert h.params.stats.unknown == 1
+
+
+@pytest.mark.parametrize("param_type", [0, 7, 8, 10, 11, 255])
+def test_param_set_with_a_type_a_float_cannot_carry_is_refused(param_type: int) -> None:
+    # 255 is no MAV_PARAM_TYPE; 7, 8, 10 are 64-bit types that PARAM_SET's float cannot carry.
+    t, h = bridge()
+    msg = mavlink.MAVLink_param_set_message(1, 1, b"RATE_ATTITUDE", 10.0, param_type)
+    (echo,) = h.handle(wire(msg), NOW).messages
+    assert (echo.param_id, echo.param_value, echo.param_type) == ("RATE_ATTITUDE", -1.0, REAL32)
+    assert math.isinf(t.rate("attitude"))  # unchanged: every frame
+    assert h.params.stats.refused == 1 and h.params.stats.sets == 0
+
+
+def test_integer_parameters_take_whole_numbers_in_any_integer_type() -> None:
+    t, h = bridge()
+
+    def param_set(name: str, value: float, param_type: int = REAL32) -> float:
+        msg = mavlink.MAVLink_param_set_message(1, 1, name.encode(), value, param_type)
+        (echo,) = h.handle(wire(msg), NOW).messages
+        return echo.param_value
+
+    assert param_set("DEV_DUAL_ANTENNA", 1.0) == 1.0 and t.dual_antenna
+    assert param_set("DEV_DUAL_ANTENNA", 0.0, mavlink.MAV_PARAM_TYPE_INT32) == 0.0
+    assert param_set("DEV_DUAL_ANTENNA", 1.0, mavlink.MAV_PARAM_TYPE_UINT8) == 1.0
+    assert param_set("DEV_DUAL_ANTENNA", 0.5) == 1.0  # not a whole number: unchanged
+    assert param_set("DEV_DUAL_ANTENNA", 2.0) == 1.0  # out of range
+    # The bytewise INT32 0 a client might send by mistake is 0.0; 1 is 1.4e-45, not whole.
+    assert param_set("DEV_DUAL_ANTENNA", 1.4e-45, mavlink.MAV_PARAM_TYPE_INT32) == 1.0
+    assert param_set("SYSID_THISMAV", 7.0) == 1.0  # read-only
+    assert h.params.stats.sets == 3 and h.params.stats.refused == 4
 
 
 # -- streams ---------------------------------------------------------------------------------

@@ -9,7 +9,6 @@ apart); who may command is checked by the ACKs a ground station gets.
 
 from __future__ import annotations
 
-import struct
 import subprocess
 import sys
 import time
@@ -29,7 +28,6 @@ SET_INTERVAL = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
 GET_INTERVAL = mavlink.MAV_CMD_GET_MESSAGE_INTERVAL
 ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
-INT32 = mavlink.MAV_PARAM_TYPE_INT32
 
 
 def write_config(tmp_path: Path, device: Any, port: int, mavlink_extra: str = "") -> Path:
@@ -73,15 +71,8 @@ def all_params(conn: Any, timeout: float = 10.0) -> dict[int, Any]:
 
 
 def param_set(conn: Any, name: str, value: float, kind: int = REAL32) -> Any:
-    wire = value
-    if kind == INT32:  # bytewise, as QGroundControl encodes an INT32 for a non-ArduPilot vehicle
-        wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
-    conn.mav.param_set_send(1, 1, name.encode(), wire, kind)
+    conn.mav.param_set_send(1, 1, name.encode(), value, kind)
     return wait_for(conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == name)
-
-
-def int32(msg: Any) -> int:
-    return struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
 
 
 def count(conn: Any, type_: str, seconds: float) -> int:
@@ -104,10 +95,12 @@ def test_qgroundcontrol_connection_sequence_completes(start_daemon, device, gcs,
     for bit in (
         mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2,
         mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT,
+        mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
         mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
     ):
         assert caps & bit
     for bit in (
+        mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
         mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
         mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY,
     ):
@@ -128,7 +121,8 @@ def test_qgroundcontrol_connection_sequence_completes(start_daemon, device, gcs,
     by_name = {m.param_id: m for m in params.values()}
     assert by_name["RATE_ATTITUDE"].param_value == -1.0  # "frame": with every device frame
     assert by_name["RATE_GPS_RAW"].param_value == 5.0
-    assert by_name["SYSID_THISMAV"].param_type == INT32 and int32(by_name["SYSID_THISMAV"]) == 1
+    assert {m.param_type for m in params.values()} == {REAL32}
+    assert by_name["SYSID_THISMAV"].param_value == 1.0
 
     # 4. Missions, geofence, rally points: none of each.
     for mission_type in (0, 1, 2):
@@ -166,12 +160,14 @@ def test_param_set_changes_the_rate_a_ground_station_measures(start_daemon, devi
         conn.mav.param_request_read_send(1, 1, b"RATE_ATTITUDE", -1)
         assert wait_for(conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == "RATE_ATTITUDE")
         # Read-only: the identity stays what the configuration says.
-        assert int32(param_set(conn, "SYSID_THISMAV", 7, INT32)) == 1
-        # An INT32 round trip in the bytewise encoding.
-        assert int32(param_set(conn, "DEV_DUAL_ANTENNA", 1, INT32)) == 1
+        assert param_set(conn, "SYSID_THISMAV", 7).param_value == 1.0
+        # An integer parameter's round trip: its value is the float.
+        assert param_set(conn, "DEV_DUAL_ANTENNA", 1).param_value == 1.0
         conn.mav.param_request_read_send(1, 1, b"DEV_DUAL_ANTENNA", -1)
         read = wait_for(conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == "DEV_DUAL_ANTENNA")
-        assert int32(read) == 1
+        assert read.param_value == 1.0
+        # A param_type that is no MAV_PARAM_TYPE: refused, the unchanged value comes back.
+        assert param_set(conn, "DEV_DUAL_ANTENNA", 0, 255).param_value == 1.0
 
 
 def test_message_intervals_take_effect(start_daemon, device, gcs, tmp_path):

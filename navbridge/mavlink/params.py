@@ -7,20 +7,30 @@ range, not finite, or for a read-only parameter leaves the setting as it was, an
 says so by carrying the unchanged value. Changes last until the daemon restarts: the
 configuration file stays the source of the settings at start.
 
-Values travel in the float ``param_value``. REAL32 parameters are the float itself; INT32 ones
-use the bytewise encoding (the int32's four bytes reinterpreted as a float), which is what
-AUTOPILOT_VERSION announces (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE) and what
-QGroundControl and MAVProxy decode for an autopilot that is not ArduPilot.
+Every parameter travels as MAV_PARAM_TYPE_REAL32, the integer ones too (whole numbers,
+exact in a float32): ground stations decode an INT32's float field by the vehicle's autopilot
+type, not by AUTOPILOT_VERSION's capabilities, and disagree about it for a vehicle that is
+neither ArduPilot nor PX4. QGroundControl and MAVSDK read the bytes (bytewise), MAVProxy reads
+the float (C cast), so an INT32 1 shows as 1.4e-45 in one or 1065353216 in the others. A REAL32
+reads the same in all three. AUTOPILOT_VERSION announces PARAM_ENCODE_C_CAST (the float is the
+value), which is true of every value we send.
+
+PARAM_SET: the value must be the parameter's (in range, finite, whole for an integer one) and
+``param_type`` a type a float can carry the value of (MAV_PARAM_TYPE 1..6 or REAL32; the float
+is the value, as C_CAST says). Anything else is refused the way the parameter protocol refuses:
+PARAM_VALUE with the value still in force (ground stations compare it with what they sent and
+report the failure). PARAM_ERROR is not sent: it is a work-in-progress message that
+production systems are asked not to use, and no ground station we know reads it.
 
 The set (``bridge_params``), in index order:
 
-- ``RATE_*`` (REAL32, Hz): each message's rate, as [mavlink.rates]; 0 = off, -1 = with every
-  device frame. RATE_HEARTBEAT is at least HEARTBEAT_MIN_HZ (routers forget a silent component).
-- ``SYSID_THISMAV``, ``SYSID_COMPID``, ``SYSID_MAV_TYPE`` (INT32, read-only): the identity.
+- ``RATE_*`` (Hz): each message's rate, as [mavlink.rates]; 0 = off, -1 = with every device
+  frame. RATE_HEARTBEAT is at least HEARTBEAT_MIN_HZ (routers forget a silent component).
+- ``SYSID_THISMAV``, ``SYSID_COMPID``, ``SYSID_MAV_TYPE`` (whole numbers, read-only): the identity.
   Changing it under a connected ground station would make it lose the vehicle; it comes from
   the configuration.
-- ``DEV_DUAL_ANTENNA`` (INT32 0/1), ``DEV_SILENT_TMO`` (REAL32, s): [device].
-- ``CAL_POLL_RATE`` (REAL32, Hz), ``CAL_TIMEOUT`` (REAL32, s): [magcal].
+- ``DEV_DUAL_ANTENNA`` (0/1), ``DEV_SILENT_TMO`` (s): [device].
+- ``CAL_POLL_RATE`` (Hz), ``CAL_TIMEOUT`` (s): [magcal].
 """
 
 from __future__ import annotations
@@ -37,46 +47,45 @@ from navbridge.mavlink.magcal import MagCalMachine
 from navbridge.mavlink.translate import MAX_RATE_HZ, Translator
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
-INT32 = mavlink.MAV_PARAM_TYPE_INT32
 
 NAME_MAX = 16  # PARAM_VALUE.param_id is char[16]
 EVERY_FRAME = -1.0  # a rate parameter's value for "with every frame" (math.inf inside)
 
-_INT32 = struct.Struct("<i")
+# PARAM_SET types whose value a float carries (C cast): UINT8..INT32 and REAL32. The 64-bit
+# ones cannot travel in PARAM_SET at all, and anything else is not a MAV_PARAM_TYPE.
+SET_TYPES = frozenset(range(mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_INT32 + 1)) | {
+    REAL32
+}
+
 _FLOAT = struct.Struct("<f")
 
 
-def encode_value(kind: int, value: float) -> float:
-    """``value`` as it travels in param_value."""
-    if kind == INT32:
-        return _FLOAT.unpack(_INT32.pack(int(value)))[0]
-    return float(value)
-
-
-def decode_value(kind: int, wire: float) -> float:
-    """The value a param_value carries for a parameter of ``kind``."""
-    if kind == INT32:
-        return float(_INT32.unpack(_FLOAT.pack(wire))[0])
-    return _FLOAT.unpack(_FLOAT.pack(wire))[0]  # a float32 as it arrived
+def float32(value: float) -> float:
+    """``value`` as param_value carries it."""
+    return _FLOAT.unpack(_FLOAT.pack(value))[0]
 
 
 @dataclass(frozen=True, slots=True)
 class Param:
     name: str
-    kind: int  # REAL32 or INT32
+    integer: bool  # whole numbers only (still REAL32 on the wire)
     get: Callable[[], float]
     set: Callable[[float], None] | None = None  # None: read-only
     low: float = -math.inf
     high: float = math.inf
 
     def accepts(self, value: float) -> bool:
-        return self.set is not None and math.isfinite(value) and self.low <= value <= self.high
+        if self.set is None or not math.isfinite(value):
+            return False
+        if self.integer and value != int(value):
+            return False
+        return self.low <= value <= self.high
 
 
 @dataclass(slots=True)
 class ParamStats:
     sets: int = 0  # changed a setting
-    refused: int = 0  # read-only, out of range, or not finite
+    refused: int = 0  # read-only, out of range, not finite, or a param_type we cannot take
     unknown: int = 0  # a name or index we do not have
 
 
@@ -107,11 +116,7 @@ class ParamSet:
     def value_message(self, index: int) -> MAVLinkMessage:
         p = self._params[index]
         return mavlink.MAVLink_param_value_message(
-            p.name.encode("ascii"),
-            encode_value(p.kind, p.get()),
-            p.kind,
-            len(self._params),
-            index,
+            p.name.encode("ascii"), float(p.get()), REAL32, len(self._params), index
         )
 
     def request_list(self) -> list[MAVLinkMessage]:
@@ -131,15 +136,18 @@ class ParamSet:
             return []
         return [self.value_message(index)]
 
-    def set(self, param_id: str, wire_value: float) -> list[MAVLinkMessage]:
-        """PARAM_SET: the PARAM_VALUE with the value in force afterwards (nothing if unknown)."""
+    def set(
+        self, param_id: str, wire_value: float, param_type: int = REAL32
+    ) -> list[MAVLinkMessage]:
+        """PARAM_SET: the PARAM_VALUE with the value in force afterwards (nothing if unknown);
+        a refusal is that PARAM_VALUE with the value unchanged."""
         index = self._by_name.get(param_id)
         if index is None:
             self.stats.unknown += 1
             return []
         p = self._params[index]
-        value = decode_value(p.kind, wire_value)
-        if p.accepts(value):
+        value = float32(wire_value)
+        if param_type in SET_TYPES and p.accepts(value):
             assert p.set is not None
             p.set(value)
             self.stats.sets += 1
@@ -177,8 +185,8 @@ def _rate_param(name: str, rate: str, translator: Translator) -> Param:
         translator.set_rate(rate, math.inf if value == EVERY_FRAME else value)
 
     if rate == "heartbeat":
-        return Param(name, REAL32, get, set_, HEARTBEAT_MIN_HZ, RATE_MAX)
-    return _RateParam(name, REAL32, get, set_, 0.0, RATE_MAX)
+        return Param(name, False, get, set_, HEARTBEAT_MIN_HZ, RATE_MAX)
+    return _RateParam(name, False, get, set_, 0.0, RATE_MAX)
 
 
 @dataclass(frozen=True, slots=True)
@@ -211,12 +219,12 @@ def bridge_params(
         magcal.timeout = v
 
     params += [
-        Param("SYSID_THISMAV", INT32, lambda: identity.system_id),
-        Param("SYSID_COMPID", INT32, lambda: identity.component_id),
-        Param("SYSID_MAV_TYPE", INT32, lambda: identity.mav_type),
-        Param("DEV_DUAL_ANTENNA", INT32, lambda: int(translator.dual_antenna), set_dual, 0, 1),
-        Param("DEV_SILENT_TMO", REAL32, lambda: translator.silent_timeout, set_silent, 0.1, 60),
-        Param("CAL_POLL_RATE", REAL32, lambda: magcal.poll_rate, set_poll, 0.1, 50),
-        Param("CAL_TIMEOUT", REAL32, lambda: magcal.timeout, set_timeout, 0.5, 3600),
+        Param("SYSID_THISMAV", True, lambda: identity.system_id),
+        Param("SYSID_COMPID", True, lambda: identity.component_id),
+        Param("SYSID_MAV_TYPE", True, lambda: identity.mav_type),
+        Param("DEV_DUAL_ANTENNA", True, lambda: int(translator.dual_antenna), set_dual, 0, 1),
+        Param("DEV_SILENT_TMO", False, lambda: translator.silent_timeout, set_silent, 0.1, 60),
+        Param("CAL_POLL_RATE", False, lambda: magcal.poll_rate, set_poll, 0.1, 50),
+        Param("CAL_TIMEOUT", False, lambda: magcal.timeout, set_timeout, 0.5, 3600),
     ]
     return ParamSet(params)

@@ -18,9 +18,10 @@
   sets the rate of a group of messages as ArduPilot groups them; HEARTBEAT and GPS_INPUT are in
   no group.
 
-AUTOPILOT_VERSION: capabilities MAVLINK2 | PARAM_FLOAT | PARAM_ENCODE_BYTEWISE (how params.py
-encodes integers) | COMMAND_INT | COMPASS_CALIBRATION; no mission protocol (MISSION_COUNT 0),
-so no fence or rally either. flight_sw_version is navbridge's version.
+AUTOPILOT_VERSION: capabilities MAVLINK2 | PARAM_FLOAT | PARAM_ENCODE_C_CAST (every parameter
+is a REAL32 whose float is its value: params.py) | COMMAND_INT | COMPASS_CALIBRATION; no mission
+protocol (MISSION_COUNT 0), so no fence or rally either. flight_sw_version is navbridge's
+version.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ AUTOPILOT_VERSION_ID = mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 CAPABILITIES = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
     | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION
 )
