@@ -9,7 +9,8 @@ apart); who may command is checked by the ACKs a ground station gets.
 
 from __future__ import annotations
 
-import struct
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,6 @@ SET_INTERVAL = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
 GET_INTERVAL = mavlink.MAV_CMD_GET_MESSAGE_INTERVAL
 ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
-INT32 = mavlink.MAV_PARAM_TYPE_INT32
 
 
 def write_config(tmp_path: Path, device: Any, port: int, mavlink_extra: str = "") -> Path:
@@ -71,15 +71,8 @@ def all_params(conn: Any, timeout: float = 10.0) -> dict[int, Any]:
 
 
 def param_set(conn: Any, name: str, value: float, kind: int = REAL32) -> Any:
-    wire = value
-    if kind == INT32:  # bytewise, as QGroundControl encodes an INT32 for a non-ArduPilot vehicle
-        wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
-    conn.mav.param_set_send(1, 1, name.encode(), wire, kind)
+    conn.mav.param_set_send(1, 1, name.encode(), value, kind)
     return wait_for(conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == name)
-
-
-def int32(msg: Any) -> int:
-    return struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
 
 
 def count(conn: Any, type_: str, seconds: float) -> int:
@@ -102,10 +95,12 @@ def test_qgroundcontrol_connection_sequence_completes(start_daemon, device, gcs,
     for bit in (
         mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2,
         mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT,
+        mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
         mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
     ):
         assert caps & bit
     for bit in (
+        mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
         mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
         mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY,
     ):
@@ -129,7 +124,8 @@ def test_qgroundcontrol_connection_sequence_completes(start_daemon, device, gcs,
     by_name = {m.param_id: m for m in params.values()}
     assert by_name["RATE_ATTITUDE"].param_value == -1.0  # "frame": with every device frame
     assert by_name["RATE_GPS_RAW"].param_value == 5.0
-    assert by_name["SYSID_THISMAV"].param_type == INT32 and int32(by_name["SYSID_THISMAV"]) == 1
+    assert {m.param_type for m in params.values()} == {REAL32}
+    assert by_name["SYSID_THISMAV"].param_value == 1.0
 
     # 4. Missions, geofence, rally points: none of each.
     for mission_type in (0, 1, 2):
@@ -167,12 +163,14 @@ def test_param_set_changes_the_rate_a_ground_station_measures(start_daemon, devi
         conn.mav.param_request_read_send(1, 1, b"RATE_ATTITUDE", -1)
         assert wait_for(conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == "RATE_ATTITUDE")
         # Read-only: the identity stays what the configuration says.
-        assert int32(param_set(conn, "SYSID_THISMAV", 7, INT32)) == 1
-        # An INT32 round trip in the bytewise encoding.
-        assert int32(param_set(conn, "DEV_DUAL_ANTENNA", 1, INT32)) == 1
+        assert param_set(conn, "SYSID_THISMAV", 7).param_value == 1.0
+        # An integer parameter's round trip: its value is the float.
+        assert param_set(conn, "DEV_DUAL_ANTENNA", 1).param_value == 1.0
         conn.mav.param_request_read_send(1, 1, b"DEV_DUAL_ANTENNA", -1)
         read = wait_for(conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == "DEV_DUAL_ANTENNA")
-        assert int32(read) == 1
+        assert read.param_value == 1.0
+        # A param_type that is no MAV_PARAM_TYPE: refused, the unchanged value comes back.
+        assert param_set(conn, "DEV_DUAL_ANTENNA", 0, 255).param_value == 1.0
 
 
 def test_message_intervals_take_effect(start_daemon, device, gcs, tmp_path):
@@ -212,6 +210,44 @@ def test_message_intervals_take_effect(start_daemon, device, gcs, tmp_path):
         assert command(conn, SET_INTERVAL, hb, -1).result == DENIED
         raw_imu = mavlink.MAVLINK_MSG_ID_RAW_IMU
         assert command(conn, SET_INTERVAL, raw_imu, 100_000).result == UNSUPPORTED
+
+
+@pytest.mark.parametrize("interval", [2147483647, 3.4e38, -1, 6_000_000])
+def test_nobody_can_silence_the_heartbeat(start_daemon, device, gcs, tmp_path, interval):
+    # Off (-1), off in disguise (35 min, 3.4e38 µs) or slower than 0.2 Hz: DENIED, and the
+    # HEARTBEATs keep coming, CRITICAL once the device is silent (it never sends here).
+    conn, port = gcs
+    start(start_daemon, tmp_path, device, port)
+    wait_for(conn, "HEARTBEAT")
+    hb = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+    assert command(conn, SET_INTERVAL, hb, interval).result == DENIED
+    conn.mav.param_set_send(1, 1, b"RATE_HEARTBEAT", 1e6 / interval if interval > 0 else 0, REAL32)
+    assert wait_for(conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == "RATE_HEARTBEAT")
+    conn.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_ALL, 0, 0)
+    drain(conn, 0.5)
+    critical = mavlink.MAV_STATE_CRITICAL
+    for _ in range(3):
+        wait_for(conn, "HEARTBEAT", 10.0, lambda m: m.system_status == critical)
+    assert command(conn, GET_INTERVAL, hb).result == ACCEPTED
+    now = wait_for(conn, "MESSAGE_INTERVAL", 5.0, lambda m: m.message_id == hb)
+    assert now.interval_us == 1_000_000
+
+
+def test_a_configuration_cannot_silence_the_heartbeat(tmp_path, device):
+    for extra in (
+        "[mavlink.rates]\nheartbeat = 0\n",
+        '[[mavlink.endpoint_limits]]\nendpoint = "udp:127.0.0.1:14550"\nheartbeat = 0.1\n',
+    ):
+        path = write_config(tmp_path, device, 14550, extra)
+        done = subprocess.run(
+            [sys.executable, "-m", "navbridge", "check-config", str(path)],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+        assert done.returncode == 78, done
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and "heartbeat" in lines[0] and "0.2" in lines[0], lines
 
 
 def test_timesync_is_answered(start_daemon, device, gcs, tmp_path):
