@@ -260,6 +260,25 @@ def test_bad_input_is_one_line_and_a_sysexits_status(tmp_path, content, status, 
     assert len(proc.stderr.splitlines()) == 1 and words in proc.stderr, proc.stderr
 
 
+@pytest.mark.parametrize("content", [b"", b"hello, not a capture\n" * 100])
+def test_a_file_without_nav_data_is_one_line_and_status_65(tmp_path, content) -> None:
+    # An empty CSV and exit 0 would pass for a flight with no frames.
+    path = tmp_path / "junk.txt"
+    path.write_bytes(content)
+    proc = subprocess.run(
+        [sys.executable, "-m", "navbridge", "decode", str(path), "-o", "junk.csv"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 65
+    assert proc.stderr == (
+        f"navbridge decode: {path}: no NAV frames in {len(content)} bytes: nothing to decode\n"
+    )
+    assert not (tmp_path / "junk.csv").exists()
+
+
 def test_without_numpy_decode_says_how_to_install_it(tmp_path) -> None:
     # numpy is installed here; sys.modules[name] = None is Python's own way to make an import
     # fail, as it does where the extra is not installed.

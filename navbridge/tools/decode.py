@@ -31,7 +31,7 @@ from navbridge.nav.decoder import FROM_DEVICE
 from navbridge.nav.frames import COMPASS_LAYOUT, MAGCAL_STATUS_ID, NAV_FRAME_ID, NAV_LAYOUT
 from navbridge.tools.capture import Capture
 from navbridge.tools.extras import require
-from navbridge.tools.inputs import EX_CANTCREAT, ToolError, read_capture
+from navbridge.tools.inputs import EX_CANTCREAT, ToolError, no_frames, read_capture
 
 FORMATS = ("csv", "jsonl")
 
@@ -126,11 +126,10 @@ def summary(located: Any, captures: list[Capture], size: int, seconds: float) ->
     return lines
 
 
-def decode(captures: list[Capture], fmt: str, out: IO[str]) -> Any:
-    """Decode ``captures`` as one stream into ``out``; returns the located frames."""
-    from navbridge.tools.framearray import locate, nav_table
+def write(located: Any, fmt: str, out: IO[str]) -> None:
+    """Write the frames ``located`` in one stream to ``out`` as ``fmt``."""
+    from navbridge.tools.framearray import nav_table
 
-    located = locate(timed_chunks(captures))
     columns, times = nav_table(located)
     if fmt == "csv":
         write_csv(out, columns, times)
@@ -138,20 +137,33 @@ def decode(captures: list[Capture], fmt: str, out: IO[str]) -> Any:
         for line in jsonl_lines(located, columns, times):
             out.write(line)
             out.write("\n")
+
+
+def decode(captures: list[Capture], fmt: str, out: IO[str]) -> Any:
+    """Decode ``captures`` as one stream into ``out``; returns the located frames."""
+    from navbridge.tools.framearray import locate
+
+    located = locate(timed_chunks(captures))
+    write(located, fmt, out)
     return located
 
 
 def main(args: argparse.Namespace) -> int:
     require("numpy")
+    from navbridge.tools.framearray import locate
+
     fmt = args.format
     if fmt is None:
         fmt = "jsonl" if args.output and args.output.suffix in (".jsonl", ".json") else "csv"
     started = time.perf_counter()
     captures = [read_capture(path) for path in args.files]
     size = sum(c.data_bytes for c in captures)
+    located = locate(timed_chunks(captures))
+    if located.stats.frames_decoded == 0:  # before OUT is opened: no empty file left behind
+        raise no_frames(", ".join(map(str, args.files)), size, "decode")
     if args.output is None:
         try:
-            located = decode(captures, fmt, sys.stdout)
+            write(located, fmt, sys.stdout)
             sys.stdout.flush()
         except BrokenPipeError:  # `navbridge decode FILE | head`: the reader has had enough
             sys.stdout = None  # type: ignore[assignment]  (no second error at exit)
@@ -162,7 +174,7 @@ def main(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise ToolError(f"{args.output}: {exc.strerror or exc}", EX_CANTCREAT) from None
         with out:
-            located = decode(captures, fmt, out)
+            write(located, fmt, out)
     seconds = time.perf_counter() - started
     for line in summary(located, captures, size, seconds):
         print(f"navbridge decode: {line}", file=sys.stderr)

@@ -21,6 +21,13 @@ class ToolError(Exception):
         self.status = status
 
 
+def no_frames(name: str, size: int, tool: str, wanted: str = "NAV frames") -> ToolError:
+    """The decoder found nothing in the input: one line and EX_DATAERR, as a bad capture gets.
+
+    An empty CSV or a page of empty panels with exit 0 would pass for a successful run."""
+    return ToolError(f"{name}: no {wanted} in {size} bytes: nothing to {tool}", EX_DATAERR)
+
+
 def read_bytes(path: Path) -> bytes:
     try:
         return path.read_bytes()
