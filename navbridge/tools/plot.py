@@ -1,16 +1,16 @@
 """``navbridge plot FILE -o report.png``: a flight on one page, from a capture or a tlog.
 
-Left, over a shared time axis: attitude; speeds (INS and GPS ground speed, climb); altitudes
-(INS, GPS, barometric); satellites and fix type. Right: the ground track, start and end marked,
-and a few lines about the file. The format follows OUT's suffix (PNG, PDF, SVG: matplotlib's).
-matplotlib and numpy are the optional extra ``navbridge[tools]``, imported only here.
+Left, over a shared time axis: roll and pitch; yaw; speeds (INS and GPS ground speed, climb);
+altitudes (INS, GPS, barometric); satellites; fix type. Right: the ground track in metres east
+and north of the first fix, start and end marked, and a few lines about the file. The format
+follows OUT's suffix (PNG, PDF, SVG: matplotlib's). matplotlib and numpy are the optional extra
+``navbridge[tools]``, imported only here.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime as dt
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -21,7 +21,8 @@ from navbridge.tools.inputs import EX_CANTCREAT, EX_DATAERR, ToolError, read_byt
 
 DESCRIPTION = """\
 Plot a capture, a raw dump or a tlog on one page: attitude, speeds, altitudes (INS, GPS, baro),
-satellites and fix type over time, and the ground track. The format follows OUT's suffix."""
+satellites and fix type over time, and the ground track in metres. The format follows OUT's
+suffix. A file with no NAV data is an error (exit 65), as for decode."""
 
 FIGURE_SIZE = (16.0, 10.0)  # inches: a landscape page that reads on a laptop screen
 DPI = 100
@@ -49,14 +50,25 @@ def load(path: Path) -> Any:
         raise ToolError(f"{path}: {exc}", EX_DATAERR) from None
 
 
-def _lines(ax: Any, series: Any, names: list[tuple[str, str]], unit: str) -> None:
-    for key, label in names:
+# Lines that often coincide (INS and GPS say the same thing while the fix is good): the INS a
+# broad pale band, the GPS a narrow dashed line on top, so both show where they agree.
+_UNDER = {"linewidth": 3.0, "alpha": 0.45}
+_OVER = {"linewidth": 1.2, "linestyle": (0, (4, 2))}
+
+
+def _lines(ax: Any, series: Any, names: list[tuple[str, str, dict]], unit: str) -> None:
+    for key, label, style in names:
         got = series.get(key)
         if got is not None:
-            ax.plot(*got, label=label, linewidth=1.0)
+            ax.plot(*got, label=label, **({"linewidth": 1.0} | style))
     ax.set_ylabel(unit)
+    _finish(ax)
+
+
+def _finish(ax: Any, legend: bool = True) -> None:
     if ax.lines:
-        _legend(ax, ax.lines)
+        if legend:  # a panel of one line has its name in its title
+            _legend(ax, ax.lines)
     else:
         ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", color="grey")
     ax.grid(True, alpha=0.3)
@@ -73,42 +85,52 @@ def _legend(ax: Any, handles: list[Any]) -> None:
         fontsize="small",
         frameon=False,
         borderaxespad=0.1,
+        handlelength=3.0,  # long enough to show a dashed line as dashed
     )
+
+
+def _title(ax: Any, text: str) -> None:
+    ax.set_title(text, loc="left", fontsize="medium")
 
 
 def render(series: Any, title: str) -> Any:
     """The page as a matplotlib Figure (Agg: no display needed)."""
     from matplotlib.figure import Figure
 
+    # Constrained layout: every label, legend and title is inside the page, none over another.
     fig = Figure(figsize=FIGURE_SIZE, dpi=DPI, layout="constrained")
     # Two columns laid out apart, so the track's labels do not space out the time series.
     outer = fig.add_gridspec(1, 2, width_ratios=(2, 1))
-    left, right = outer[0].subgridspec(4, 1), outer[1].subgridspec(4, 1)
-    attitude = fig.add_subplot(left[0])
-    axes = [attitude] + [fig.add_subplot(left[i], sharex=attitude) for i in (1, 2, 3)]
-    _lines(axes[0], series, [("roll", "roll"), ("pitch", "pitch"), ("yaw", "yaw")], "deg")
-    axes[0].set_title("attitude", loc="left", fontsize="medium")
+    left = outer[0].subgridspec(6, 1, height_ratios=(3, 2, 3, 3, 2, 2))
+    right = outer[1].subgridspec(2, 1, height_ratios=(4, 1))
+    first = fig.add_subplot(left[0])
+    axes = [first] + [fig.add_subplot(left[i], sharex=first) for i in range(1, 6)]
+    attitude, yaw, speeds, altitudes, sats, fix = axes
+    _lines(attitude, series, [("roll", "roll", {}), ("pitch", "pitch", {})], "deg")
+    _title(attitude, "attitude")
+    _yaw(yaw, series)
     _lines(
-        axes[1],
+        speeds,
         series,
-        [("speed_ins", "ground speed (INS)"), ("speed_gps", "ground speed (GPS)"),
-         ("climb", "climb")],
+        [("speed_ins", "ground speed (INS)", _UNDER), ("speed_gps", "ground speed (GPS)", _OVER),
+         ("climb", "climb", {})],
         "m/s",
     )  # fmt: skip
-    axes[1].set_title("speeds", loc="left", fontsize="medium")
+    _title(speeds, "speeds")
     _lines(
-        axes[2],
+        altitudes,
         series,
-        [("alt_ins", "INS"), ("alt_gps", "GPS"), ("alt_baro", "baro")],
+        [("alt_ins", "INS", _UNDER), ("alt_gps", "GPS", _OVER), ("alt_baro", "baro", {})],
         "m",
     )
-    axes[2].set_title("altitudes", loc="left", fontsize="medium")
-    _satellites(axes[3], series)
-    axes[3].set_xlabel(series.x_label)
-    for ax in axes[:3]:
+    _title(altitudes, "altitudes")
+    _satellites(sats, series)
+    _fix(fix, series)
+    fix.set_xlabel(series.x_label)
+    for ax in axes[:-1]:
         ax.tick_params(labelbottom=False)
-    _track(fig.add_subplot(right[:3]), series)
-    notes = fig.add_subplot(right[3])
+    _track(fig.add_subplot(right[0]), series)
+    notes = fig.add_subplot(right[1])
     notes.axis("off")
     notes.text(0, 1, "\n".join(series.notes), va="top", family="monospace", fontsize="small")
     if series.start_unix is not None:
@@ -118,43 +140,75 @@ def render(series: Any, title: str) -> Any:
     return fig
 
 
+def _yaw(ax: Any, series: Any) -> None:
+    from matplotlib.ticker import MultipleLocator
+
+    from navbridge.tools.plotdata import break_wraps
+
+    _title(ax, "yaw")
+    got = series.get("yaw")
+    if got is not None:
+        x, deg = got[0], (got[1] + 180.0) % 360.0 - 180.0  # as the device reports it: ±180
+        ax.plot(*break_wraps(x, deg), label="yaw", color="tab:green", linewidth=1.0)
+        ax.yaxis.set_major_locator(MultipleLocator(90))
+        ax.set_ylim(-200, 200)  # the whole circle, whatever part of it the flight turned through
+    ax.set_ylabel("deg")
+    _finish(ax, legend=False)
+
+
 def _satellites(ax: Any, series: Any) -> None:
-    ax.set_title("satellites and fix", loc="left", fontsize="medium")
-    sats = series.get("satellites")
-    if sats is not None:
-        ax.step(*sats, where="post", label="satellites", color="tab:blue", linewidth=1.0)
-    ax.set_ylabel("satellites")
-    ax.grid(True, alpha=0.3)
-    fix = series.get("fix_type")
-    if fix is not None:
-        right = ax.twinx()
-        right.step(*fix, where="post", color="tab:orange", label="fix type", linewidth=1.0)
-        right.set_ylim(-0.5, len(FIX_NAMES) - 0.5)
-        right.set_yticks(list(FIX_NAMES), list(FIX_NAMES.values()), fontsize="small")
-        _legend(ax, ax.get_lines() + right.get_lines())
+    from matplotlib.ticker import MaxNLocator
+
+    _title(ax, "satellites")
+    got = series.get("satellites")
+    if got is not None:
+        ax.step(*got, where="post", label="satellites", color="tab:blue", linewidth=1.0)
+        ax.set_ylim(bottom=0)
+    # A count: whole numbers (0, 5, 10, 15), not the default 2.5 steps.
+    ax.yaxis.set_major_locator(MaxNLocator(nbins=4, integer=True, steps=[1, 2, 5, 10]))
+    ax.set_ylabel("count")
+    _finish(ax, legend=False)
+
+
+def _fix(ax: Any, series: Any) -> None:
+    import numpy as np
+
+    _title(ax, "fix type")
+    got = series.get("fix_type")
+    top = 3  # up to a 3D fix always; DGPS and RTK only when the flight had them
+    if got is not None:
+        ax.step(*got, where="post", label="fix type", color="tab:orange", linewidth=1.2)
+        seen = got[1][np.isfinite(got[1])]
+        top = int(min(max(top, seen.max(initial=0)), max(FIX_NAMES)))
+    # By the names the daemon's log lines use.
+    levels = [level for level in FIX_NAMES if level <= top]
+    ax.set_yticks(levels, [FIX_NAMES[level] for level in levels], fontsize="small")
+    ax.set_ylim(-0.5, top + 0.5)
+    _finish(ax, legend=False)
 
 
 def _track(ax: Any, series: Any) -> None:
-    from matplotlib.ticker import MaxNLocator
+    import numpy as np
 
-    ax.set_title("ground track", loc="left", fontsize="medium")
+    from navbridge.tools.plotdata import local_metres
+
+    _title(ax, "ground track")
     lat, lon = series.get("lat"), series.get("lon")
-    if lat is None or lon is None:
+    east, north = local_metres(lat[1], lon[1]) if lat and lon else (np.empty(0), np.empty(0))
+    drawn = np.flatnonzero(np.isfinite(east))
+    if not len(drawn):
         ax.text(0.5, 0.5, "no position (no fix)", transform=ax.transAxes, ha="center")
         ax.set_xticks([])
         ax.set_yticks([])
         return
-    y, x = lat[1], lon[1]
-    ax.plot(x, y, color="tab:blue", linewidth=1.2)
-    ax.plot(x[0], y[0], "o", color="tab:green", label="start")
-    ax.plot(x[-1], y[-1], "s", color="tab:red", label="end")
-    ax.xaxis.set_major_locator(MaxNLocator(5))
-    # Metres east and north at the same scale: a degree of longitude is cos(lat) as long.
-    ax.set_aspect(1.0 / max(math.cos(math.radians(float(y.mean()))), 1e-6), adjustable="datalim")
-    ax.set_xlabel("longitude (deg)")
-    ax.set_ylabel("latitude (deg)")
-    ax.ticklabel_format(useOffset=False, style="plain")
-    ax.tick_params(axis="x", labelrotation=30)
+    # NaN where there was no fix: the pen lifts there instead of drawing a straight chord.
+    ax.plot(east, north, color="tab:blue", linewidth=1.2, label="track")
+    first, last = drawn[0], drawn[-1]
+    ax.plot(east[first], north[first], "o", color="tab:green", label="start")
+    ax.plot(east[last], north[last], "s", color="tab:red", label="end")
+    ax.set_aspect("equal", adjustable="datalim")  # a metre is a metre both ways
+    ax.set_xlabel("east of the first fix (m)")
+    ax.set_ylabel("north of the first fix (m)")
     _legend(ax, ax.get_lines()[1:])
     ax.grid(True, alpha=0.3)
 

@@ -9,7 +9,9 @@ no drawing) so that the figure code does not care where they came from:
   (altitude_monotonic is the barometric altitude, see mavlink-mapping.md) and VFR_HUD.
 
 A position before the device reports a fix is no position (the bridge sends 0/0 then), so the
-track keeps only frames with a 2D fix or better, and GLOBAL_POSITION_INT other than 0/0.
+track is NaN (not drawn) but for frames with a 2D fix or better, and GLOBAL_POSITION_INT other
+than 0/0. :func:`local_metres` turns it into metres east and north of the first fix, and
+:func:`break_wraps` keeps a yaw line from being drawn across the ±180° wrap.
 """
 
 from __future__ import annotations
@@ -23,9 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from navbridge.nav.frames import NAV_FRAME_ID
+from navbridge.sim.vehicle import radii_of_curvature
 from navbridge.tools.capture import Capture
 from navbridge.tools.decode import timed_chunks
 from navbridge.tools.framearray import locate, nav_table
+from navbridge.tools.inputs import no_frames
 
 # A tlog starts with a big-endian UNIX time in µs (here: 1990 to 2100), then a MAVLink frame.
 _TLOG_TIME_RANGE = (631_152_000_000_000, 4_102_444_800_000_000)
@@ -65,11 +69,39 @@ def _floats(column: np.ndarray) -> np.ndarray:
     return column.astype(np.float64)
 
 
+def local_metres(lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(east, north) in metres of each position from the first finite one (NaN stays NaN).
+
+    A flat earth tangent at the first fix, with the WGS84 radii of curvature there (as the
+    simulator places its vehicle): centimetres over a few hundred metres, a fraction of a
+    percent 10 km away; a track across the antimeridian stays in one piece."""
+    finite = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon))
+    if not len(finite):
+        return np.full(len(lat), np.nan), np.full(len(lat), np.nan)
+    lat0, lon0 = float(lat[finite[0]]), float(lon[finite[0]])
+    m_radius, n_radius = radii_of_curvature(lat0)
+    dlon = (lon - lon0 + 180.0) % 360.0 - 180.0
+    east = np.radians(dlon) * n_radius * math.cos(math.radians(lat0))
+    return east, np.radians(lat - lat0) * m_radius
+
+
+def break_wraps(x: np.ndarray, y: np.ndarray, jump: float = 180.0) -> tuple[np.ndarray, np.ndarray]:
+    """``x, y`` with a NaN point between two samples more than ``jump`` apart.
+
+    An angle in -180..180 that turns through ±180 would otherwise be drawn as a vertical line
+    across the whole axis; the NaN lifts the pen there."""
+    wraps = np.flatnonzero(np.abs(np.diff(y)) > jump) + 1
+    return np.insert(x, wraps, np.nan), np.insert(y, wraps, np.nan)
+
+
 def from_capture(capture: Capture, name: str) -> Series:
     located = locate(timed_chunks([capture]))
     columns, times = nav_table(located)
     n = len(columns["counter"])
-    if times is not None and n:
+    if not n:  # nothing to plot: said in one line, not a page of empty panels
+        only = "NAV frames" if not located.stats.frames_decoded else "navigation frames (0xD1)"
+        raise no_frames(name, capture.data_bytes, "plot", only)
+    if times is not None:
         start = capture.unix_time(0)
         series = Series("capture", start)
         x = times - start
@@ -78,20 +110,19 @@ def from_capture(capture: Capture, name: str) -> Series:
         x = np.arange(n, dtype=np.float64)
     c = {k: _floats(v) for k, v in columns.items()}
     deg = 180.0 / math.pi
-    if n:
-        for key in ("roll", "pitch", "yaw"):
-            series.add(key, x, c[key] * deg)
-        series.add("speed_ins", x, np.hypot(c["velocity_n"], c["velocity_e"]))
-        series.add("speed_gps", x, np.hypot(c["GPS_vn"], c["GPS_ve"]))
-        series.add("climb", x, -c["velocity_d"])
-        series.add("alt_ins", x, c["alt"])
-        series.add("alt_gps", x, c["alt_gps"])
-        series.add("alt_baro", x, c["alt_baro"])
-        series.add("satellites", x, c["satellite_num"])
-        series.add("fix_type", x, c["gps_status"])
-        fixed = c["gps_status"] >= FIX_2D
-        series.add("lat", x[fixed], c["lat"][fixed])
-        series.add("lon", x[fixed], c["lon"][fixed])
+    for key in ("roll", "pitch", "yaw"):
+        series.add(key, x, c[key] * deg)
+    series.add("speed_ins", x, np.hypot(c["velocity_n"], c["velocity_e"]))
+    series.add("speed_gps", x, np.hypot(c["GPS_vn"], c["GPS_ve"]))
+    series.add("climb", x, -c["velocity_d"])
+    series.add("alt_ins", x, c["alt"])
+    series.add("alt_gps", x, c["alt_gps"])
+    series.add("alt_baro", x, c["alt_baro"])
+    series.add("satellites", x, c["satellite_num"])
+    series.add("fix_type", x, c["gps_status"])
+    fixed = c["gps_status"] >= FIX_2D
+    series.add("lat", x, np.where(fixed, c["lat"], np.nan))
+    series.add("lon", x, np.where(fixed, c["lon"], np.nan))
     s = located.stats
     series.notes = [
         f"{os.path.basename(name)}: {series.source}",
@@ -128,6 +159,8 @@ def from_tlog(path: Path) -> Series:
                 rows[kind].append((t, msg.groundspeed, msg.climb))
     finally:
         log.close()
+    if not total:
+        raise no_frames(str(path), path.stat().st_size, "plot", f"{', '.join(wanted)} messages")
     arrays = {k: np.array(v, dtype=np.float64).reshape(-1, _WIDTH[k]) for k, v in rows.items()}
     firsts = [a[0, 0] for a in arrays.values() if len(a)]
     start = min(firsts) if firsts else None
@@ -142,8 +175,8 @@ def from_tlog(path: Path) -> Series:
         series.add("climb", g[:, 0] - start, -g[:, 6] / 100)
         series.add("alt_ins", g[:, 0] - start, g[:, 3] / 1000)
         placed = (g[:, 1] != 0) | (g[:, 2] != 0)
-        series.add("lat", g[placed, 0] - start, g[placed, 1] / 1e7)
-        series.add("lon", g[placed, 0] - start, g[placed, 2] / 1e7)
+        series.add("lat", g[:, 0] - start, np.where(placed, g[:, 1] / 1e7, np.nan))
+        series.add("lon", g[:, 0] - start, np.where(placed, g[:, 2] / 1e7, np.nan))
         r = arrays["GPS_RAW_INT"]
         known = r[:, 2] != 65535
         series.add("speed_gps", r[known, 0] - start, r[known, 2] / 100)
