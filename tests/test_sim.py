@@ -43,6 +43,7 @@ from navbridge.sim.serve import (
     SimulatorOptions,
     serve_pty,
     serve_tcp,
+    stop_line,
 )
 from navbridge.sim.vehicle import GRAVITY, Vehicle, radii_of_curvature
 
@@ -655,6 +656,20 @@ def test_options_accept_cli_strings() -> None:
         SimulatorOptions(tcp="nocolon").tcp_address()
 
 
+def test_the_stop_line_reads_as_a_sentence() -> None:
+    device = SimulatedDevice(rate_hz=10)
+    device.advance(0.95)
+    device.receive(encode_magcal_command(MagCalAction.QUERY), 0.95)
+    device.advance(1.0)
+    stats = OutputStats()
+    # Nothing dropped: not a word about it.
+    assert stop_line(device, stats) == "navbridge simulator: sent 11 frames and 1 reply"
+    stats.bytes_dropped = 2440
+    assert stop_line(device, stats) == (
+        "navbridge simulator: sent 11 frames and 1 reply; dropped 2440 bytes that no reader took"
+    )
+
+
 async def test_run_simulator_prints_the_pty_and_stops_cleanly(tmp_path: Path) -> None:
     link = tmp_path / "navsim"
     code = (
@@ -687,6 +702,7 @@ async def test_run_simulator_prints_the_pty_and_stops_cleanly(tmp_path: Path) ->
         err = (await proc.stderr.read()).decode().splitlines()
         # 100 Hz of 122-byte frames needs 122000 baud: one warning line.
         assert len([line for line in err if "warning" in line]) == 1
+        assert err[-1].startswith("navbridge simulator: sent ") and " 1 reply" in err[-1], err
         assert not link.is_symlink()
     finally:
         if proc.returncode is None:

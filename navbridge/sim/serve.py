@@ -400,10 +400,19 @@ async def run_simulator(options: SimulatorOptions) -> int:
     finally:
         for sig in handled:
             loop.remove_signal_handler(sig)
-    inj = device.injected
-    print(
-        f"navbridge simulator: sent {inj.frames} frames and {inj.replies} replies, "
-        f"dropped {stats.bytes_dropped} bytes no reader took",
-        file=sys.stderr,
-    )
+    print(stop_line(device, stats), file=sys.stderr)
     return 0
+
+
+def _count(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"
+
+
+def stop_line(device: SimulatedDevice, stats: OutputStats) -> str:
+    """The simulator's last line: what it sent, and what was dropped unread, if anything was."""
+    inj = device.injected
+    frames, replies = _count(inj.frames, "frame", "frames"), _count(inj.replies, "reply", "replies")
+    line = f"navbridge simulator: sent {frames} and {replies}"
+    if stats.bytes_dropped:
+        line += f"; dropped {_count(stats.bytes_dropped, 'byte', 'bytes')} that no reader took"
+    return line
