@@ -155,6 +155,34 @@ def test_navbridge_record_captures_a_port_with_rotation(device, tmp_path) -> Non
     assert sep and not rest and lead == marker * (len(lead) // len(marker))
 
 
+def test_a_10_hz_capture_is_logged_at_10_hz_at_any_speed(start_daemon, tmp_path) -> None:
+    # 40 s at 10 Hz as a recorder stamps it: the frames on whole seconds a millisecond late on
+    # even seconds and early on odd ones. The bridge runs on the capture's clock, so the device's
+    # rate is 10 Hz at 10x too (as "last 10 s: 100 frames" beside it says); a rate counted
+    # between two moments read 9 or 11 Hz here.
+    from navbridge.sim.device import SimulatedDevice
+    from navbridge.tools.capture import pack_header, pack_records
+
+    device = SimulatedDevice(rate_hz=10)
+    early_late = {0: 1000, 10: -1000}  # µs, by k % 20
+    records = [
+        pack_records(max(0, 100_000 * k + early_late.get(k % 20, 0)), device.advance(k / 10))
+        for k in range(400)
+    ]
+    capture = tmp_path / "ten.navcap"
+    capture.write_bytes(pack_header(1_600_000_000_000_000, 115200) + b"".join(records))
+    config = tmp_path / "summary.toml"
+    config.write_text("summary_interval = 1\n")
+    replay = start_daemon(
+        "run", "--config", str(config), "--replay", str(capture), "--speed", "10",
+        "--out", "udp:127.0.0.1:9",
+    )  # fmt: skip
+    assert wait_exit(replay) == 0, replay.log
+    rates = [line.split("device connected, ")[1].split(",")[0] for line in
+             replay.log.splitlines() if "device connected, " in line]  # fmt: skip
+    assert len(rates) >= 2 and set(rates) == {"10 Hz"}, rates
+
+
 @pytest.mark.parametrize(
     ("args", "status", "words"),
     [

@@ -921,6 +921,26 @@ def test_summary() -> None:
     assert s["last_frame_age"] == pytest.approx(3.0 + 0.02)
 
 
+def test_the_frame_rate_is_that_of_the_frames_wherever_the_window_falls() -> None:
+    # 10 Hz from the boot on, as a replay of a capture starts; the frames on whole seconds come
+    # 1 ms late on even seconds and 1 ms early on odd ones, and ticks every 50 ms, as the
+    # replay's periodic work runs: a window between ticks holds 9 or 11 of them.
+    t = translator()
+    events = [(BOOT + k / 10 + (k % 10 == 0) * (0.001 if k % 20 == 0 else -0.001), "frame")
+              for k in range(200)]  # fmt: skip
+    events += [(BOOT + j / 20, "tick") for j in range(400)]
+    rates = []
+    for now, kind in sorted(events):
+        if kind == "frame":
+            t.on_frame(wire(nav()), now, UNIX)
+        else:
+            t.tick(now, UNIX, True, stats())
+            if now >= BOOT + 1.2:
+                rates.append(t.summary["frame_rate_hz"])
+    assert {f"{r:.0f} Hz" for r in rates} == {"10 Hz"}
+    assert rates == pytest.approx([10.0] * len(rates), abs=0.1)
+
+
 # ---------------------------------------------------------------------------------------------
 # Anything the device can send packs
 

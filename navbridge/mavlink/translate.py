@@ -195,9 +195,12 @@ def _every_frame_above_max(hz: float) -> float:
     return math.inf if hz > MAX_RATE_HZ else hz
 
 
-# The window over which the frame rate of ``summary`` is measured. Closed by frames and by
-# ticks, which come at least at the heartbeat's rate: it has no deadline of its own.
+# The frame rate of ``summary``: the frames after the one that opened a window of at least
+# RATE_WINDOW, over the time from that frame to the one that closes it. Counting the frames
+# between two moments instead counts N or N ± 1 by where the moments fall among the frames (a
+# 10 Hz stream read 9 or 11 Hz). With no frame for RATE_IDLE (ticks tell) the rate is 0.
 RATE_WINDOW = 1.0
+RATE_IDLE = 2.0
 
 # The periodic messages' shortest interval: "every frame" (inf) or a rate above 20 Hz gives one
 # per 50 ms (not a wake-up per ms).
@@ -311,8 +314,8 @@ class Translator:
         self._periodic_floor = -math.inf
 
         # Frame rate over RATE_WINDOW, and the decoder counters at the previous SYS_STATUS.
-        self._window_start = boot_time
-        self._window_frames = 0
+        self._window_start: float | None = None  # the frame that opened the window
+        self._window_frames = 0  # frames since then
         self._frame_rate = 0.0
         self._prev_decoded = 0
         self._prev_dropped = 0
@@ -376,9 +379,7 @@ class Translator:
         self._frame = frame
         self._frames_seen += 1
         self._last_frame_at = now
-        self._window_frames += 1
-        if now - self._window_start >= RATE_WINDOW:
-            self._close_rate_window(now)
+        self._count_frame(now)
         if self._silent:
             self._resume(out)
 
@@ -710,8 +711,10 @@ class Translator:
         out: list[MAVLinkMessage] = []
         self._now = now
         self._tick_at = now
-        if now - self._window_start >= RATE_WINDOW:
-            self._close_rate_window(now)
+        last = self._last_frame_at
+        if last is not None and now - last >= RATE_IDLE:
+            self._frame_rate = 0.0
+            self._window_start = None
         if connected != self._connected:
             self._on_connection_change(connected, now, out)
         if (
@@ -892,10 +895,15 @@ class Translator:
         data = text.encode("ascii", "replace")[:STATUSTEXT_MAX]
         return _Statustext(min(max(int(severity), 0), 7), data)
 
-    def _close_rate_window(self, now: float) -> None:
-        self._frame_rate = self._window_frames / (now - self._window_start)
-        self._window_start = now
-        self._window_frames = 0
+    def _count_frame(self, now: float) -> None:
+        start = self._window_start
+        if start is None:  # the first frame, or the first after a silence: it opens the window
+            self._window_start, self._window_frames = now, 0
+            return
+        self._window_frames += 1
+        if now - start >= RATE_WINDOW:
+            self._frame_rate = self._window_frames / (now - start)
+            self._window_start, self._window_frames = now, 0
 
     @property
     def summary(self) -> dict[str, Any]:
