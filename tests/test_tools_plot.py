@@ -47,10 +47,10 @@ def capture_of(name: str) -> bytes:
     return pack_header(1_600_000_000_000_000, 115200) + records
 
 
-def simulated_flight(seconds: float = 35.0) -> bytes:
+def simulated_flight(seconds: float = 35.0, gps_loss: str = "12:18") -> bytes:
     """A capture of the simulator at 10 Hz, 15 m/s around a 150 m circle, no fix from 12 s
     to 18 s; the yaw passes +180 -> -180 at about 15.7 s."""
-    device = SimulatedDevice(rate_hz=10, faults=parse_faults(["gps-loss=12:18"]))
+    device = SimulatedDevice(rate_hz=10, faults=parse_faults([f"gps-loss={gps_loss}"]))
     records = b"".join(
         pack_records(100_000 * i, device.advance(0.1 * i)) for i in range(round(seconds * 10))
     )
@@ -109,10 +109,19 @@ def holding(fig, label: str):
     return next(ax for ax in fig.axes for line in ax.lines if line.get_label() == label)
 
 
-def test_satellites_are_ticked_in_whole_numbers(flight_page) -> None:
+def test_satellites_are_ticked_in_whole_numbers(flight_page, tmp_path) -> None:
+    from navbridge.tools.plot import load, render
+
     fig, _ = flight_page
     ticks = holding(fig, "satellites").get_yticks()
     assert len(ticks) >= 3 and all(t == int(t) for t in ticks), ticks
+    # Also with none all along (no 0.02 steps between 0 and 0).
+    path = tmp_path / "nofix.navcap"
+    path.write_bytes(simulated_flight(5.0, gps_loss="0:100"))
+    sats = holding(render(load(path), "t"), "satellites")
+    low, high = sats.get_ylim()
+    ticks = [t for t in sats.get_yticks() if low <= t <= high]
+    assert ticks == [0, 1]
 
 
 def test_the_fix_type_has_a_panel_of_its_own_with_named_levels(flight_page) -> None:

@@ -157,13 +157,18 @@ def _yaw(ax: Any, series: Any) -> None:
 
 
 def _satellites(ax: Any, series: Any) -> None:
+    import numpy as np
     from matplotlib.ticker import MaxNLocator
 
     _title(ax, "satellites")
     got = series.get("satellites")
     if got is not None:
         ax.step(*got, where="post", label="satellites", color="tab:blue", linewidth=1.0)
-        ax.set_ylim(bottom=0)
+        seen = got[1][np.isfinite(got[1])]
+        # Room above the most and below none (a line at 0 not hidden by the axis); with none
+        # all along, ticks 0 and 1 rather than 0.02 steps.
+        top = max(seen.max(initial=0), 1) * 1.15
+        ax.set_ylim(-0.05 * top, top)
     # A count: whole numbers (0, 5, 10, 15), not the default 2.5 steps.
     ax.yaxis.set_major_locator(MaxNLocator(nbins=4, integer=True, steps=[1, 2, 5, 10]))
     ax.set_ylabel("count")
