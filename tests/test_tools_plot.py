@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import struct
 import subprocess
 import sys
@@ -248,3 +249,20 @@ def test_without_matplotlib_plot_says_how_to_install_it(tmp_path) -> None:
     assert proc.stderr.strip() == (
         "navbridge plot: matplotlib is not installed: pip install 'navbridge[tools]'"
     )
+
+
+def test_a_tlog_without_anything_to_plot_is_one_line_and_status_65(tmp_path, capsys) -> None:
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import ardupilotmega
+
+    mav = ardupilotmega.MAVLink(None, srcSystem=1, srcComponent=1)
+    heartbeat = mav.heartbeat_encode(2, 0, 0, 0, 4).pack(mav)
+    path = tmp_path / "heartbeats.tlog"
+    path.write_bytes(struct.pack(">Q", 1_600_000_000_000_000) + heartbeat)
+    assert main(["plot", str(path), "-o", str(tmp_path / "r.png")]) == 65
+    err = capsys.readouterr().err
+    assert err == (
+        f"navbridge plot: {path}: no ATTITUDE, GLOBAL_POSITION_INT, GPS_RAW_INT, ALTITUDE or "
+        f"VFR_HUD messages in {len(heartbeat) + 8} bytes: nothing to plot\n"
+    )
+    assert not (tmp_path / "r.png").exists()

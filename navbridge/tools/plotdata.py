@@ -160,7 +160,8 @@ def from_tlog(path: Path) -> Series:
     finally:
         log.close()
     if not total:
-        raise no_frames(str(path), path.stat().st_size, "plot", f"{', '.join(wanted)} messages")
+        kinds = f"{', '.join(wanted[:-1])} or {wanted[-1]} messages"
+        raise no_frames(str(path), path.stat().st_size, "plot", kinds)
     arrays = {k: np.array(v, dtype=np.float64).reshape(-1, _WIDTH[k]) for k, v in rows.items()}
     firsts = [a[0, 0] for a in arrays.values() if len(a)]
     start = min(firsts) if firsts else None
