@@ -114,9 +114,14 @@ def test_refuses_to_run_as_a_user_on_the_real_root():
     if setpriv is None or os.geteuid() != 0:
         pytest.skip("needs root and setpriv to become an ordinary user")
     env = {k: v for k, v in os.environ.items() if k != "DESTDIR"}
+    # The script's text is handed to bash, not its path: the user may not be able to read a
+    # clone in a private home (/root is 0700). From / it finds its source dir as / and stops at
+    # the user check, which comes before anything is read from there.
     result = subprocess.run(
-        [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups", "bash", str(SCRIPT)],
+        [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups"]
+        + ["bash", "-c", SCRIPT.read_text(), "install.sh"],
         env=env,
+        cwd="/",
         capture_output=True,
         text=True,
         timeout=60,
