@@ -33,8 +33,9 @@ die() {
 # Services are only touched on the real root of a machine that runs systemd.
 with_systemd() { [ -z "$ROOT" ] && [ -d /run/systemd/system ]; }
 
+# The usage is the comment at the top of this file, up to its first line of code.
 usage() {
-    sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'
+    awk 'NR > 1 { if (!/^#/) exit; sub(/^# ?/, ""); print }' "$0"
     exit "${1:-0}"
 }
 

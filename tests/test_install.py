@@ -109,6 +109,17 @@ def test_bad_invocations_say_why_in_one_line(tmp_path, args, env, message):
     assert not (tmp_path / "root" / "etc").exists()
 
 
+def test_help_is_the_usage_and_ends_with_it(tmp_path):
+    result = install(tmp_path / "root", "--help")
+    assert result.returncode == 0
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("Install navbridge from this checkout")
+    assert "sudo ./systemd/install.sh --uninstall --purge" in result.stdout
+    assert lines[-1].strip() == "tests); the venv then works from there only."
+    assert "set -euo pipefail" not in result.stdout
+    assert not (tmp_path / "root").exists()
+
+
 def test_refuses_to_run_as_a_user_on_the_real_root():
     setpriv = shutil.which("setpriv")
     if setpriv is None or os.geteuid() != 0:
