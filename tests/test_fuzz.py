@@ -10,7 +10,9 @@ Exploring new inputs is the job of the long runs in docs/reliability.md, whose f
 fixed and then kept under fuzz/regressions/FUZZER/. The number of mutations per fuzzer is
 NAVBRIDGE_FUZZ_RUNS (default 20000) and the seed NAVBRIDGE_FUZZ_SEED (default 1). Each run
 prints its figures (executions, libFuzzer's edge coverage, and the navbridge lines the final
-corpus executes, from fuzz/corpus_coverage.py); see them with ``pytest -s``.
+corpus executes, from fuzz/corpus_coverage.py); see them with ``pytest -s``. Each mutation
+run takes a minute or so on 2 cores, and says so on the terminal when it starts, since pytest
+shows nothing else until it ends.
 """
 
 from __future__ import annotations
@@ -31,6 +33,15 @@ SEED = int(os.environ.get("NAVBRIDGE_FUZZ_SEED", "1"))
 FUZZERS = ["fuzz_decoder", "fuzz_mavlink_input"]
 # Python's hash seed decides set and dict-of-str orders, which the coverage feedback sees.
 ENV = {**os.environ, "PYTHONHASHSEED": "0"}
+
+
+def announce(config: pytest.Config, line: str) -> None:
+    """A line on pytest's terminal now, past its capture of output (a long step looks hung)."""
+    capture = config.pluginmanager.get_plugin("capturemanager")
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    if capture is not None and reporter is not None:
+        with capture.global_and_fixture_disabled():
+            reporter.write(f"\n{line}\n")  # its own line; pytest's dots carry on below it
 
 
 def regressions(fuzzer: str) -> list[Path]:
@@ -55,9 +66,14 @@ def test_an_input_that_once_found_a_bug_passes(fuzzer: str, found: Path) -> None
 
 
 @pytest.mark.parametrize("fuzzer", FUZZERS)
-def test_fuzzer_finds_nothing(fuzzer: str, tmp_path: Path) -> None:
+def test_fuzzer_finds_nothing(fuzzer: str, tmp_path: Path, pytestconfig: pytest.Config) -> None:
     corpus = tmp_path / "corpus"
     corpus.mkdir()
+    announce(
+        pytestconfig,
+        f"{fuzzer}: {RUNS} mutations from seed {SEED}, then the lines its corpus runs:"
+        " about a minute on 2 cores (NAVBRIDGE_FUZZ_RUNS sets the number)",
+    )
     run = subprocess.run(
         [
             sys.executable,
@@ -94,3 +110,18 @@ def test_fuzzer_finds_nothing(fuzzer: str, tmp_path: Path) -> None:
         f"\n{fuzzer}: {executions} executions (seed {SEED}), cov {done.group(1)} edges,"
         f" {done.group(2)} features, corpus {done.group(3)} inputs\n{coverage.stdout}"
     )
+
+
+def test_a_mutation_run_says_what_it_is_doing_while_pytest_captures() -> None:
+    # The suite as ./dev test runs it (quiet, output captured), with a short run.
+    short_run = "test_fuzzer_finds_nothing and fuzz_decoder"
+    run = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", __file__, "-k", short_run],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=REPO,
+        env={**os.environ, "NAVBRIDGE_FUZZ_RUNS": "200"},
+    )
+    assert run.returncode == 0, run.stdout[-3000:]
+    assert "fuzz_decoder: 200 mutations from seed 1" in run.stdout

@@ -128,9 +128,18 @@ def test_refuses_to_run_as_a_user_on_the_real_root():
     # The script's text is handed to bash, not its path: the user may not be able to read a
     # clone in a private home (/root is 0700). From / it finds its source dir as / and stops at
     # the user check, which comes before anything is read from there.
+    script = SCRIPT.read_text()
     result = subprocess.run(
-        [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups"]
-        + ["bash", "-c", SCRIPT.read_text(), "install.sh"],
+        [
+            setpriv,
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+            "bash",
+            "-c",
+            script,
+            "install.sh",
+        ],
         env=env,
         cwd="/",
         capture_output=True,
