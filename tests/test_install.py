@@ -109,14 +109,39 @@ def test_bad_invocations_say_why_in_one_line(tmp_path, args, env, message):
     assert not (tmp_path / "root" / "etc").exists()
 
 
+def test_help_is_the_usage_and_ends_with_it(tmp_path):
+    result = install(tmp_path / "root", "--help")
+    assert result.returncode == 0
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("Install navbridge from this checkout")
+    assert "sudo ./systemd/install.sh --uninstall --purge" in result.stdout
+    assert lines[-1].strip() == "tests); the venv then works from there only."
+    assert "set -euo pipefail" not in result.stdout
+    assert not (tmp_path / "root").exists()
+
+
 def test_refuses_to_run_as_a_user_on_the_real_root():
     setpriv = shutil.which("setpriv")
     if setpriv is None or os.geteuid() != 0:
         pytest.skip("needs root and setpriv to become an ordinary user")
     env = {k: v for k, v in os.environ.items() if k != "DESTDIR"}
+    # The script's text is handed to bash, not its path: the user may not be able to read a
+    # clone in a private home (/root is 0700). From / it finds its source dir as / and stops at
+    # the user check, which comes before anything is read from there.
+    script = SCRIPT.read_text()
     result = subprocess.run(
-        [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups", "bash", str(SCRIPT)],
+        [
+            setpriv,
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+            "bash",
+            "-c",
+            script,
+            "install.sh",
+        ],
         env=env,
+        cwd="/",
         capture_output=True,
         text=True,
         timeout=60,
