@@ -16,21 +16,46 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from navbridge import __version__
-from navbridge.config import EX_CONFIG, Config, ConfigError, load_config
+from navbridge.config import (
+    EX_CONFIG,
+    MAX_BAUD,
+    MIN_BAUD,
+    Config,
+    ConfigError,
+    blame,
+    config_origin,
+    load_config,
+)
 from navbridge.tools.commands import (
     TOOL_NAMES,
     ToolError,
     add_run_arguments,
     add_tool_commands,
-    record_overrides,
     run_tool,
     run_tools,
 )
+from navbridge.tools.inputs import EX_CANTCREAT, EX_DATAERR, EX_NOINPUT
 
 EX_OK = 0
 EX_SOFTWARE = 70
 
 DEFAULT_CONFIG = Path("/etc/navbridge/navbridge.toml")
+
+RUN_EXIT_HELP = f"""\
+exit status:
+  {EX_OK}    stopped by SIGTERM or SIGINT (Ctrl-C), or at the end of a --replay
+  {EX_DATAERR}   the --replay file is not a capture
+  {EX_NOINPUT}   the --replay file cannot be read
+  {EX_SOFTWARE}   an internal error (one line; --log-level debug shows the traceback)
+  {EX_CANTCREAT}   the capture or tlog to record cannot be created
+  {EX_CONFIG}   a bad configuration or flag, or an endpoint or metrics port that cannot be opened:
+       one line naming the key; systemd does not restart it
+"""
+CHECK_EXIT_HELP = f"""\
+exit status:
+  {EX_OK}    valid (a serial port path that is not there now is said: the daemon waits for it)
+  {EX_CONFIG}   not valid: one line naming the key, or the file that cannot be read
+"""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -48,7 +73,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"navbridge {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
-    run = sub.add_parser("run", help="run the bridge", description="Run the bridge.")
+    run = sub.add_parser(
+        "run",
+        help="run the bridge",
+        description="Run the bridge.",
+        epilog=RUN_EXIT_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     run.add_argument(
         "--config",
         type=Path,
@@ -77,7 +108,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="HOST:PORT",
         help="serve Prometheus metrics at http://HOST:PORT/metrics",
     )
-    run.add_argument("--log-level", choices=["debug", "info", "warning", "error"])
+    run.add_argument(
+        "--log-level",
+        choices=["debug", "info", "warning", "error"],
+        help="what is logged to stderr (default log_level, else info); debug also shows the "
+        "traceback of an internal error",
+    )
     run.add_argument(
         "--simulate",
         action="store_true",
@@ -107,9 +143,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_arguments(run)
 
     check = sub.add_parser(
-        "check-config", help="validate a configuration file", description="Validate FILE."
+        "check-config",
+        help="validate a configuration file",
+        description="Validate FILE as navbridge run would at start, without opening anything.",
+        epilog=CHECK_EXIT_HELP,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    check.add_argument("file", type=Path, metavar="FILE")
+    check.add_argument("file", type=Path, metavar="FILE", help="the TOML configuration to check")
 
     sim = sub.add_parser(
         "simulate",
@@ -119,10 +159,31 @@ def build_parser() -> argparse.ArgumentParser:
     where = sim.add_mutually_exclusive_group()
     where.add_argument("--pty", action="store_true", help="on a new pseudo-terminal (default)")
     where.add_argument("--tcp", metavar="HOST:PORT", help="as a TCP server (socket://HOST:PORT)")
-    sim.add_argument("--rate", type=float, default=10.0, metavar="HZ", help="frames/s, 1-200")
-    sim.add_argument("--baud", type=int, default=115200, metavar="N")
-    sim.add_argument("--length", type=int, default=122, choices=[116, 122, 134])
-    sim.add_argument("--model", default="NAV50", choices=["NAV30", "NAV40", "NAV50"])
+    sim.add_argument(
+        "--rate", type=float, default=10.0, metavar="HZ", help="frames/s, 1-200 (default 10)"
+    )
+    sim.add_argument(
+        "--baud",
+        type=_baud,
+        default=115200,
+        metavar="N",
+        help="the pty's baud rate, as set on a unit (default 115200); a pty is not slowed by "
+        "it, but a rate too low for --rate is warned about",
+    )
+    sim.add_argument(
+        "--length",
+        type=int,
+        default=122,
+        choices=[116, 122, 134],
+        help="frame length in bytes: 116 (firmware before 2019), 122 (default), 134 (with the "
+        "vertical-mode attitude)",
+    )
+    sim.add_argument(
+        "--model",
+        default="NAV50",
+        choices=["NAV30", "NAV40", "NAV50"],
+        help="the unit model (default NAV50)",
+    )
     sim.add_argument(
         "--fault",
         action="append",
@@ -156,30 +217,69 @@ def _cal_duration(text: str) -> float:
     return value
 
 
+def _baud(text: str) -> int:
+    # The range of serial.baud, for the simulator's flag.
+    if not text.isdigit() or len(text) > 7 or not MIN_BAUD <= int(text) <= MAX_BAUD:
+        raise argparse.ArgumentTypeError(f"{text}: not a baud rate ({MIN_BAUD} to {MAX_BAUD})")
+    return int(text)
+
+
+# The flags of `run` that set a configuration key: (the argparse attribute, the key, the flag).
+FLAG_KEYS = (
+    ("serial", "serial.port", "--serial"),
+    ("baud", "serial.baud", "--baud"),
+    ("out", "mavlink.endpoints", "--out"),
+    ("mqtt", "mqtt.url", "--mqtt"),
+    ("metrics", "metrics.listen", "--metrics"),
+    ("log_level", "log_level", "--log-level"),
+    ("record", "record.capture", "--record"),
+    ("record_max_size", "record.capture_max_size", "--record-max-size"),
+    ("tlog", "record.tlog", "--tlog"),
+    ("tlog_max_size", "record.tlog_max_size", "--tlog-max-size"),
+)
+
+
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    if args.serial is not None:
-        out.setdefault("serial", {})["port"] = args.serial
-    if args.baud is not None:
-        out.setdefault("serial", {})["baud"] = args.baud
-    if args.out:
-        out.setdefault("mavlink", {})["endpoints"] = args.out
-    if args.mqtt is not None:
-        out.setdefault("mqtt", {})["url"] = args.mqtt
-    if args.metrics is not None:
-        out.setdefault("metrics", {})["listen"] = args.metrics
-    if args.log_level is not None:
-        out["log_level"] = args.log_level
-    if record := record_overrides(args):
-        out["record"] = record
+    for attr, key, _ in FLAG_KEYS:
+        value = getattr(args, attr)
+        if value is not None:
+            *sections, name = key.split(".")
+            table = out
+            for section in sections:
+                table = table.setdefault(section, {})
+            table[name] = value
     return out
 
 
+def _flags(args: argparse.Namespace) -> dict[str, str]:
+    """The configuration keys the flags given set, each with its flag (config.blame)."""
+    return {key: flag for attr, key, flag in FLAG_KEYS if getattr(args, attr) is not None}
+
+
+def _config_path(args: argparse.Namespace) -> Path | None:
+    if args.config is None and DEFAULT_CONFIG.exists():
+        return DEFAULT_CONFIG
+    return args.config
+
+
 def _config_for_run(args: argparse.Namespace) -> Config:
-    path = args.config
-    if path is None and DEFAULT_CONFIG.exists():
-        path = DEFAULT_CONFIG
-    return load_config(path, _overrides(args))
+    return load_config(_config_path(args), _overrides(args), _flags(args))
+
+
+def check_at_start(config: Config) -> None:
+    """What the daemon checks of a valid configuration before it opens anything: the MQTT
+    broker settings (the password file readable, no password in the URL, a topic-safe device
+    id) and the signing key. ConfigError ("KEY: ...") when one is wrong."""
+    if config.mqtt.url:
+        from navbridge.adapters.mqtt import broker_settings, topic_base
+
+        broker_settings(config.mqtt)
+        topic_base(config.mqtt)
+    if config.mavlink.signing:
+        from navbridge.adapters.signing_files import read_key
+
+        read_key(config.mavlink)
 
 
 def setup_logging(level: str) -> None:
@@ -195,6 +295,15 @@ def setup_logging(level: str) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     config = _config_for_run(args)
+    try:
+        return _run(args, config)
+    except ConfigError as exc:  # found at start, after loading: said as loading says it
+        origin = config_origin(_config_path(args), _overrides(args))
+        raise blame(str(exc), origin, _flags(args)) from None
+
+
+def _run(args: argparse.Namespace, config: Config) -> int:
+    check_at_start(config)  # before the simulator, the endpoints or anything else opens
     tools = run_tools(args, config)  # the capture to replay is read (and checked) here
     from navbridge.app import StartupError, run_daemon
 
@@ -229,15 +338,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_check_config(args: argparse.Namespace) -> int:
     config = load_config(args.file)
-    if config.mqtt.url:
-        # The broker settings are checked as the daemon will check them at start (password
-        # file readable, no password in the URL, a topic-safe device id).
-        from navbridge.adapters.mqtt import broker_settings, topic_base
-
-        broker_settings(config.mqtt)
-        topic_base(config.mqtt)
+    try:
+        check_at_start(config)
+    except ConfigError as exc:
+        raise blame(str(exc), str(args.file)) from None
+    port = config.serial.port
     endpoints = ", ".join(config.mavlink.endpoints) or "none"
-    print(f"{args.file}: valid ({config.serial.port} at {config.serial.baud} baud -> {endpoints})")
+    print(f"{args.file}: valid ({port} at {config.serial.baud} baud -> {endpoints})")
+    if "://" not in port and not Path(port).exists():
+        # Still valid: the daemon waits for a missing port (an adapter not plugged in yet).
+        print(f"{args.file}: serial.port: {port} is not there now; navbridge run waits for it")
     return EX_OK
 
 

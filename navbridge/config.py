@@ -8,11 +8,15 @@ the key; the CLI prints it and exits with status 78 (EX_CONFIG), which systemd d
 
 from __future__ import annotations
 
+import importlib
 import ipaddress
 import math
 import re
 import socket
 import tomllib
+import typing
+import urllib.parse
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -24,6 +28,8 @@ from pydantic import (
     ConfigDict,
     Field,
     ValidationError,
+    ValidatorFunctionWrapHandler,
+    WrapValidator,
     field_validator,
     model_validator,
 )
@@ -37,8 +43,15 @@ class ConfigError(Exception):
     """A configuration problem, with a one-line message naming the key."""
 
 
+def shown(value: Any) -> str:
+    """``value`` as an error message shows it: a huge number cut short, so it stays one line."""
+    text = repr(value)
+    return text if len(text) <= 64 else f"{text[:40]}... ({len(text)} characters)"
+
+
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # Every number is finite: TOML's inf and nan (and 1e400, which reads as inf) are errors.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -77,26 +90,44 @@ def parse_endpoint(text: str) -> Endpoint:
     if not m:
         raise ValueError(f"{text!r} is not udp:HOST:PORT or udpin:HOST:PORT")
     kind, host, port_text = m.groups()
-    port = int(port_text)
-    if not 1 <= port <= 65535:
-        raise ValueError(f"port {port} in {text!r} is not 1..65535")
+    port = _port(port_text, text)
     return Endpoint("udpin" if kind == "udpin" else "udp", host.strip("[]"), port)
+
+
+def _port(digits: str, text: str) -> int:
+    """The port ``digits`` of ``text``, 1..65535; else a ValueError."""
+    if len(digits) > 5 or not 1 <= int(digits) <= 65535:
+        cut = digits if len(digits) <= 8 else digits[:8] + "..."
+        raise ValueError(f"port {cut} in {shown(text)} is not 1..65535")
+    return int(digits)
 
 
 # ---------------------------------------------------------------------------------------------
 # Sections
 
 EVERY_FRAME = math.inf
+# Faster than any device sends frames; the rate parameters' range too (MAX_RATE_HZ of
+# mavlink/translate.py). "frame" says "every frame": a number above this says nothing more.
+MAX_RATE_HZ = 1000.0
 
 
-def _parse_rate(value: Any) -> Any:
+def _parse_rate(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
     if isinstance(value, str) and value.strip().lower() == "frame":
         return EVERY_FRAME
-    return value
+    try:
+        return handler(value)
+    except ValidationError:
+        raise ValueError(
+            f'{shown(value)} is not a rate: Hz from 0 (off) to {MAX_RATE_HZ:g}, or "frame" for '
+            "every frame"
+        ) from None
 
 
 # A message rate: Hz (at most that often), 0 = off, or "frame" (inf) = with every device frame.
-Rate = Annotated[float, BeforeValidator(_parse_rate), Field(ge=0)]
+Rate = Annotated[float, Field(ge=0, le=MAX_RATE_HZ), WrapValidator(_parse_rate)]
+
+
+MIN_BAUD, MAX_BAUD = 50, 4_000_000
 
 
 def _parse_baud(value: Any) -> int | str:
@@ -105,18 +136,75 @@ def _parse_baud(value: Any) -> int | str:
         return "auto"
     if isinstance(value, str) and value.strip().isdigit():
         value = int(value)
-    if isinstance(value, int) and not isinstance(value, bool) and 50 <= value <= 4_000_000:
+    if isinstance(value, int) and not isinstance(value, bool) and MIN_BAUD <= value <= MAX_BAUD:
         return value
-    raise ValueError(f'{value!r} is not a baud rate (a number such as 115200, or "auto")')
+    raise ValueError(
+        f'{shown(value)} is not a baud rate ({MIN_BAUD} to {MAX_BAUD}, such as 115200, or "auto")'
+    )
 
 
 # A baud rate, or "auto": search the usual rates until frames decode (navbridge/nav/baud.py).
 Baud = Annotated[int | Literal["auto"], BeforeValidator(_parse_baud)]
 FACTORY_BAUD = 115200
 
+# The URLs whose handler takes HOST:PORT (pyserial's protocol_socket and rfc2217), with the
+# ?options each knows. Checked here rather than by pyserial's from_url, which with ?logging=
+# calls logging.basicConfig() and would take the daemon's log format before it is set.
+_NETWORK_SCHEMES = {
+    "socket": {"logging"},
+    "rfc2217": {"logging", "ign_set_control", "poll_modem", "timeout"},
+}
+_LOG_LEVELS = ("debug", "info", "warning", "error")
+
+
+def _is_seconds(text: str) -> bool:
+    try:
+        return 0 < float(text) < math.inf
+    except ValueError:
+        return False
+
+
+def check_serial_port(text: str) -> str:
+    """``text`` if it is a device path or a pyserial URL that can open; else a ValueError.
+
+    A path is never checked for existence: a port that is not there yet is waited for. A URL
+    that can never open (a scheme pyserial does not know, no host or port) would be retried
+    forever instead, so it is an error here.
+    """
+    if "://" not in text:  # how pyserial's serial_for_url tells a URL from a path
+        return text
+    scheme = text.split("://", 1)[0].lower()
+    try:
+        importlib.import_module(f"serial.urlhandler.protocol_{scheme}")
+    except ImportError:
+        raise ValueError(
+            f"{text!r}: pyserial opens no {scheme}:// URLs (a device path, "
+            "socket://HOST:PORT or rfc2217://HOST:PORT)"
+        ) from None
+    if scheme in _NETWORK_SCHEMES:
+        form = f"{scheme}://HOST:PORT"
+        try:
+            url = urllib.parse.urlsplit(text)
+        except ValueError:  # a bracket left open
+            raise ValueError(f"{text!r} is not {form}") from None
+        if not url.hostname:
+            raise ValueError(f"{text!r} names no host ({form})")
+        _, _, port = url.netloc.rpartition(":")
+        if not port.isdigit() or not 1 <= int(port) <= 65535:
+            raise ValueError(f"{text!r} names no port 1..65535 ({form})")
+        for option, values in urllib.parse.parse_qs(url.query, keep_blank_values=True).items():
+            if option not in _NETWORK_SCHEMES[scheme]:
+                known = ", ".join(sorted(_NETWORK_SCHEMES[scheme]))
+                raise ValueError(f"{text!r}: {scheme}:// has no option {option!r} ({known})")
+            if option == "logging" and values[0] not in _LOG_LEVELS:
+                raise ValueError(f"{text!r}: logging is one of {', '.join(_LOG_LEVELS)}")
+            if option == "timeout" and not _is_seconds(values[0]):
+                raise ValueError(f"{text!r}: timeout is seconds, a number more than 0")
+    return text
+
 
 class SerialConfig(_Model):
-    port: str = Field("/dev/ttyUSB0", min_length=1)
+    port: Annotated[str, AfterValidator(check_serial_port)] = Field("/dev/ttyUSB0", min_length=1)
     """A device path (prefer /dev/serial/by-id/...) or a pyserial URL (socket://, rfc2217://)."""
     baud: Baud = FACTORY_BAUD
     reconnect_interval: Annotated[float, Field(gt=0, le=60)] = 1.0
@@ -194,10 +282,13 @@ class GpsInputConfig(_Model):
         return value
 
 
-def _check_command_source(value: int | str) -> int | str:
+def _check_command_source(value: Any) -> int | str:
+    # Before pydantic's own int | str, whose two errors would name the key twice over.
+    if isinstance(value, bool) or not isinstance(value, int | str):
+        raise ValueError(f"{shown(value)} is neither a system id nor an IP network")
     if isinstance(value, int):
         if not 1 <= value <= 255:
-            raise ValueError(f"system id {value} is not 1..255")
+            raise ValueError(f"system id {shown(value)} is not 1..255")
         return value
     try:
         ipaddress.ip_network(value, strict=False)
@@ -215,7 +306,7 @@ class MavlinkConfig(_Model):
     vehicle_type: str | int = "GENERIC"
     """The HEARTBEAT's MAV_TYPE as a vehicle: a name without MAV_TYPE_ (GENERIC, FIXED_WING,
     QUADROTOR, GROUND_ROVER, SURFACE_BOAT...) or a number."""
-    peer_timeout: Annotated[float, Field(gt=0)] = 10.0
+    peer_timeout: Annotated[float, Field(gt=0, le=3600)] = 10.0
     """udpin endpoints stop sending to a peer not heard from for this many seconds."""
     rates: RatesConfig = Field(default_factory=RatesConfig)
     endpoint_limits: list[EndpointLimit] = Field(default_factory=list)
@@ -228,7 +319,7 @@ class MavlinkConfig(_Model):
     Commands always need a good signature once a key is set."""
     state_dir: Path = Path("/var/lib/navbridge")
     """Where the signing timestamps are kept across restarts."""
-    command_sources: list[Annotated[int | str, AfterValidator(_check_command_source)]] = Field(
+    command_sources: list[Annotated[int | str, BeforeValidator(_check_command_source)]] = Field(
         default_factory=list
     )
     """Who may command: system ids and IP networks; empty = anybody."""
@@ -267,9 +358,11 @@ class MavlinkConfig(_Model):
             parse_endpoint(text)
         return value
 
-    @field_validator("vehicle_type")
+    @field_validator("vehicle_type", mode="before")
     @classmethod
-    def _check_vehicle_type(cls, value: str | int) -> str | int:
+    def _check_vehicle_type(cls, value: Any) -> str | int:
+        if isinstance(value, bool) or not isinstance(value, int | str):
+            raise ValueError(f"{shown(value)} is not a MAV_TYPE name or number")
         mav_type_number(value)
         return value
 
@@ -289,14 +382,14 @@ class MqttConfig(_Model):
     topic_prefix: str = Field("navbridge", min_length=1)
     device_id: str | None = None
     """Default: this machine's host name."""
-    rate: Annotated[float, Field(ge=0)] = 10.0
+    rate: Annotated[float, Field(ge=0, le=MAX_RATE_HZ)] = 10.0
     """nav messages per second (decimated); 0 = every frame."""
     qos: Literal[0, 1, 2] = 0
     ca_file: Path | None = None
     username: str | None = None
     password_file: Path | None = None
     """A file holding the password; or set NAVBRIDGE_MQTT_PASSWORD in the environment."""
-    queue_size: Annotated[int, Field(ge=1)] = 1000
+    queue_size: Annotated[int, Field(ge=1, le=100_000)] = 1000
 
     @field_validator("url")
     @classmethod
@@ -313,7 +406,7 @@ class MqttConfig(_Model):
 class MagcalConfig(_Model):
     poll_rate: Annotated[float, Field(gt=0, le=50)] = 5.0
     """0x04 progress queries per second while a calibration runs."""
-    timeout: Annotated[float, Field(gt=0)] = 5.0
+    timeout: Annotated[float, Field(gt=0, le=60)] = 5.0
     """A calibration whose device has not answered a poll for this long ends as failed."""
 
 
@@ -323,9 +416,9 @@ _LISTEN_RE = re.compile(r"^(\[[^\]]+\]|[^:\[\]]+):(\d+)$")
 def parse_listen(text: str) -> tuple[str, int]:
     """HOST:PORT (or [IPv6]:PORT) to listen on: (host, port)."""
     m = _LISTEN_RE.match(text.strip())
-    if not m or not 1 <= int(m.group(2)) <= 65535:
+    if not m:
         raise ValueError(f"{text!r} is not HOST:PORT (e.g. 127.0.0.1:9108)")
-    return m.group(1).strip("[]"), int(m.group(2))
+    return m.group(1).strip("[]"), _port(m.group(2), text)
 
 
 class MetricsConfig(_Model):
@@ -394,7 +487,7 @@ class Config(_Model):
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
     record: RecordConfig = Field(default_factory=RecordConfig)
     log_level: Literal["debug", "info", "warning", "error"] = "info"
-    summary_interval: Annotated[float, Field(ge=0)] = 60.0
+    summary_interval: Annotated[float, Field(ge=0, le=86400)] = 60.0
     """Seconds between the one-line summaries in the log; 0 = none."""
 
 
@@ -408,7 +501,7 @@ def mav_type_number(value: str | int) -> int:
 
     if isinstance(value, int):
         if value not in mavlink.enums["MAV_TYPE"]:
-            raise ValueError(f"{value} is not a MAV_TYPE")
+            raise ValueError(f"{shown(value)} is not a MAV_TYPE")
         return value
     name = value.upper()
     if not name.startswith("MAV_TYPE_"):
@@ -423,7 +516,66 @@ def mav_type_number(value: str | int) -> int:
 # Loading
 
 
-def _format_error(err: ValidationError, origin: str) -> str:
+# pydantic's errors of a number that is not one, not finite or out of range: they are told
+# with the key's whole range instead ("inf is not a number more than 0 and at most 60").
+_NUMBER_ERRORS = frozenset(
+    {
+        "finite_number",
+        "float_parsing",
+        "float_type",
+        "int_parsing",
+        "int_parsing_size",
+        "int_type",
+        "int_from_float",
+        "greater_than",
+        "greater_than_equal",
+        "less_than",
+        "less_than_equal",
+    }
+)
+_BOUND_WORDS = {"gt": "more than", "ge": "at least", "lt": "less than", "le": "at most"}
+
+
+def _model_in(annotation: Any) -> type[BaseModel] | None:
+    """The model a field holds: itself, in a list or optional."""
+    for t in (annotation, *typing.get_args(annotation)):
+        if isinstance(t, type) and issubclass(t, BaseModel):
+            return t
+    return None
+
+
+def _constraints(annotation: Any, metadata: list[Any]) -> Iterator[Any]:
+    for item in metadata:
+        yield from getattr(item, "metadata", [item])  # a Field() inside Annotated[...]
+    for arg in typing.get_args(annotation):  # Annotated[int, Field(...)] | None
+        if typing.get_origin(arg) is Annotated:
+            yield from _constraints(arg.__origin__, list(arg.__metadata__))
+
+
+def stated_range(loc: tuple[int | str, ...]) -> str | None:
+    """The range of the numeric key at ``loc`` in words ("more than 0 and at most 60"), or
+    None where it has no bounds."""
+    model: type[BaseModel] | None = Config
+    field = None
+    for part in loc:
+        if isinstance(part, int):  # an item of a list
+            continue
+        if model is None or part not in model.model_fields:
+            return None
+        field = model.model_fields[part]
+        model = _model_in(field.annotation)
+    if field is None:
+        return None
+    bounds = [
+        f"{word} {value:g}" if isinstance(value, float) else f"{word} {value}"
+        for item in _constraints(field.annotation, field.metadata)
+        for attr, word in _BOUND_WORDS.items()
+        if (value := getattr(item, attr, None)) is not None
+    ]
+    return " and ".join(bounds) or None
+
+
+def _format_error(err: ValidationError) -> str:
     first = err.errors()[0]
     key = ".".join(str(p) for p in first["loc"]) or "(top level)"
     msg = first["msg"]
@@ -431,9 +583,20 @@ def _format_error(err: ValidationError, origin: str) -> str:
         msg = "unknown key"
     elif msg.startswith("Value error, "):
         msg = msg.removeprefix("Value error, ")
+    elif first["type"] in _NUMBER_ERRORS and (bounds := stated_range(first["loc"])):
+        whole = first["type"].startswith("int")
+        msg = f"{shown(first['input'])} is not a {'whole ' if whole else ''}number {bounds}"
     more = len(err.errors()) - 1
     tail = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
-    return f"{origin}: {key}: {msg}{tail}"
+    return f"{key}: {msg}{tail}"
+
+
+# tomllib's time grows with the square of a dotted key's parts (a key of 50,000 parts takes
+# minutes); navbridge's keys have at most 4, so a line that starts with a key of many more is
+# refused before it is read.
+_MAX_KEY_PARTS = 16
+_PART = r"""(?:[A-Za-z0-9_-]+|"[^"\n]*"|'[^'\n]*')"""
+_DEEP_KEY = re.compile(rf"^[ \t]*\[*[ \t]*(?:{_PART}[ \t]*\.[ \t]*){{{_MAX_KEY_PARTS},}}", re.M)
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -443,10 +606,20 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot read: {exc}") from None
+    if deep := _DEEP_KEY.search(text):
+        line = text.count("\n", 0, deep.start()) + 1
+        raise ConfigError(
+            f"{path}: line {line}: a key of more than {_MAX_KEY_PARTS} parts (no key of "
+            "navbridge's has more than 4)"
+        )
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib reads nested arrays and tables by recursion
+        raise ConfigError(f"{path}: not valid TOML: arrays or tables nested too deeply") from None
+    except ValueError:  # int() of more digits than Python converts (sys.get_int_max_str_digits)
+        raise ConfigError(f"{path}: not valid TOML: a number too long to read") from None
 
 
 def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
@@ -459,24 +632,47 @@ def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def load_config(path: Path | None = None, overrides: dict[str, Any] | None = None) -> Config:
+def config_origin(path: Path | None, overrides: dict[str, Any] | None = None) -> str:
+    """Where a configuration came from, as its errors begin: FILE, "command line", ..."""
+    if not overrides:
+        return str(path) if path is not None else "configuration"
+    return "command line" if path is None else f"{path} with the command line"
+
+
+def blame(problem: str, origin: str, flags: Mapping[str, str] | None = None) -> ConfigError:
+    """``problem`` ("KEY: what is wrong") as the one line a user gets: ``ORIGIN: KEY: ...``,
+    with the flag that set KEY beside it: ``command line: serial.port (--serial): ...``.
+
+    ``flags``: the keys set by command-line flags, each with its flag.
+    """
+    key, sep, rest = problem.partition(": ")
+    for given, flag in (flags or {}).items():
+        if key == given or key.startswith(given + "."):
+            return ConfigError(f"{origin}: {key} ({flag}){sep}{rest}")
+    return ConfigError(f"{origin}: {problem}")
+
+
+def load_config(
+    path: Path | None = None,
+    overrides: dict[str, Any] | None = None,
+    flags: Mapping[str, str] | None = None,
+) -> Config:
     """The validated configuration from ``path`` (None: defaults) with ``overrides`` applied.
 
-    ``overrides`` is a nested table like the file's, from command-line flags.
+    ``overrides`` is a nested table like the file's, from command-line flags; ``flags`` names
+    the flag of each key they set (see :func:`blame`).
     """
     raw = read_toml(path) if path is not None else {}
-    origin = str(path) if path is not None else "configuration"
-    if overrides:
+    if overrides and path is not None:
         # Validate the file alone first, so a bad file is blamed on the file.
-        if path is not None:
-            _validate(raw, origin)
+        _validate(raw, str(path), None)
+    if overrides:
         raw = _merge(raw, overrides)
-        origin = "command line" if path is None else f"{path} with the command line"
-    return _validate(raw, origin)
+    return _validate(raw, config_origin(path, overrides), flags)
 
 
-def _validate(raw: dict[str, Any], origin: str) -> Config:
+def _validate(raw: dict[str, Any], origin: str, flags: Mapping[str, str] | None) -> Config:
     try:
         return Config.model_validate(raw)
     except ValidationError as err:
-        raise ConfigError(_format_error(err, origin)) from None
+        raise blame(_format_error(err), origin, flags) from None

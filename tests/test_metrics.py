@@ -178,8 +178,8 @@ def test_bad_metrics_flag_is_a_one_line_config_error(start_daemon):
     daemon = start_daemon("run", "--metrics", "9108")
     assert daemon.proc.wait(30) == 78
     assert daemon.log.strip() == (
-        "navbridge: config error: command line: metrics.listen: '9108' is not HOST:PORT "
-        "(e.g. 127.0.0.1:9108)"
+        "navbridge: config error: command line: metrics.listen (--metrics): '9108' is not "
+        "HOST:PORT (e.g. 127.0.0.1:9108)"
     )
 
 

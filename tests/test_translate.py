@@ -94,7 +94,9 @@ def wire(frame: NavFrame, length: int = NAV_LENGTH_DEFAULT) -> NavFrame:
 
 
 def translator(identity: str = "vehicle", dual_antenna: bool = False, **rates: float) -> Translator:
-    cfg = MavlinkConfig(identity=identity, rates=RatesConfig(**rates))  # type: ignore[arg-type]
+    # EVERY (inf) is how the Translator holds "frame"; the configuration takes only the word.
+    given = {name: "frame" if hz == EVERY else hz for name, hz in rates.items()}
+    cfg = MavlinkConfig(identity=identity, rates=RatesConfig(**given))  # type: ignore[arg-type]
     return Translator(cfg, DeviceConfig(dual_antenna=dual_antenna), boot_time=BOOT)
 
 

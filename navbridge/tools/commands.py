@@ -70,17 +70,6 @@ def add_run_arguments(run: argparse.ArgumentParser) -> None:
     )
 
 
-def record_overrides(args: argparse.Namespace) -> dict[str, Any]:
-    """The [record] keys that ``navbridge run``'s flags set, to merge into the file's table."""
-    flags = {
-        "capture": args.record,
-        "capture_max_size": args.record_max_size,
-        "tlog": args.tlog,
-        "tlog_max_size": args.tlog_max_size,
-    }
-    return {key: value for key, value in flags.items() if value is not None}
-
-
 def run_tools(args: argparse.Namespace, config: Config) -> Any:
     """The RunTools that the flags and the configuration's [record] (which the flags have
     overridden) ask for, checked and loaded; None when there are none."""
