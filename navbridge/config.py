@@ -134,7 +134,7 @@ def _parse_baud(value: Any) -> int | str:
     # One message for every wrong value (pydantic's union errors name int and literal apart).
     if isinstance(value, str) and value.strip().lower() == "auto":
         return "auto"
-    if isinstance(value, str) and value.strip().isdigit():
+    if isinstance(value, str) and value.strip().isdigit() and len(value.strip()) <= 7:
         value = int(value)
     if isinstance(value, int) and not isinstance(value, bool) and MIN_BAUD <= value <= MAX_BAUD:
         return value
