@@ -133,7 +133,21 @@ MIN_BAUD, MAX_BAUD = 50, 4_000_000
 # component from a dead one by it (mavlink-router, QGroundControl and MAVSDK time out after a
 # few seconds without one). Every path that sets a rate keeps to it.
 HEARTBEAT_MIN_HZ = 0.2
-HeartbeatRate = Annotated[float, BeforeValidator(_parse_rate), Field(ge=HEARTBEAT_MIN_HZ)]
+
+
+def _parse_heartbeat_rate(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
+    try:
+        return _parse_rate(value, handler)
+    except ValueError:
+        raise ValueError(
+            f"{shown(value)} is not a HEARTBEAT rate: Hz from {HEARTBEAT_MIN_HZ:g} (HEARTBEAT is "
+            f'never off) to {MAX_RATE_HZ:g}, or "frame" for every frame'
+        ) from None
+
+
+HeartbeatRate = Annotated[
+    float, Field(ge=HEARTBEAT_MIN_HZ, le=MAX_RATE_HZ), WrapValidator(_parse_heartbeat_rate)
+]
 
 
 def _parse_baud(value: Any) -> int | str:

@@ -120,14 +120,21 @@ def test_every_numeric_key_refuses_inf_nan_and_huge(tmp_path: Path, path: Path_)
         assert "\n" not in message
 
 
-@pytest.mark.parametrize("path", [p for p in numeric_keys() if 0 not in p], ids=dotted)
+def default_of(path: Path_) -> Any:
+    value: Any = Config()
+    for part in path:
+        value = getattr(value, part)
+    return value
+
+
+@pytest.mark.parametrize(
+    "path",
+    [p for p in numeric_keys() if 0 not in p and default_of(p) is not None],
+    ids=dotted,
+)
 def test_every_numeric_key_takes_its_default(tmp_path: Path, path: Path_) -> None:
     # The walk's TOML is right: the key's own default, written the same way, is valid.
-    default: Any = Config()
-    for part in path:
-        default = getattr(default, part)
-    if default is None:
-        pytest.skip("no default value")
+    default = default_of(path)
     text = '"frame"' if default == math.inf else json.dumps(default)
     config = tmp_path / "navbridge.toml"
     config.write_text(toml_line(path, text) + "\n")
