@@ -132,6 +132,9 @@ class DeviceConfig(_Model):
     """A dual-antenna heading module is fitted: HDT = 0 then means north, not "no heading"."""
     silent_timeout: Annotated[float, Field(gt=0, le=60)] = 1.0
     """Seconds without a frame after which the device counts as silent."""
+    attitude_base: Literal["primary", "vertical"] = "primary"
+    """The mounting base ATTITUDE (and all that derives from it) reports: the unit's own, or
+    the second ("vertical mode") one of 134-byte frames; AHRS2 carries the other."""
 
 
 class RatesConfig(_Model):
@@ -141,6 +144,8 @@ class RatesConfig(_Model):
     gps_raw_int: Rate = 5.0
     altitude: Rate = 5.0
     attitude_quaternion: Rate = 0.0
+    ahrs2: Rate = 5.0
+    """The other mounting base's attitude, only while frames carry both (134 bytes)."""
     scaled_pressure: Rate = 1.0
     heartbeat: Rate = 1.0
     sys_status: Rate = 1.0
@@ -161,6 +166,7 @@ class EndpointLimit(_Model):
     gps_raw_int: Rate | None = None
     altitude: Rate | None = None
     attitude_quaternion: Rate | None = None
+    ahrs2: Rate | None = None
     scaled_pressure: Rate | None = None
     heartbeat: Rate | None = None
     sys_status: Rate | None = None

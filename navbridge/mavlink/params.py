@@ -19,7 +19,8 @@ The set (``bridge_params``), in index order:
 - ``SYSID_THISMAV``, ``SYSID_COMPID``, ``SYSID_MAV_TYPE`` (INT32, read-only): the identity.
   Changing it under a connected ground station would make it lose the vehicle; it comes from
   the configuration.
-- ``DEV_DUAL_ANTENNA`` (INT32 0/1), ``DEV_SILENT_TMO`` (REAL32, s): [device].
+- ``DEV_DUAL_ANTENNA`` (INT32 0/1), ``DEV_SILENT_TMO`` (REAL32, s), ``DEV_ATT_BASE`` (INT32,
+  0 primary, 1 vertical: ``attitude_base``): [device].
 - ``CAL_POLL_RATE`` (REAL32, Hz), ``CAL_TIMEOUT`` (REAL32, s): [magcal].
 """
 
@@ -33,7 +34,7 @@ from dataclasses import dataclass
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.magcal import MagCalMachine
-from navbridge.mavlink.translate import MAX_RATE_HZ, Translator
+from navbridge.mavlink.translate import ATTITUDE_BASES, MAX_RATE_HZ, Translator
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
@@ -158,6 +159,7 @@ RATE_PARAMS = (
     ("RATE_GPS_RAW", "gps_raw_int"),
     ("RATE_ALTITUDE", "altitude"),
     ("RATE_ATT_QUAT", "attitude_quaternion"),
+    ("RATE_AHRS2", "ahrs2"),
     ("RATE_PRESSURE", "scaled_pressure"),
     ("RATE_HEARTBEAT", "heartbeat"),
     ("RATE_SYS_STATUS", "sys_status"),
@@ -204,6 +206,9 @@ def bridge_params(
     def set_silent(v: float) -> None:
         translator.silent_timeout = v
 
+    def set_base(v: float) -> None:
+        translator.attitude_base = ATTITUDE_BASES[int(v)]
+
     def set_poll(v: float) -> None:
         magcal.poll_rate = v
 
@@ -216,6 +221,14 @@ def bridge_params(
         Param("SYSID_MAV_TYPE", INT32, lambda: identity.mav_type),
         Param("DEV_DUAL_ANTENNA", INT32, lambda: int(translator.dual_antenna), set_dual, 0, 1),
         Param("DEV_SILENT_TMO", REAL32, lambda: translator.silent_timeout, set_silent, 0.1, 60),
+        Param(
+            "DEV_ATT_BASE",
+            INT32,
+            lambda: ATTITUDE_BASES.index(translator.attitude_base),
+            set_base,
+            0,
+            len(ATTITUDE_BASES) - 1,
+        ),
         Param("CAL_POLL_RATE", REAL32, lambda: magcal.poll_rate, set_poll, 0.1, 50),
         Param("CAL_TIMEOUT", REAL32, lambda: magcal.timeout, set_timeout, 0.5, 3600),
     ]

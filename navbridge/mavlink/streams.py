@@ -10,7 +10,8 @@
   we do not emit or before the first frame.
 - MAV_CMD_REQUEST_MESSAGE (512, and the older MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES 520):
   ACCEPTED and the message once, for AUTOPILOT_VERSION and every message we stream;
-  TEMPORARILY_REJECTED for a frame-based message before the first frame; UNSUPPORTED for others
+  TEMPORARILY_REJECTED for a frame-based message before the first frame (and for AHRS2 while
+  the frames carry no second attitude); UNSUPPORTED for others
   (PROTOCOL_VERSION, COMPONENT_INFORMATION... which ground stations try and can do without).
 - REQUEST_DATA_STREAM (the legacy way, which MAVProxy sends at connection for its streamrate):
   sets the rate of a group of messages as ArduPilot groups them; HEARTBEAT and GPS_INPUT are in
@@ -67,6 +68,7 @@ MESSAGE_RATES: dict[int, str] = {
     mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: "gps_raw_int",
     mavlink.MAVLINK_MSG_ID_ALTITUDE: "altitude",
     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "attitude_quaternion",
+    mavlink.MAVLINK_MSG_ID_AHRS2: "ahrs2",
     mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE: "scaled_pressure",
     mavlink.MAVLINK_MSG_ID_HEARTBEAT: "heartbeat",
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: "sys_status",
@@ -80,7 +82,7 @@ DATA_STREAMS: dict[int, tuple[str, ...]] = {
     mavlink.MAV_DATA_STREAM_RAW_SENSORS: ("scaled_pressure",),
     mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("sys_status", "gps_raw_int"),
     mavlink.MAV_DATA_STREAM_POSITION: ("global_position_int",),
-    mavlink.MAV_DATA_STREAM_EXTRA1: ("attitude",),
+    mavlink.MAV_DATA_STREAM_EXTRA1: ("attitude", "ahrs2"),
     mavlink.MAV_DATA_STREAM_EXTRA2: ("vfr_hud",),
     mavlink.MAV_DATA_STREAM_EXTRA3: ("altitude", "system_time"),
 }

@@ -88,6 +88,7 @@ silence is not announced separately; after the port reopens the device has
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from operator import attrgetter
 from typing import Any
 
@@ -115,6 +116,7 @@ from navbridge.mavlink.units import (
     clamp_int,
     euler_to_quaternion,
     f32,
+    rates_in_base,
     wrap_cdeg,
     wrap_deg,
     wrap_pi,
@@ -139,6 +141,7 @@ _VfrHud = constructor(_ml.MAVLink_vfr_hud_message)
 _GpsRawInt = constructor(_ml.MAVLink_gps_raw_int_message)
 _Altitude = constructor(_ml.MAVLink_altitude_message)
 _AttitudeQuaternion = constructor(_ml.MAVLink_attitude_quaternion_message)
+_Ahrs2 = constructor(_ml.MAVLink_ahrs2_message)
 _ScaledPressure = constructor(_ml.MAVLink_scaled_pressure_message)
 _SysStatus = constructor(_ml.MAVLink_sys_status_message)
 _SystemTime = constructor(_ml.MAVLink_system_time_message)
@@ -175,12 +178,20 @@ _LIMITER_ATTRS = {
     "gps_raw_int": "_gps_raw",
     "altitude": "_altitude",
     "attitude_quaternion": "_quaternion",
+    "ahrs2": "_ahrs2",
     "scaled_pressure": "_pressure",
     "heartbeat": "_heartbeat",
     "sys_status": "_sys_status",
     "system_time": "_system_time",
     "gps_input": "_gps_input",
 }
+
+# device.attitude_base: which mounting base ATTITUDE and all made from roll/pitch/yaw report.
+ATTITUDE_BASE_PRIMARY = "primary"
+ATTITUDE_BASE_VERTICAL = "vertical"
+ATTITUDE_BASES = (ATTITUDE_BASE_PRIMARY, ATTITUDE_BASE_VERTICAL)
+TEXT_NO_VERTICAL = "NAV: no vertical attitude; ATTITUDE is primary"
+TEXT_VERTICAL = "NAV: ATTITUDE is the vertical base"
 
 # "At least once a second" for GPS_RAW_INT, whatever changes.
 GPS_RAW_MIN_RATE = 1.0
@@ -268,6 +279,10 @@ class Translator:
         self._boot = boot_time
         self._dual_antenna = device.dual_antenna
         self._silent_timeout = device.silent_timeout
+        self._vertical = device.attitude_base == ATTITUDE_BASE_VERTICAL
+        # Whether the latest frame lacked the vertical attitude that was asked for (None: no
+        # frame since the base was chosen), so that only a change is announced.
+        self._base_missing: bool | None = None
 
         # One limiter per rate name (RatesConfig's fields), replaced whole by ``set_rate``.
         self._configured: dict[str, float] = {
@@ -352,6 +367,18 @@ class Translator:
         self._dual_antenna = bool(value)
 
     @property
+    def attitude_base(self) -> str:
+        """The base asked for: "primary" or "vertical" (see the module docstring)."""
+        return ATTITUDE_BASE_VERTICAL if self._vertical else ATTITUDE_BASE_PRIMARY
+
+    @attitude_base.setter
+    def attitude_base(self, base: str) -> None:
+        if base not in ATTITUDE_BASES:
+            raise ValueError(f"attitude base {base!r} is not one of {', '.join(ATTITUDE_BASES)}")
+        self._vertical = base == ATTITUDE_BASE_VERTICAL
+        self._base_missing = None  # a fallback is announced afresh under the new choice
+
+    @property
     def silent_timeout(self) -> float:
         return self._silent_timeout
 
@@ -372,6 +399,8 @@ class Translator:
     def on_frame(self, frame: NavFrame, now: float, unix_now: float) -> list[MAVLinkMessage]:
         """The messages ``frame``, received at ``now``, causes."""
         out: list[MAVLinkMessage] = []
+        if self._vertical:
+            frame = self._in_vertical_base(frame, out)
         self._now = now
         self._frame = frame
         self._frames_seen += 1
@@ -446,6 +475,9 @@ class Translator:
         limiter = self._quaternion
         if not limiter.never and limiter.ready(now):
             out.append(self._quaternion_message(frame, boot_ms))
+        limiter = self._ahrs2
+        if frame.roll2 is not None and not limiter.never and limiter.ready(now):
+            out.append(self._ahrs2_message(frame, lat_e7, lon_e7))
         limiter = self._pressure
         if not limiter.never and limiter.ready(now):
             out.append(self._pressure_message(frame, boot_ms))
@@ -485,6 +517,9 @@ class Translator:
             return self._quaternion_message(frame, boot_ms)
         if name == "scaled_pressure":
             return self._pressure_message(frame, boot_ms)
+        if name == "ahrs2":
+            # Nothing to put in it while the frames carry one attitude.
+            return None if frame.roll2 is None else self._ahrs2_message(frame, lat_e7, lon_e7)
         if name == "gps_input":
             return self._gps_input_message(frame, unix_now, self._fix, lat_e7, lon_e7)
         raise KeyError(name)
@@ -542,6 +577,48 @@ class Translator:
             f32(frame.roll_rate),
             f32(frame.pitch_rate),
             f32(frame.yaw_rate),
+        )
+
+    def _ahrs2_message(self, frame: NavFrame, lat_e7: int, lon_e7: int) -> MAVLinkMessage:
+        """The other base's attitude (roll2..yaw2 as the translator sees the frame: see
+        ``_in_vertical_base``) at the INS position and altitude."""
+        roll2 = frame.roll2
+        pitch2 = frame.pitch2
+        yaw2 = frame.yaw2
+        assert roll2 is not None and pitch2 is not None and yaw2 is not None
+        return _Ahrs2(f32(roll2), f32(pitch2), wrap_pi(yaw2), f32(frame.alt), lat_e7, lon_e7)
+
+    def _in_vertical_base(self, frame: NavFrame, out: list[MAVLinkMessage]) -> NavFrame:
+        """``frame`` as seen from the vertical base: its two attitudes change places and the
+        body rates are turned onto the vertical base's axes, so that every message made from
+        roll/pitch/yaw reports the vertical base. A frame without one (116 or 122 bytes) is
+        left as it is: the primary base, announced when that starts and when it ends."""
+        roll2 = frame.roll2
+        pitch2 = frame.pitch2
+        yaw2 = frame.yaw2
+        if roll2 is None or pitch2 is None or yaw2 is None:
+            if self._base_missing is not True:
+                self._base_missing = True
+                out.append(self.statustext(TEXT_NO_VERTICAL, SEVERITY_WARNING))
+            return frame
+        if self._base_missing:
+            out.append(self.statustext(TEXT_VERTICAL, SEVERITY_NOTICE))
+        self._base_missing = False
+        primary = (frame.roll, frame.pitch, frame.yaw)
+        p, q, r = rates_in_base(
+            primary, (roll2, pitch2, yaw2), (frame.roll_rate, frame.pitch_rate, frame.yaw_rate)
+        )
+        return replace(
+            frame,
+            roll=roll2,
+            pitch=pitch2,
+            yaw=yaw2,
+            roll_rate=p,
+            pitch_rate=q,
+            yaw_rate=r,
+            roll2=primary[0],
+            pitch2=primary[1],
+            yaw2=primary[2],
         )
 
     def _pressure_message(self, frame: NavFrame, boot_ms: int) -> MAVLinkMessage:
@@ -919,4 +996,12 @@ class Translator:
             "position_valid": self._position_valid,
             "home_alt": self._home_alt,
             "gps_time_known": self._time_anchor is not None,
+            "attitude_base": self._base_in_use() if frame is not None else None,
         }
+
+    def _base_in_use(self) -> str:
+        """The base ATTITUDE reported for the latest frame: the one asked for, or the primary
+        while the frames carry no vertical attitude."""
+        if self._vertical and not self._base_missing:
+            return ATTITUDE_BASE_VERTICAL
+        return ATTITUDE_BASE_PRIMARY

@@ -107,3 +107,38 @@ def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, f
         cr * sp * cy + sr * cp * sy,
         cr * cp * sy - sr * sp * cy,
     )
+
+
+def _dcm(roll: float, pitch: float, yaw: float) -> tuple[tuple[float, float, float], ...]:
+    """The rotation matrix (body to NED) of the ZYX Euler angles, row by row."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return (
+        (cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy),
+        (cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy),
+        (-sp, sr * cp, cr * cp),
+    )
+
+
+def rates_in_base(
+    attitude: tuple[float, float, float],
+    base: tuple[float, float, float],
+    rates: tuple[float, float, float],
+) -> tuple[float, float, float]:
+    """Body rates (roll, pitch, yaw rate) measured in the frame whose Euler angles are
+    ``attitude``, expressed in the frame whose Euler angles (same instant) are ``base``: the
+    same angular velocity on the other frame's axes. NaN when an angle is not finite."""
+    for angle in (*attitude, *base):
+        if not -math.inf < angle < math.inf:
+            return (NAN, NAN, NAN)
+    a = _dcm(*attitude)
+    b = _dcm(*base)
+    p, q, r = rates
+    # In NED (a times the rates), then onto the other frame's axes (b transposed).
+    n = [a[i][0] * p + a[i][1] * q + a[i][2] * r for i in range(3)]
+    return (
+        b[0][0] * n[0] + b[1][0] * n[1] + b[2][0] * n[2],
+        b[0][1] * n[0] + b[1][1] * n[1] + b[2][1] * n[2],
+        b[0][2] * n[0] + b[1][2] * n[1] + b[2][2] * n[2],
+    )
