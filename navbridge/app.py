@@ -558,6 +558,11 @@ async def run_daemon(
             config.mavlink.identity,
         )
         log.info("%s", bridge.authority.describe())
+        if config.device.attitude_base != "primary":
+            log.info(
+                "attitude: ATTITUDE reports the %s base, AHRS2 the primary (134-byte frames)",
+                config.device.attitude_base,
+            )
         if bridge.signing is not None:
             log.info("%s", bridge.signing.describe(config.mavlink))
         # What start-up built (pymavlink's dialect, pydantic's models: ~40k objects) lives as

@@ -24,6 +24,7 @@ class _State:
     device: str  # waiting, open, streaming, silent
     fix: int | None
     magcal: str
+    attitude: str | None  # the base ATTITUDE reports (None before the first frame)
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,7 +90,7 @@ class Health:
         s = bridge.translator.summary
         device = self._device_state()
         fix = s["fix_type"] if device == "streaming" else None
-        state = _State(device, fix, bridge.magcal.state.value)
+        state = _State(device, fix, bridge.magcal.state.value, s["attitude_base"])
         before, self._state = self._state, state
         if before is None:
             return []
@@ -106,6 +107,18 @@ class Health:
             # Losing a 3D fix is what a user wants to find in the journal afterwards.
             level = logging.WARNING if state.fix < 3 <= (before.fix or 0) else logging.INFO
             out.append((level, f"GPS: {name}, {s['satellites']} satellites"))
+        if state.attitude != before.attitude and state.attitude is not None:
+            wanted = bridge.translator.attitude_base
+            if state.attitude != wanted:
+                out.append(
+                    (
+                        logging.WARNING,
+                        f"attitude: the frames carry no {wanted} attitude (only 134-byte frames"
+                        f" do); ATTITUDE reports the {state.attitude} base",
+                    )
+                )
+            elif before.attitude is not None:
+                out.append((logging.INFO, f"attitude: ATTITUDE reports the {wanted} base"))
         if state.magcal != before.magcal:
             level = logging.WARNING if state.magcal == "failed" else logging.INFO
             out.append((level, f"compass calibration: {state.magcal}"))
