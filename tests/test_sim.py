@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 import serial
 
+from navbridge.mavlink.units import euler_to_quaternion
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import (
@@ -202,7 +203,28 @@ def test_each_frame_length_is_sent_as_configured(length: int) -> None:
         assert (f.gps_week is None) == (length == 116)
         assert (f.yaw2 is None) == (length < 134)
         if length == 134:
-            assert f.yaw2 == f.yaw
+            # A tail-sitter's hover base: the unit's axes pitched 90 degrees nose down.
+            assert f.yaw2 is not None and f.pitch2 is not None and f.roll2 is not None
+            pitched = _times(euler_to_quaternion(f.roll, f.pitch, f.yaw), _NOSE_DOWN_90)
+            second = euler_to_quaternion(f.roll2, f.pitch2, f.yaw2)
+            assert abs(sum(a * b for a, b in zip(pitched, second, strict=True))) == pytest.approx(
+                1.0, abs=1e-6
+            )
+
+
+_NOSE_DOWN_90 = (math.cos(-math.pi / 4), 0.0, math.sin(-math.pi / 4), 0.0)
+
+
+def _times(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, ...]:
+    """The Hamilton product a b of two (w, x, y, z) quaternions."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return (
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    )
 
 
 @pytest.mark.parametrize(

@@ -14,6 +14,10 @@ Decisions the manual leaves open, made here as the firmware most plausibly makes
   DOPs of 99.99 and zero GPS velocity; alt_gps and yaw_gps hold their last values, while the
   INS part (attitude, position, velocity) keeps going, as the EKF coasts.
 - HDT and HDG_Dev are 0: no dual-antenna module is fitted.
+- The second ("vertical mode") attitude of 134-byte frames is a tail-sitter's hover base: the
+  unit's axes pitched 90 degrees nose down (its x the unit's z, its z the unit's -x), so that a
+  vehicle hovering nose up is level in it and the forward flight simulated is about -90 degrees
+  of pitch there, less the bank.
 """
 
 from __future__ import annotations
@@ -73,6 +77,24 @@ def bits_per_frame(length: int) -> int:
 def max_rate_for_baud(baud: int, length: int) -> float:
     """The most frames per second of ``length`` bytes that ``baud`` can carry."""
     return baud / bits_per_frame(length)
+
+
+def hover_base(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """(roll2, pitch2, yaw2): the ZYX Euler angles of the unit's axes pitched 90 degrees nose
+    down, from the unit's own (roll, pitch, yaw)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    # The unit's axes in NED: the columns of its body-to-NED matrix.
+    x = (cp * cy, cp * sy, -sp)
+    y = (sr * sp * cy - cr * sy, sr * sp * sy + cr * cy, sr * cp)
+    z = (cr * sp * cy + sr * sy, cr * sp * sy - sr * cy, cr * cp)
+    x2, y2, z2 = z, y, (-x[0], -x[1], -x[2])
+    pitch2 = math.asin(max(-1.0, min(1.0, -x2[2])))
+    if math.hypot(x2[0], x2[1]) < 1e-9:
+        # Straight up or down: yaw and roll are one angle, given to yaw.
+        return 0.0, pitch2, math.atan2(-y2[0], y2[1])
+    return math.atan2(y2[2], z2[2]), pitch2, math.atan2(x2[1], x2[0])
 
 
 def gps_time_fields(unix_utc: float) -> tuple[int, int, int, int, int, int]:
@@ -187,6 +209,7 @@ class SimulatedDevice:
             gps_v = (0.0, 0.0, 0.0)
         hh, mm, ss, ms, day, week = gps_time_fields(self.gps_start_unix + t)
         state, redundancy = self._state_byte(t)
+        roll2, pitch2, yaw2 = hover_base(s.roll, s.pitch, s.yaw)
         return NavFrame(
             counter=counter % _U32,
             state=state,
@@ -229,10 +252,9 @@ class SimulatedDevice:
             gps_day=day,
             gps_week=week,
             ahrs_state=0,
-            # The second mounting base is aligned with the first.
-            pitch2=s.pitch,
-            roll2=s.roll,
-            yaw2=s.yaw,
+            pitch2=pitch2,
+            roll2=roll2,
+            yaw2=yaw2,
         )
 
     def state(self, t: float) -> VehicleState:
