@@ -32,14 +32,17 @@ FIELDS = dict(
 WANTED = ("ATTITUDE", "ATTITUDE_QUATERNION", "AHRS2", "VFR_HUD", "GLOBAL_POSITION_INT")
 
 
-def run(start_daemon, tmp_path: Path, device, port: int, base: str):
+def run(start_daemon, tmp_path: Path, device, port: int, conn: Any, base: str):
     config = tmp_path / "navbridge.toml"
     config.write_text(
         f'[device]\nattitude_base = "{base}"\n[mavlink.rates]\nattitude_quaternion = "frame"\n'
     )
-    return start_daemon(
+    daemon = start_daemon(
         "run", "--config", str(config), "--serial", device.path, "--out", f"udp:127.0.0.1:{port}"
     )
+    # Up before anything is streamed: a pty nobody reads fills, and its writer blocks.
+    wait_for(conn, "HEARTBEAT")
+    return daemon
 
 
 def receive(conn: Any, types: tuple[str, ...], timeout: float = 15.0) -> dict[str, Any]:
@@ -69,7 +72,7 @@ def test_134_byte_frames_reach_the_ground_station_in_the_chosen_base(
     start_daemon, device, gcs, tmp_path, base, reported, other
 ):
     conn, port = gcs
-    daemon = run(start_daemon, tmp_path, device, port, base)
+    daemon = run(start_daemon, tmp_path, device, port, conn, base)
     with Streamer(device, rate=50, length=134, **FIELDS):
         got = receive(conn, WANTED)
     att = got["ATTITUDE"]
@@ -96,7 +99,7 @@ def test_vertical_base_without_vertical_frames_falls_back_and_says_so(
     start_daemon, device, gcs, tmp_path
 ):
     conn, port = gcs
-    daemon = run(start_daemon, tmp_path, device, port, "vertical")
+    daemon = run(start_daemon, tmp_path, device, port, conn, "vertical")
     with Streamer(device, rate=50, length=122, **FIELDS):
         text = wait_for(conn, "STATUSTEXT", 15.0, lambda m: "vertical" in m.text)
         assert text.text == "NAV: no vertical attitude; ATTITUDE is primary"
