@@ -34,7 +34,18 @@ Per frame, each at most at its configured rate (``RatesConfig``; ``inf`` = every
 - SCALED_PRESSURE: temperature cdegC ← temperature; press_abs and press_diff NaN, since the
   device reports no pressure (0 hPa would read as a vacuum); temperature_press_diff 0 ("not
   available" by the message's definition).
+- AHRS2: the attitude of the mounting base ``device.attitude_base`` did not choose (below), at
+  the position and altitude of GLOBAL_POSITION_INT; only for frames with a second attitude.
 - GPS_INPUT (``gps_input.py``), only with ``mavlink.gps_input.enabled``, at its rate.
+
+Mounting bases: 134-byte frames carry a second ("vertical mode") attitude, roll2/pitch2/yaw2.
+With ``device.attitude_base = "vertical"`` each such frame is first seen from that base: its two
+attitudes change places and the body rates are turned onto the vertical base's axes, so every
+message made from roll/pitch/yaw (ATTITUDE, ATTITUDE_QUATERNION, VFR_HUD heading,
+GLOBAL_POSITION_INT hdg) reports the vertical base and AHRS2 the primary. A frame without one is
+reported in the primary base; a STATUSTEXT says so when that starts and when it ends.
+ATTITUDE_QUATERNION.repr_offset_q is always 0 (no display rotation): QGroundControl would show
+the attitude turned by it, not the base chosen.
 
 Rates change at run time (``set_rate``, from stream control and parameters: streams.py,
 params.py); ``configured_rate`` is what "default" restores. ``message`` builds any of these

@@ -11,6 +11,9 @@ field. These helpers make each value safe once, in one place:
   to FLT_MAX would show a plausible-looking number that nobody measured.)
 - Angles are wrapped to the range each field wants: centidegrees 0..35999, whole degrees
   0..359, radians −π..π.
+
+Besides, the attitude conversions: Euler angles to a quaternion, and body rates from one
+mounting base's axes to another's.
 """
 
 from __future__ import annotations
