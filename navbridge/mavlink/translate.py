@@ -99,7 +99,7 @@ silence is not announced separately; after the port reopens the device has
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import fields
 from operator import attrgetter
 from typing import Any
 
@@ -264,6 +264,25 @@ _gps_part = attrgetter(
     "gps_ms",
     "gps_day",
     "gps_week",
+)
+
+# A frame's values in field order, and where the attitude goes among them: a frame seen from the
+# vertical base is built from them at half the cost of dataclasses.replace.
+_FRAME_FIELDS = tuple(f.name for f in fields(NavFrame))
+_frame_values = attrgetter(*_FRAME_FIELDS)
+_ATTITUDE_SLOTS = tuple(
+    _FRAME_FIELDS.index(name)
+    for name in (
+        "roll",
+        "pitch",
+        "yaw",
+        "roll_rate",
+        "pitch_rate",
+        "yaw_rate",
+        "roll2",
+        "pitch2",
+        "yaw2",
+    )
 )
 
 _DEG_E5_PER_RAD = RAD_TO_DEG * 1e5
@@ -619,18 +638,11 @@ class Translator:
         p, q, r = rates_in_base(
             primary, (roll2, pitch2, yaw2), (frame.roll_rate, frame.pitch_rate, frame.yaw_rate)
         )
-        return replace(
-            frame,
-            roll=roll2,
-            pitch=pitch2,
-            yaw=yaw2,
-            roll_rate=p,
-            pitch_rate=q,
-            yaw_rate=r,
-            roll2=primary[0],
-            pitch2=primary[1],
-            yaw2=primary[2],
-        )
+        values = list(_frame_values(frame))
+        seen = (roll2, pitch2, yaw2, p, q, r, *primary)
+        for slot, value in zip(_ATTITUDE_SLOTS, seen, strict=True):
+            values[slot] = value
+        return NavFrame(*values)
 
     def _pressure_message(self, frame: NavFrame, boot_ms: int) -> MAVLinkMessage:
         temperature = clamp_int(frame.temperature * 100, INT16_MIN, INT16_MAX, 0)
