@@ -29,7 +29,8 @@ The set (``bridge_params``), in index order:
 - ``SYSID_THISMAV``, ``SYSID_COMPID``, ``SYSID_MAV_TYPE`` (whole numbers, read-only): the identity.
   Changing it under a connected ground station would make it lose the vehicle; it comes from
   the configuration.
-- ``DEV_DUAL_ANTENNA`` (0/1), ``DEV_SILENT_TMO`` (s): [device].
+- ``DEV_DUAL_ANTENNA`` (0/1), ``DEV_SILENT_TMO`` (s), ``DEV_ATT_BASE`` (0 primary, 1 vertical:
+  ``attitude_base``): [device].
 - ``CAL_POLL_RATE`` (Hz), ``CAL_TIMEOUT`` (s): [magcal].
 """
 
@@ -44,7 +45,7 @@ from navbridge.config import HEARTBEAT_MIN_HZ
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.magcal import MagCalMachine
-from navbridge.mavlink.translate import MAX_RATE_HZ, Translator
+from navbridge.mavlink.translate import ATTITUDE_BASES, MAX_RATE_HZ, Translator
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 
@@ -167,6 +168,7 @@ RATE_PARAMS = (
     ("RATE_GPS_RAW", "gps_raw_int"),
     ("RATE_ALTITUDE", "altitude"),
     ("RATE_ATT_QUAT", "attitude_quaternion"),
+    ("RATE_AHRS2", "ahrs2"),
     ("RATE_PRESSURE", "scaled_pressure"),
     ("RATE_HEARTBEAT", "heartbeat"),
     ("RATE_SYS_STATUS", "sys_status"),
@@ -212,6 +214,9 @@ def bridge_params(
     def set_silent(v: float) -> None:
         translator.silent_timeout = v
 
+    def set_base(v: float) -> None:
+        translator.attitude_base = ATTITUDE_BASES[int(v)]
+
     def set_poll(v: float) -> None:
         magcal.poll_rate = v
 
@@ -224,7 +229,15 @@ def bridge_params(
         Param("SYSID_MAV_TYPE", True, lambda: identity.mav_type),
         Param("DEV_DUAL_ANTENNA", True, lambda: int(translator.dual_antenna), set_dual, 0, 1),
         Param("DEV_SILENT_TMO", False, lambda: translator.silent_timeout, set_silent, 0.1, 60),
+        Param(
+            "DEV_ATT_BASE",
+            True,
+            lambda: ATTITUDE_BASES.index(translator.attitude_base),
+            set_base,
+            0,
+            len(ATTITUDE_BASES) - 1,
+        ),
         Param("CAL_POLL_RATE", False, lambda: magcal.poll_rate, set_poll, 0.1, 50),
-        Param("CAL_TIMEOUT", False, lambda: magcal.timeout, set_timeout, 0.5, 3600),
+        Param("CAL_TIMEOUT", False, lambda: magcal.timeout, set_timeout, 0.5, 60),
     ]
     return ParamSet(params)
