@@ -41,7 +41,7 @@ from navbridge.sim.device import hover_base
 
 BOOT = 1000.0
 UNIX = 1.75e9
-EVERY = math.inf
+EVERY = "frame"  # with every frame, as the configuration says it
 
 # A tail-sitter in forward flight, banked: the unit's own base, and the hover base the unit
 # reports beside it (its axes pitched 90 degrees nose down, as the simulator makes it).
@@ -61,7 +61,7 @@ BOTH = dict(
 )
 
 
-def translator(base: str = "primary", **rates: float) -> Translator:
+def translator(base: str = "primary", **rates: float | str) -> Translator:
     rates.setdefault("attitude_quaternion", EVERY)
     rates.setdefault("ahrs2", EVERY)
     cfg = MavlinkConfig(rates=RatesConfig(**rates))
