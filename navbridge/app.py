@@ -23,9 +23,9 @@ import logging
 import math
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 from navbridge.adapters.notify import Notifier
 from navbridge.adapters.serial import SerialLink
@@ -57,6 +57,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("navbridge")
 
+T = TypeVar("T")
+
 # The pace at which a replay (tools/replay.py) ticks the bridge on the capture's clock, which
 # the scheduler's real-time sleeps cannot follow at other speeds.
 TICK_INTERVAL = 0.05
@@ -65,6 +67,8 @@ HEALTH_INTERVAL = 1.0
 # ... or up to this much sooner, so that it rides on a wake-up that comes for other work (the
 # heartbeat's) instead of costing one of its own.
 HEALTH_EARLY = 0.25
+# A stop waits this long at most for the calibration's cancel to reach the device.
+STOP_DRAIN = 2.0
 # Sleeps end this much after the deadline: an event loop's timers may fire a little early
 # (uvloop's count whole milliseconds), and a wake-up just short of a deadline is one wasted.
 WAKE_LATE = 0.001
@@ -254,7 +258,14 @@ class Bridge:
         # The device first: a report that says "autosaved" follows the 0x03 that saved it.
         for action in out.device:
             self.serial.write(encode_magcal_command(action))
+        self._log_magcal()
         self.send(out.messages)
+
+    def _log_magcal(self) -> None:
+        # On the event, before the ground stations hear of it: the journal is never behind.
+        change = self.health.magcal_change()
+        if change is not None:
+            log.log(*change)
 
     def tick(self) -> None:
         """The periodic work due now; any moment will do (each part sends nothing early)."""
@@ -330,6 +341,7 @@ class Bridge:
             # A rate (REQUEST_DATA_STREAM too, which has no answer), a timeout or a calibration
             # may have changed: the deadlines with them.
             self._reschedule()
+            self._log_magcal()
             if answer is None:
                 continue
             for action in answer.device:
@@ -424,9 +436,16 @@ class Bridge:
             due = max(due + interval, now)
             await asyncio.sleep(due - now)
 
-    async def run(self, stop: asyncio.Event, notifier: Notifier | None = None) -> None:
-        """Run until ``stop`` is set; endpoints must be open."""
+    async def run(
+        self,
+        stop: asyncio.Event,
+        notifier: Notifier | None = None,
+        hurry: asyncio.Event | None = None,
+    ) -> None:
+        """Run until ``stop`` is set; endpoints must be open. The stop's bounded waits (the
+        calibration's cancel, MQTT's goodbye) are cut short when ``hurry`` is set."""
         notifier = notifier or Notifier({})
+        hurry = hurry or asyncio.Event()
         async with asyncio.TaskGroup() as tg:
             tasks = [
                 tg.create_task(self.serial.run()),
@@ -434,16 +453,45 @@ class Bridge:
             ]
             if notifier.watchdog_interval is not None:
                 tasks.append(tg.create_task(self._watchdog(notifier, notifier.watchdog_interval)))
+            mqtt_task = None
             if self.mqtt is not None:
-                # Not cancelled below: stop() lets it publish status offline first (bounded).
-                tg.create_task(self.mqtt.run())
+                # Not cancelled with the others: stop() lets it publish status offline first.
+                mqtt_task = tg.create_task(self.mqtt.run())
             await stop.wait()
-            # First: systemd then knows a slow MQTT goodbye below is a stop, not a hang.
+            # First: systemd then knows a slow goodbye below is a stop, not a hang.
             notifier.stopping()
+            cancelling = self._stop_calibration()
             if self.mqtt is not None:
+                await asyncio.sleep(0)  # the calibration's new state goes to MQTT before offline
                 self.mqtt.stop()
+            if cancelling:
+                drained = await _unless(hurry, self.serial.drain(STOP_DRAIN))
+                if drained:
+                    log.info("compass calibration cancelled on the device")
+                else:
+                    log.warning(
+                        "%s: the calibration's cancel did not reach the device", self.serial.port
+                    )
             for task in tasks:
                 task.cancel()
+            if mqtt_task is not None:
+                await _unless(hurry, asyncio.shield(mqtt_task))
+                mqtt_task.cancel()
+
+    def _stop_calibration(self) -> bool:
+        """The device's cancel for a calibration under way; whether one was written."""
+        out = self.magcal.stop()
+        if not out.device:
+            return False
+        written = all(self.serial.write(encode_magcal_command(a)) for a in out.device)
+        self._log_magcal()
+        self.send(out.messages)
+        if not written:
+            log.warning(
+                "%s: not open: the compass calibration under way cannot be cancelled",
+                self.serial.port,
+            )
+        return written
 
 
 class _Housekeeping:
@@ -475,6 +523,21 @@ class _Housekeeping:
         if summary_interval and now - self.last_summary >= summary_interval:
             log.info("%s", bridge.summary_line())
             self.last_summary = now
+
+
+async def _unless(hurry: asyncio.Event, aw: Awaitable[T]) -> T | None:
+    """``aw``'s result, or None (``aw`` cancelled) as soon as ``hurry`` is set."""
+    task = asyncio.ensure_future(aw)
+    hurried = asyncio.ensure_future(hurry.wait())
+    try:
+        await asyncio.wait({task, hurried}, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        hurried.cancel()
+        if not task.done():
+            task.cancel()
+    if task.done() and not task.cancelled():
+        return task.result()
+    return None
 
 
 def _parser() -> mavlink.MAVLink:
@@ -522,7 +585,8 @@ async def open_metrics(bridge: Bridge) -> MetricsServer | None:
 async def run_daemon(
     config: Config, simulate: SimulatorOptions | None = None, tools: RunTools | None = None
 ) -> int:
-    """The whole daemon until SIGTERM/SIGINT; returns the exit status.
+    """The whole daemon until SIGTERM/SIGINT; returns the exit status: 0, or 128 + the
+    signal when a second one cut the stop short. SIGHUP reloads (:func:`_reload`).
 
     ``simulate``: options for a built-in simulated device (navbridge.sim.serve), which then
     takes the place of the serial port, on a real pseudo-terminal. ``tools``: a recorder, a
@@ -531,8 +595,34 @@ async def run_daemon(
     """
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
+    hurry = asyncio.Event()
+    status = 0
+
+    def on_stop(sig: signal.Signals) -> None:
+        nonlocal status
+        if not stop.is_set():
+            log.info("%s: stopping", sig.name)
+            stop.set()
+        elif not hurry.is_set():
+            # An impatient second Ctrl-C: the stop's waits are cut short, and the status
+            # (128 + the signal, as a shell reports one) says the stop was.
+            log.warning("%s again: stopping at once", sig.name)
+            hurry.set()
+            status = 128 + sig
+
+    def on_hangup() -> None:
+        if stop.is_set():
+            log.info("SIGHUP: stopping: nothing is reloaded")
+            return  # the files are being closed, none are to be opened
+        notifier.notify("RELOADING=1")
+        _reload(tools)
+        notifier.ready(bridge.status_text())
+
+    notifier = Notifier()
     for sig in (signal.SIGTERM, signal.SIGINT):
-        loop.add_signal_handler(sig, stop.set)
+        loop.add_signal_handler(sig, on_stop, sig)
+    # Until the bridge is built there is nothing to reload: a SIGHUP is said and ignored.
+    loop.add_signal_handler(signal.SIGHUP, log.info, "SIGHUP: starting: nothing to reload yet")
 
     sim_task: asyncio.Task | None = None
     if simulate is not None:
@@ -543,7 +633,7 @@ async def run_daemon(
         log.info("simulated NAV device on %s", port)
 
     bridge = tools.bridge(config, stop) if tools is not None else Bridge(config)
-    notifier = Notifier()
+    loop.add_signal_handler(signal.SIGHUP, on_hangup)
     metrics: MetricsServer | None = None
     try:
         await bridge.open_endpoints()
@@ -565,7 +655,7 @@ async def run_daemon(
         # instead of stalling a frame for milliseconds.
         gc.freeze()
         notifier.ready(bridge.status_text())
-        await bridge.run(stop, notifier)
+        await bridge.run(stop, notifier, hurry)
     finally:
         if metrics is not None:
             metrics.close()
@@ -578,4 +668,12 @@ async def run_daemon(
             with contextlib.suppress(asyncio.CancelledError):
                 await sim_task
     log.info("navbridge stopped")
-    return 0
+    return status
+
+
+def _reload(tools: RunTools | None) -> None:
+    """SIGHUP (``systemctl reload``): what can change without a stop, which is the recording
+    files; the configuration is read at start only."""
+    reopened = tools.reopen() if tools is not None else False
+    what = "new recording files" if reopened else "nothing to reload (no [record])"
+    log.info("SIGHUP: %s; a changed configuration needs a restart", what)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -194,6 +195,8 @@ def setup_logging(level: str) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    # SIGHUP reloads once the daemon runs (app.run_daemon); until then it must not kill it.
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
     config = _config_for_run(args)
     tools = run_tools(args, config)  # the capture to replay is read (and checked) here
     from navbridge.app import StartupError, run_daemon
@@ -225,6 +228,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except StartupError as exc:
         print(f"navbridge: {exc}", file=sys.stderr)
         return EX_CONFIG
+    finally:
+        # The daemon has stopped and its loop's handlers are gone: a late signal (a second
+        # Ctrl-C) must not turn the exit status into death by that signal.
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def _cmd_check_config(args: argparse.Namespace) -> int:

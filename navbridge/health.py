@@ -2,7 +2,7 @@
 change of state, and the periodic one-line summary for the journal.
 
 No I/O and no clock: it reads the bridge's counters and summaries and is given the time. Nothing
-here runs per frame; the bridge calls it about once a second.
+here runs per frame; the bridge calls it about once a second, and on calibration events.
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ class _State:
 
     device: str  # waiting, open, streaming, silent
     fix: int | None
-    magcal: str
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,6 +45,7 @@ class Health:
     def __init__(self, bridge: Bridge) -> None:
         self.bridge = bridge
         self._state: _State | None = None
+        self._magcal = bridge.magcal.state.value
         self._mark: tuple[float, _Counters] | None = None
 
     def _device_state(self) -> str:
@@ -89,7 +89,7 @@ class Health:
         s = bridge.translator.summary
         device = self._device_state()
         fix = s["fix_type"] if device == "streaming" else None
-        state = _State(device, fix, bridge.magcal.state.value)
+        state = _State(device, fix)
         before, self._state = self._state, state
         if before is None:
             return []
@@ -106,10 +106,20 @@ class Health:
             # Losing a 3D fix is what a user wants to find in the journal afterwards.
             level = logging.WARNING if state.fix < 3 <= (before.fix or 0) else logging.INFO
             out.append((level, f"GPS: {name}, {s['satellites']} satellites"))
-        if state.magcal != before.magcal:
-            level = logging.WARNING if state.magcal == "failed" else logging.INFO
-            out.append((level, f"compass calibration: {state.magcal}"))
         return out
+
+    def magcal_change(self) -> tuple[int, str] | None:
+        """(log level, line) when the calibration's state changed since the last call.
+
+        Asked by the bridge as the calibration moves (a command, an 0xA1, a poll's timeout),
+        not on the periodic look at the state: the journal's line then comes with the event,
+        not a second later than the ground station's report."""
+        state = self.bridge.magcal.state.value
+        if state == self._magcal:
+            return None
+        self._magcal = state
+        level = logging.WARNING if state == "failed" else logging.INFO
+        return level, f"compass calibration: {state}"
 
     def _counters(self) -> _Counters:
         bridge = self.bridge

@@ -621,7 +621,8 @@ def nav50(t0: float, durations: Sequence[float], fail: Sequence[bool] = (False,)
 def test_nav50_mask_zero_follows_the_device() -> None:
     b = Bench()
     b.cmd(START, 0, 0, 1, 0)
-    assert b.m.summary["mask"] == 0b001  # until the device says
+    # Not known until the device says: no guess (compass 0) that reads as the real thing.
+    assert (b.m.summary["mask"], b.m.summary["compasses"]) == (None, [])
     b.run(3.0, nav50(0.0, (4.0, 5.0, 6.0)))
     assert b.m.summary["mask"] == 0b111
     # Three progress messages per frame, each compass once.

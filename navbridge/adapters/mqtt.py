@@ -248,7 +248,12 @@ class MqttLink:
                     )
                     state = "up"
                     await self._session(client)
-                    # A clean stop: offline, retained, then a graceful disconnect (no will).
+                    # A clean stop: the calibration's last state (a stop cancels one under
+                    # way), then offline, retained, then a graceful disconnect (no will).
+                    if (magcal := self._magcal) is not None:
+                        self._magcal = None
+                        await client.publish(self.topics.magcal, magcal, qos=STATE_QOS, retain=True)
+                        self.stats.published += 1
                     await client.publish(
                         self.topics.status, self._offline, qos=STATE_QOS, retain=True
                     )

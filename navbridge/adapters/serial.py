@@ -25,9 +25,13 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import contextlib
+import fcntl
 import logging
 import os
 import select
+import struct
+import termios
 import urllib.parse
 from collections.abc import Callable
 
@@ -42,6 +46,8 @@ _READ_SIZE = 4096
 MAX_PENDING_WRITE = 4096
 # Reads in a row that return nothing from a port that has not hung up (see readable()).
 MAX_EMPTY_READS = 1000
+# How often drain() looks whether the written bytes have gone.
+_DRAIN_POLL = 0.01
 
 
 class _Protocol(asyncio.Protocol):
@@ -100,6 +106,23 @@ class _FdWriter:
         if not self._buf:
             self._loop.remove_writer(self._fd)
 
+    def unsent(self) -> int:
+        """Bytes written and not yet on the line: ours, and the kernel's output queue."""
+        try:
+            queued = struct.unpack("i", fcntl.ioctl(self._fd, termios.TIOCOUTQ, b"\0" * 4))[0]
+        except OSError:
+            queued = 0  # not a tty (or gone): nothing the kernel still holds for it
+        return len(self._buf) + queued
+
+    def discard(self) -> None:
+        """Forget what has not gone, ours and the kernel's: a close then cannot wait for it
+        (a tty's close waits up to its closing_wait, 30 s, for output that does not drain)."""
+        if self._buf:
+            self._loop.remove_writer(self._fd)
+            self._buf.clear()
+        with contextlib.suppress(OSError, termios.error):
+            termios.tcflush(self._fd, termios.TCOFLUSH)
+
     def close(self) -> None:
         if self._buf:
             self._loop.remove_writer(self._fd)
@@ -123,6 +146,9 @@ class SerialLink:
         self._on_data = on_data
         self._on_connected = on_connected
         self._write: Callable[[bytes], bool] | None = None
+        # The open session's bytes not yet on the line, and how to forget them (drain()).
+        self._unsent: Callable[[], int] | None = None
+        self._discard: Callable[[], None] = lambda: None
         self._apply_baud: Callable[[int], None] | None = None
         self.connected = False
         self.connects = 0  # successful opens, for status displays
@@ -142,6 +168,23 @@ class SerialLink:
             self.writes_overflowed += 1
             return False
         self.bytes_written += len(data)
+        return True
+
+    async def drain(self, timeout: float) -> bool:
+        """Wait until what was written has gone to the device, for at most ``timeout`` s;
+        whether it went. What has not gone by then is discarded: a port that does not take
+        its input (a wedged unit, flow control held) must not hold up a stop."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout
+        try:
+            while (unsent := self._unsent) is not None and unsent() > 0:
+                if loop.time() >= deadline:
+                    self._discard()
+                    return False
+                await asyncio.sleep(_DRAIN_POLL)
+        except asyncio.CancelledError:  # a stop in a hurry: nothing more is waited for
+            self._discard()
+            raise
         return True
 
     def set_baud(self, baud: int) -> None:
@@ -237,6 +280,8 @@ class SerialLink:
 
         fd_writer = _FdWriter(loop, fd, MAX_PENDING_WRITE)
         self._write = fd_writer.write
+        self._unsent = fd_writer.unsent
+        self._discard = fd_writer.discard
 
         def apply_baud(baud: int) -> None:
             port.baudrate = baud
@@ -279,6 +324,8 @@ class SerialLink:
             return True
 
         self._write = write
+        self._unsent = transport.get_write_buffer_size
+        self._discard = transport.abort
 
         def apply_baud(baud: int) -> None:
             transport.serial.baudrate = baud
@@ -333,6 +380,8 @@ class SerialLink:
             port.baudrate = baud
 
         self._write = write
+        # A write stuck in the writer thread cannot be taken back: drain() gives up on it.
+        self._unsent = lambda: pending[0]
         self._apply_baud = apply_baud
         self._up()
         try:
@@ -352,6 +401,8 @@ class SerialLink:
 
     def _down(self) -> None:
         self._write = None
+        self._unsent = None
+        self._discard = lambda: None
         self._apply_baud = None
         if self.connected:
             self.connected = False

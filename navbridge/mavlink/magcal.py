@@ -91,6 +91,11 @@ CANCEL
     "cancelled" state follow only when something was cancelled: a calibration waiting or running,
     or a successful result awaiting acceptance (which is discarded, so a later ACCEPT is DENIED).
 
+Bridge stopping
+    :meth:`MagCalMachine.stop` (SIGTERM, SIGINT): a calibration waiting or running gets 0x02
+    and a NOTICE, as a CANCEL would, since nothing would poll it or report its result. A
+    finished result awaiting ACCEPT is left alone: the device is no longer calibrating.
+
 Silent device
     No 0xA1 for config.timeout seconds since the 0x01 or the last 0xA1 ends the calibration as
     failed: polls stop, 0x02 goes out (a device whose answers are lost may still be calibrating
@@ -247,6 +252,7 @@ class _Calibration:
     start_at: float  # when the first 0x01 is due
     attempt: int = 0  # attempts started (a resent 0x01 is not a new one)
     device_mask: int = 0  # the device's cal_mask bits seen since the start
+    heard: bool = False  # an 0xA1 since the start: a mask of 0 is known from then on
     started_at: float | None = None  # the attempt's 0x01, the anchor of its polls
     start_sent_at: float = 0.0  # the latest 0x01, resent or not
     starts_resent: int = 0
@@ -338,6 +344,7 @@ class MagCalMachine:
         if self._state is not State.RUNNING or cal is None:
             return out
         cal.last_heard = now
+        cal.heard = True
         if not cal.requested_mask:
             for struct in status.compasses:
                 cal.device_mask |= struct.cal_mask & _SLOT_BITS
@@ -441,6 +448,16 @@ class MagCalMachine:
             self._fire(Event.CANCEL)
             out.messages.append(_text(_NOTICE, "Compass calibration cancelled"))
         return ACCEPTED
+
+    def stop(self) -> MagCalOutput:
+        """The bridge is stopping: a calibration waiting or running is cancelled (0x02), since
+        no one would be left to poll it, see its result or accept it. Nothing otherwise."""
+        out = MagCalOutput()
+        if self._state in (State.WAITING, State.RUNNING):
+            out.device.append(MagCalAction.CANCEL)
+            self._fire(Event.CANCEL)
+            out.messages.append(_text(_NOTICE, "Compass calibration cancelled: bridge stops"))
+        return out
 
     # -- steps -------------------------------------------------------------------------------
 
@@ -548,9 +565,12 @@ class MagCalMachine:
             "device_at": self._device_at,
         }
         if cal is not None:
-            compasses = cal.in_mask()
+            # START's mask 0 is the device's to say: until its first 0xA1 neither the mask nor
+            # the compasses are known, and a guess (compass 0) would read as the real thing.
+            known = bool(cal.requested_mask) or cal.heard
+            compasses = cal.in_mask() if known else []
             summary.update(
-                mask=cal.mask,
+                mask=cal.mask if known else None,
                 retry=cal.retry,
                 autosave=cal.autosave,
                 saved=bool(compasses) and all(c.saved for c in compasses),

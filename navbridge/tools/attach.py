@@ -88,6 +88,14 @@ class RunTools:
             raise ToolError(f"{name}: {exc.strerror or exc}", EX_CANTCREAT) from None
         return bridge
 
+    def reopen(self) -> bool:
+        """Go on recording in new files (SIGHUP); whether there is a recording to do so."""
+        if self.recorder is not None:
+            self.recorder.reopen()
+        if self.tlog_writer is not None:
+            self.tlog_writer.reopen()
+        return self.recorder is not None or self.tlog_writer is not None
+
     def close(self) -> None:
         if self.recorder is not None:
             self.recorder.close()

@@ -85,6 +85,16 @@ class Recorder:
         self._size += len(records)
         self.bytes_recorded += len(data)
 
+    def reopen(self) -> None:
+        """Go on in the next free file (SIGHUP), also after a failure stopped the recording
+        (a disk that was full and has room again)."""
+        self.close()
+        self.failed = False
+        try:
+            self._open()
+        except OSError as exc:
+            self._fail(exc)
+
     def _fail(self, exc: OSError) -> None:
         """Stop recording after a failed write or open, in one line; never raise."""
         path = self.files[-1] if self.files else self.path

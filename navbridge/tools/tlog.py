@@ -79,6 +79,15 @@ class TlogWriter:
         except OSError as exc:
             self._fail(exc)
 
+    def reopen(self) -> None:
+        """Go on in the next free file (SIGHUP), also after a failure stopped the log."""
+        self.close()
+        self.failed = False
+        try:
+            self._open()
+        except OSError as exc:
+            self._fail(exc)
+
     def _fail(self, exc: OSError) -> None:
         """Stop the log after a failed write or open, in one line; never raise."""
         log.error("%s: %s: telemetry log stopped", exc.filename or self.path, exc.strerror or exc)

@@ -1,0 +1,166 @@
+"""Signals end to end: the real daemon on a real pty, pymavlink as the ground station.
+
+SIGTERM and SIGINT stop the daemon with the unit's calibration cancelled; SIGHUP reloads (new
+recording files) and never kills; a second SIGINT cuts a slow stop short with a status.
+"""
+
+from __future__ import annotations
+
+import signal
+import termios
+import time
+
+import pytest
+from helpers import Daemon, until_flowing, wait_for
+
+from navbridge.nav.encoder import encode_magcal_command
+from navbridge.nav.frames import MagCalAction
+from navbridge.tools.capture import HEADER_SIZE
+
+START, CANCEL = 42424, 42426  # MAV_CMD_DO_{START,CANCEL}_MAG_CAL
+START_FRAME = encode_magcal_command(MagCalAction.START)
+CANCEL_FRAME = encode_magcal_command(MagCalAction.CANCEL)
+assert CANCEL_FRAME == bytes.fromhex("eb9007cc025002")
+
+
+@pytest.fixture
+def config(tmp_path):
+    # A device that never answers a poll does not end the calibration before the test acts.
+    path = tmp_path / "navbridge.toml"
+    path.write_text("[magcal]\ntimeout = 600\n")
+    return path
+
+
+def run(start_daemon, device, port, config, *extra) -> Daemon:
+    args = ["run", "--config", str(config), "--serial", device.path]
+    return start_daemon(*args, "--out", f"udp:127.0.0.1:{port}", *extra)
+
+
+def wait_log(d: Daemon, text: str, timeout: float = 15.0) -> None:
+    deadline = time.monotonic() + timeout
+    while text not in d.log:
+        assert time.monotonic() < deadline, f"{text!r} never in the log:\n{d.log}"
+        assert d.proc.poll() is None, f"exited {d.proc.returncode} before {text!r}:\n{d.log}"
+        time.sleep(0.05)
+
+
+def start_calibration(conn, device, delay: float = 0.0) -> None:
+    """START from the ground station, acknowledged; without a delay, its 0x01 on the line."""
+    conn.mav.command_long_send(1, 1, START, 0, 0, 0, 0, delay, 0, 0, 0)
+    ack = wait_for(conn, "COMMAND_ACK", condition=lambda m: m.command == START)
+    assert ack.result == 0
+    if delay == 0:
+        deadline = time.monotonic() + 10
+        while START_FRAME not in device.received:
+            assert time.monotonic() < deadline, device.received
+            device.read_available()
+            time.sleep(0.02)
+    device.read_available()
+    device.received.clear()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("state", ["running", "waiting"])
+def test_a_stop_during_a_calibration_cancels_it_on_the_device(
+    start_daemon, device, gcs, config, sig, state
+):
+    conn, port = gcs
+    d = run(start_daemon, device, port, config)
+    until_flowing(conn, device)
+    # "waiting": a START with a 60 s delay (p4), whose 0x01 has not gone yet.
+    start_calibration(conn, device, delay=60.0 if state == "waiting" else 0.0)
+    assert d.stop(sig) == 0
+    device.read_available()  # what the daemon wrote before it exited
+    assert CANCEL_FRAME in device.received, device.received
+    log = d.log
+    assert "compass calibration: cancelled" in log
+    assert "compass calibration cancelled on the device" in log
+    assert "Traceback" not in log
+
+
+def test_a_stop_with_no_calibration_sends_nothing(start_daemon, device, gcs, config):
+    conn, port = gcs
+    d = run(start_daemon, device, port, config)
+    until_flowing(conn, device)
+    device.read_available()
+    device.received.clear()
+    assert d.stop() == 0
+    device.read_available()
+    assert bytes(device.received) == b""
+
+
+def test_a_port_that_takes_nothing_cannot_hold_up_the_stop(start_daemon, device, gcs, config):
+    conn, port = gcs
+    d = run(start_daemon, device, port, config)
+    until_flowing(conn, device)
+    start_calibration(conn, device)
+    # Output stopped on the tty (as flow control held by a wedged unit): writes wait forever.
+    termios.tcflow(device.slave, termios.TCOOFF)
+    assert d.stop() == 0  # Daemon.stop kills it (-9) if it has not exited in 10 s
+    log = d.log
+    assert "the calibration's cancel did not reach the device" in log
+    assert "Traceback" not in log
+
+
+def test_sighup_reloads_the_recording_and_the_daemon_goes_on(
+    start_daemon, device, gcs, config, tmp_path
+):
+    conn, port = gcs
+    capture, tlog = tmp_path / "nav.navcap", tmp_path / "nav.tlog"
+    d = run(start_daemon, device, port, config, "--record", str(capture), "--tlog", str(tlog))
+    until_flowing(conn, device)
+    d.proc.send_signal(signal.SIGHUP)
+    wait_log(d, "SIGHUP: new recording files")
+    assert d.proc.poll() is None
+    # Recording and bridging go on: in the next free files, and to the ground station.
+    assert (tmp_path / "nav.1.navcap").exists() and (tmp_path / "nav.1.tlog").exists()
+    until_flowing(conn, device)
+    wait_for(conn, "HEARTBEAT")
+    assert d.stop() == 0
+    assert (tmp_path / "nav.1.navcap").stat().st_size > HEADER_SIZE  # frames after the reload
+    assert (tmp_path / "nav.1.tlog").stat().st_size > 0
+    assert "Traceback" not in d.log
+
+
+def test_sighup_without_a_recording_is_said_and_changes_nothing(
+    start_daemon, device, gcs, config
+):
+    conn, port = gcs
+    d = run(start_daemon, device, port, config)
+    until_flowing(conn, device)
+    d.proc.send_signal(signal.SIGHUP)
+    wait_log(d, "SIGHUP: nothing to reload")
+    until_flowing(conn, device)
+    assert d.proc.poll() is None
+    assert d.stop() == 0
+
+
+def test_a_second_sigint_cuts_a_slow_stop_short_with_status_130(
+    start_daemon, device, gcs, config
+):
+    conn, port = gcs
+    d = run(start_daemon, device, port, config)
+    until_flowing(conn, device)
+    start_calibration(conn, device)
+    termios.tcflow(device.slave, termios.TCOOFF)  # the stop now waits for the cancel to drain
+    d.proc.send_signal(signal.SIGINT)
+    wait_log(d, "SIGINT: stopping")
+    assert d.stop(signal.SIGINT) == 130
+    log = d.log
+    assert "SIGINT again: stopping at once" in log
+    assert "navbridge stopped" in log
+    assert "Traceback" not in log
+
+
+def test_an_impatient_ctrl_c_never_ends_the_daemon_by_signal(start_daemon, device, gcs, config):
+    conn, port = gcs
+    d = run(start_daemon, device, port, config)
+    until_flowing(conn, device)
+    # Ctrl-C held down: SIGINTs until it has gone, some of them after its event loop has closed.
+    deadline = time.monotonic() + 10
+    while d.proc.poll() is None and time.monotonic() < deadline:
+        d.proc.send_signal(signal.SIGINT)
+        time.sleep(0.002)
+    status = d.stop()
+    assert status in (0, 130), status
+    assert "Traceback" not in d.log
