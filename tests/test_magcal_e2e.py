@@ -281,6 +281,18 @@ def test_failure_without_retry_reports_failed(start_daemon, device, station):
     assert MagCalAction.QUERY not in dev.actions[at_report:]  # polls stopped
 
 
+def test_the_journal_says_failed_before_the_ground_station_hears_it(start_daemon, device, station):
+    conn, port = station
+    with ScriptedDevice(device, fail_pct=30, fail_attempts=1):
+        d = bridge(start_daemon, device, port)
+        port_open(conn)
+        assert command(conn, START, 0, 0, 1) == ACCEPTED
+        (report,) = reports(conn, 1)
+        assert report.cal_status == MAG_CAL_FAILED
+        # Logged on the event, not on the next look at the state a second later.
+        assert "WARNING navbridge: compass calibration: failed" in d.log
+
+
 def test_failure_with_retry_starts_again_and_then_succeeds(start_daemon, device, station):
     conn, port = station
     with ScriptedDevice(device, fail_pct=30, fail_attempts=1) as dev:

@@ -31,7 +31,8 @@ from navbridge.mqtt.payloads import (
     StatusPayload,
     nav_payload,
 )
-from navbridge.nav.frames import DECIDEG, DEG, NAV_LAYOUT
+from navbridge.nav.encoder import encode_magcal_status
+from navbridge.nav.frames import DECIDEG, DEG, NAV_LAYOUT, CompassCalState, MagCalStatus
 
 DEVICE_ID = "unit1"
 BASE = f"navbridge/{DEVICE_ID}"
@@ -282,6 +283,62 @@ async def test_start_on_the_command_topic_sends_0xcc_to_the_device(
         assert r.retain and r.json()["state"] == "cancelled"
     assert "mqtt: magcal start: accepted" in d.log
     no_traceback(d.log)
+
+
+def nav50_status(cal_status: int, pct: int) -> bytes:
+    """An 0xA1 frame of a NAV50 calibrating its three compasses (cal_mask 0b111)."""
+    structs = tuple(
+        CompassCalState(0.0, 0.0, 1.0, i, 0b111, cal_status, 1, pct, bytes(10)) for i in range(3)
+    )
+    return encode_magcal_status(MagCalStatus(structs))  # type: ignore[arg-type]
+
+
+async def test_magcal_shows_no_mask_until_the_device_says_which(
+    start_daemon, device, broker, config_file
+) -> None:
+    d = run(start_daemon, device, broker, config_file)
+    async with Subscriber(broker.port, f"{BASE}/#") as sub:
+        await sub.wait_for(STATUS, online)
+        async with feeding(device):  # the port is open once frames come back as nav
+            await sub.wait_for(NAV)
+        mark = sub.mark()
+        await sub.publish(CMD, "start")  # mask 0: every compass the device calibrates
+        await read_device_until(device, START_FRAME)
+        first = await sub.wait_for(MAGCAL, lambda r: r.json()["state"] == "running", since=mark)
+        assert (first.json()["mask"], first.json()["compasses"]) == (None, [])
+        device.write(nav50_status(2, 10))  # running step one, compasses 0-2
+        known = await sub.wait_for(MAGCAL, lambda r: r.json()["mask"] is not None, since=mark)
+        assert known.json()["mask"] == 0b111
+        assert [c["id"] for c in known.json()["compasses"]] == [0, 1, 2]
+        shown = [r.json()["mask"] for r in sub.received[mark:] if r.topic == MAGCAL]
+        assert 1 not in shown, shown  # never a guess of compass 0 alone
+    no_traceback(d.log)
+
+
+async def test_a_stop_cancels_an_mqtt_calibration_and_says_so(
+    start_daemon, device, broker, config_file
+) -> None:
+    d = run(start_daemon, device, broker, config_file)
+    async with Subscriber(broker.port, f"{BASE}/#") as sub:
+        await sub.wait_for(STATUS, online)
+        async with feeding(device):
+            await sub.wait_for(NAV)
+            await sub.publish(CMD, "start")
+            await read_device_until(device, START_FRAME)
+            await sub.wait_for(MAGCAL, lambda r: r.json()["state"] == "running")
+            mark = sub.mark()
+            device.received.clear()
+            assert d.stop(signal.SIGTERM) == 0
+        await read_device_until(device, CANCEL_FRAME)  # the unit stops calibrating
+        cancelled = await sub.wait_for(
+            MAGCAL, lambda r: r.json()["state"] == "cancelled", since=mark
+        )
+        gone = await sub.wait_for(STATUS, offline, since=mark)
+        assert sub.received.index(cancelled) < sub.received.index(gone)
+    async with Subscriber(broker.port, MAGCAL) as later:  # no stale "running" left retained
+        r = await later.wait_for(MAGCAL)
+        assert r.retain and r.json()["state"] == "cancelled"
+    no_traceback(d.log_path.read_text())
 
 
 async def test_garbage_on_the_command_topic_is_ignored(

@@ -19,8 +19,8 @@ from navbridge.tools.capture import HEADER_SIZE
 
 START, CANCEL = 42424, 42426  # MAV_CMD_DO_{START,CANCEL}_MAG_CAL
 START_FRAME = encode_magcal_command(MagCalAction.START)
-CANCEL_FRAME = encode_magcal_command(MagCalAction.CANCEL)
-assert CANCEL_FRAME == bytes.fromhex("eb9007cc025002")
+CANCEL_FRAME = bytes.fromhex("eb9007cc025002")  # 0xCC 02, as the device sees it
+assert encode_magcal_command(MagCalAction.CANCEL) == CANCEL_FRAME
 
 
 @pytest.fixture
@@ -122,9 +122,7 @@ def test_sighup_reloads_the_recording_and_the_daemon_goes_on(
     assert "Traceback" not in d.log
 
 
-def test_sighup_without_a_recording_is_said_and_changes_nothing(
-    start_daemon, device, gcs, config
-):
+def test_sighup_without_a_recording_is_said_and_changes_nothing(start_daemon, device, gcs, config):
     conn, port = gcs
     d = run(start_daemon, device, port, config)
     until_flowing(conn, device)
@@ -135,9 +133,7 @@ def test_sighup_without_a_recording_is_said_and_changes_nothing(
     assert d.stop() == 0
 
 
-def test_a_second_sigint_cuts_a_slow_stop_short_with_status_130(
-    start_daemon, device, gcs, config
-):
+def test_a_second_sigint_cuts_a_slow_stop_short_with_status_130(start_daemon, device, gcs, config):
     conn, port = gcs
     d = run(start_daemon, device, port, config)
     until_flowing(conn, device)

@@ -85,6 +85,10 @@ def test_unit_is_what_the_daemon_expects():
     assert "PrivateDevices" not in s  # it would hide the serial ports
     assert s["SupplementaryGroups"] == ["dialout"]
     assert "ExecStartPre" not in s  # its exit 78 would not stop the restarts
+    # `systemctl reload` is the daemon's SIGHUP (a reload, never a death: test_signals_e2e),
+    # and the status of a stop cut short by a second signal is not a failure to restart.
+    assert s["ExecReload"] == ["/bin/kill -HUP $MAINPID"]
+    assert s["SuccessExitStatus"] == ["130 143"]
 
 
 # -- the udev rule ---------------------------------------------------------------------------
