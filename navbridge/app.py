@@ -620,9 +620,9 @@ async def run_daemon(
 
     notifier = Notifier()
     for sig in (signal.SIGTERM, signal.SIGINT):
-        loop.add_signal_handler(sig, on_stop, sig)
+        _on_signal(loop, sig, on_stop, sig)
     # Until the bridge is built there is nothing to reload: a SIGHUP is said and ignored.
-    loop.add_signal_handler(signal.SIGHUP, log.info, "SIGHUP: starting: nothing to reload yet")
+    _on_signal(loop, signal.SIGHUP, log.info, "SIGHUP: starting: nothing to reload yet")
 
     sim_task: asyncio.Task | None = None
     if simulate is not None:
@@ -633,7 +633,7 @@ async def run_daemon(
         log.info("simulated NAV device on %s", port)
 
     bridge = tools.bridge(config, stop) if tools is not None else Bridge(config)
-    loop.add_signal_handler(signal.SIGHUP, on_hangup)
+    _on_signal(loop, signal.SIGHUP, on_hangup)
     metrics: MetricsServer | None = None
     try:
         await bridge.open_endpoints()
@@ -657,6 +657,9 @@ async def run_daemon(
         notifier.ready(bridge.status_text())
         await bridge.run(stop, notifier, hurry)
     finally:
+        # Stopped: a signal from now on has nothing left to do.
+        for sig in _SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
         if metrics is not None:
             metrics.close()
         bridge.close()
@@ -669,6 +672,20 @@ async def run_daemon(
                 await sim_task
     log.info("navbridge stopped")
     return status
+
+
+_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+
+
+def _on_signal(
+    loop: asyncio.AbstractEventLoop, sig: int, callback: Callable[..., object], *args: object
+) -> None:
+    """``callback(*args)`` on the loop when ``sig`` comes, until run_daemon ignores it.
+
+    Not loop.add_signal_handler: closing the loop closes its wake-up pipe before it puts the
+    default actions back, so a signal in between prints a traceback, and one after kills the
+    process (SIGTERM, SIGHUP) or raises KeyboardInterrupt wherever it lands (SIGINT)."""
+    signal.signal(sig, lambda _signum, _frame: loop.call_soon_threadsafe(callback, *args))
 
 
 def _reload(tools: RunTools | None) -> None:

@@ -229,8 +229,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"navbridge: {exc}", file=sys.stderr)
         return EX_CONFIG
     finally:
-        # The daemon has stopped and its loop's handlers are gone: a late signal (a second
-        # Ctrl-C) must not turn the exit status into death by that signal.
+        # The daemon has stopped (or never started): a late signal, such as a second Ctrl-C,
+        # must not turn the exit status into death by that signal.
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, signal.SIG_IGN)
 

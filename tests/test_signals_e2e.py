@@ -7,18 +7,22 @@ recording files) and never kills; a second SIGINT cuts a slow stop short with a 
 from __future__ import annotations
 
 import signal
+import subprocess
+import sys
 import termios
 import time
 
 import pytest
-from helpers import Daemon, until_flowing, wait_for
+from helpers import REPO, Daemon, Streamer, until_flowing, wait_for
 
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalAction
 from navbridge.tools.capture import HEADER_SIZE
+from navbridge.tools.magcal import EXIT_CANCELLED
 
 START, CANCEL = 42424, 42426  # MAV_CMD_DO_{START,CANCEL}_MAG_CAL
 START_FRAME = encode_magcal_command(MagCalAction.START)
+NAVBRIDGE = (sys.executable, "-m", "navbridge")
 CANCEL_FRAME = bytes.fromhex("eb9007cc025002")  # 0xCC 02, as the device sees it
 assert encode_magcal_command(MagCalAction.CANCEL) == CANCEL_FRAME
 
@@ -76,6 +80,41 @@ def test_a_stop_during_a_calibration_cancels_it_on_the_device(
     assert "compass calibration: cancelled" in log
     assert "compass calibration cancelled on the device" in log
     assert "Traceback" not in log
+
+
+def test_the_magcal_client_hears_that_a_stopping_bridge_cancelled_its_calibration(
+    start_daemon, device, gcs, config
+):
+    conn, port = gcs
+    conn.close()  # the port is the client's: the daemon sends to it
+    d = run(start_daemon, device, port, config)
+    client = subprocess.Popen(
+        [*NAVBRIDGE, "magcal", "start", "--connect", f"udpin:127.0.0.1:{port}"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=REPO,
+    )
+    try:
+        # Frames until the calibration has started: the port is open, the client connected.
+        with Streamer(device):
+            deadline = time.monotonic() + 20
+            while START_FRAME not in device.received:
+                assert time.monotonic() < deadline and client.poll() is None, device.received
+                device.read_available()
+                time.sleep(0.02)
+        device.received.clear()
+        assert d.stop() == 0
+        out, _ = client.communicate(timeout=30)
+    finally:
+        if client.poll() is None:
+            client.kill()
+            client.wait()
+    device.read_available()
+    assert CANCEL_FRAME in device.received
+    assert client.returncode == EXIT_CANCELLED, out
+    assert "Compass calibration cancelled: bridge stops" in out
+    assert "Traceback" not in out
 
 
 def test_a_stop_with_no_calibration_sends_nothing(start_daemon, device, gcs, config):
