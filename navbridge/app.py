@@ -468,7 +468,7 @@ class Bridge:
                 drained = await _unless(hurry, self.serial.drain(STOP_DRAIN))
                 if drained:
                     log.info("compass calibration cancelled on the device")
-                else:
+                elif drained is not None:  # None: not waited for, in a hurry
                     log.warning(
                         "%s: the calibration's cancel did not reach the device", self.serial.port
                     )
@@ -685,7 +685,12 @@ def _on_signal(
     Not loop.add_signal_handler: closing the loop closes its wake-up pipe before it puts the
     default actions back, so a signal in between prints a traceback, and one after kills the
     process (SIGTERM, SIGHUP) or raises KeyboardInterrupt wherever it lands (SIGINT)."""
-    signal.signal(sig, lambda _signum, _frame: loop.call_soon_threadsafe(callback, *args))
+
+    def handler(_signum: int, _frame: object) -> None:
+        if not loop.is_closed():  # a start-up that failed: nothing left to tell
+            loop.call_soon_threadsafe(callback, *args)
+
+    signal.signal(sig, handler)
 
 
 def _reload(tools: RunTools | None) -> None:

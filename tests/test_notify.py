@@ -146,6 +146,24 @@ def test_ready_watchdog_status_stopping(start_daemon, notify_socket, tmp_path):
     assert "navbridge stopped" in daemon.log
 
 
+def test_a_reload_says_reloading_then_ready(start_daemon, notify_socket, tmp_path):
+    # systemctl reload's SIGHUP (ExecReload=): systemd sees the reload begin and end.
+    daemon = start_daemon(
+        "run",
+        "--serial",
+        str(tmp_path / "nav0"),
+        "--out",
+        f"udp:127.0.0.1:{free_udp_port()}",
+        env={"NOTIFY_SOCKET": notify_socket.env},
+    )
+    notify_socket.wait_for(lambda m: "READY=1" in lines(m))
+    daemon.proc.send_signal(signal.SIGHUP)
+    notify_socket.wait_for(lambda m: "RELOADING=1" in lines(m))
+    notify_socket.wait_for(lambda m: "READY=1" in lines(m))
+    assert daemon.stop(signal.SIGTERM) == 0
+    assert "SIGHUP: nothing to reload" in daemon.log
+
+
 def test_bad_config_exits_78_without_ready(start_daemon, notify_socket, tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[serial]\nspeed = 115200\n")

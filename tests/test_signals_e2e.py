@@ -86,8 +86,9 @@ def test_the_magcal_client_hears_that_a_stopping_bridge_cancelled_its_calibratio
     start_daemon, device, gcs, config
 ):
     conn, port = gcs
-    conn.close()  # the port is the client's: the daemon sends to it
     d = run(start_daemon, device, port, config)
+    until_flowing(conn, device)  # the port is open: the client's START reaches the device
+    conn.close()  # the UDP port is the client's from now on
     client = subprocess.Popen(
         [*NAVBRIDGE, "magcal", "start", "--connect", f"udpin:127.0.0.1:{port}"],
         stdout=subprocess.PIPE,
