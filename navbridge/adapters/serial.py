@@ -13,7 +13,10 @@ that hands each chunk to the loop.
 Writes are bounded: a device that does not read its input (a wedged unit, a half-open adapter)
 would otherwise grow that buffer without limit, one command at a time. Beyond
 :data:`MAX_PENDING_WRITE` bytes queued, a write is dropped and counted (``writes_overflowed``);
-the ground station gets no answer from the device and retries, as over a lossy link.
+the ground station gets no answer from the device and retries, as over a lossy link. At a stop,
+:meth:`SerialLink.drain` lets the last command (a calibration's cancel) reach the line, for a
+bounded time, and then discards what is left, so that a port that takes nothing cannot hold up
+the stop.
 
 A device path is locked while it is open (pyserial's ``exclusive``: flock), so a second
 navbridge started on the same port waits, saying why, instead of sharing its bytes. A program
@@ -324,8 +327,8 @@ class SerialLink:
             return True
 
         self._write = write
+        # What has not gone when drain() gives up goes with the transport's close.
         self._unsent = transport.get_write_buffer_size
-        self._discard = transport.abort
 
         def apply_baud(baud: int) -> None:
             transport.serial.baudrate = baud
