@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -294,6 +295,8 @@ def setup_logging(level: str) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    # SIGHUP reloads once the daemon runs (app.run_daemon); until then it must not kill it.
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
     config = _config_for_run(args)
     try:
         return _run(args, config)
@@ -334,6 +337,11 @@ def _run(args: argparse.Namespace, config: Config) -> int:
     except StartupError as exc:
         print(f"navbridge: {exc}", file=sys.stderr)
         return EX_CONFIG
+    finally:
+        # The daemon has stopped (or never started): a late signal, such as a second Ctrl-C,
+        # must not turn the exit status into death by that signal.
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def _cmd_check_config(args: argparse.Namespace) -> int:

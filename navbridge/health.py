@@ -2,7 +2,7 @@
 change of state, and the periodic one-line summary for the journal.
 
 No I/O and no clock: it reads the bridge's counters and summaries and is given the time. Nothing
-here runs per frame; the bridge calls it about once a second.
+here runs per frame; the bridge calls it about once a second, and on calibration events.
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ class _State:
 
     device: str  # waiting, open, streaming, silent
     fix: int | None
-    magcal: str
     attitude: str | None  # the base ATTITUDE reports (None before the first frame)
 
 
@@ -47,6 +46,7 @@ class Health:
     def __init__(self, bridge: Bridge) -> None:
         self.bridge = bridge
         self._state: _State | None = None
+        self._magcal = bridge.magcal.state.value
         self._mark: tuple[float, _Counters] | None = None
 
     def _device_state(self) -> str:
@@ -90,7 +90,7 @@ class Health:
         s = bridge.translator.summary
         device = self._device_state()
         fix = s["fix_type"] if device == "streaming" else None
-        state = _State(device, fix, bridge.magcal.state.value, s["attitude_base"])
+        state = _State(device, fix, s["attitude_base"])
         before, self._state = self._state, state
         if before is None:
             return []
@@ -119,10 +119,20 @@ class Health:
                 )
             elif before.attitude is not None:
                 out.append((logging.INFO, f"attitude: ATTITUDE reports the {wanted} base"))
-        if state.magcal != before.magcal:
-            level = logging.WARNING if state.magcal == "failed" else logging.INFO
-            out.append((level, f"compass calibration: {state.magcal}"))
         return out
+
+    def magcal_change(self) -> tuple[int, str] | None:
+        """(log level, line) when the calibration's state changed since the last call.
+
+        Asked by the bridge as the calibration moves (a command, an 0xA1, a poll's timeout),
+        not on the periodic look at the state: the journal's line then comes with the event,
+        not a second later than the ground station's report."""
+        state = self.bridge.magcal.state.value
+        if state == self._magcal:
+            return None
+        self._magcal = state
+        level = logging.WARNING if state == "failed" else logging.INFO
+        return level, f"compass calibration: {state}"
 
     def _counters(self) -> _Counters:
         bridge = self.bridge
