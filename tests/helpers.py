@@ -82,13 +82,18 @@ class PtyDevice:
     def path(self) -> str:
         return str(self.link)
 
-    def write(self, data: bytes) -> None:
+    def write(self, data: bytes, timeout: float = 10.0) -> None:
+        """Write all of ``data``; an AssertionError when nobody reads the port for ``timeout``
+        seconds (a daemon that exited), rather than a test that waits forever."""
         assert self.master is not None
         view = memoryview(data)
+        deadline = time.monotonic() + timeout
         while view:
             try:
                 n = os.write(self.master, view)
             except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"nobody read the device for {timeout} s") from None
                 time.sleep(0.001)
                 continue
             view = view[n:]
