@@ -19,8 +19,8 @@ Never a command: those are admitted only with a good signature, and authority.py
 Replay protection (``SignedParser.check_signature``): the signature is checked before the
 timestamp, and a stream's timestamp (per link id, system, component) moves only for a verified
 frame. pymavlink's own check updates the stream's timestamp first, so a forged frame with a huge
-timestamp would lock the real sender out, and fill the table. Every stream must also be newer
-than ``floor``: the timestamp the bridge started with, which is after everything it saw or sent
+timestamp would lock the real sender out, and fill the table. Every stream must also be at least
+``floor``: the timestamp the bridge started with, which is after everything it saw or sent
 before a restart (the state is saved every SAVE_INTERVAL, and the start adds twice that as a
 margin). So a frame captured before a restart is never accepted after it, whichever stream it
 belongs to. A ground station's first signed frames after a restart may be refused until it has
@@ -190,7 +190,9 @@ class SignedParser(mavlink.MAVLink):
         stream = (msgbuf[-13], srcSystem, srcComponent)
         last = signing.stream_timestamps.get(stream)
         floor = self.floor_state.floor if self.floor_state is not None else 0
-        if timestamp <= floor:
+        # The floor is our first outgoing timestamp, after everything seen before a restart; a
+        # ground station that took its timestamp from our first frame signs with it exactly.
+        if timestamp < floor:
             return False  # from before this process started: a replay, or a stale sender
         if last is not None:
             if timestamp <= last:
