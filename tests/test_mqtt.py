@@ -427,7 +427,9 @@ async def test_a_flood_of_commands_reaches_the_device_only_as_far_as_the_rate_li
     device.read_available()
     frames = bytes(device.received)
     on_the_line = frames.count(START_FRAME) + frames.count(CANCEL_FRAME)
-    assert 0 < on_the_line <= allowed  # was: one 0xCC frame per publish
+    # Each accepted command is one 0xCC frame; a start the silent pty never answers also times
+    # out (magcal.timeout) into a cancel of the bridge's own. Was: one 0xCC frame per publish.
+    assert 0 < on_the_line <= 2 * allowed
     assert magcal_publishes <= 2 * allowed  # was: thousands, each retained
     assert len(d.log.splitlines()) < 100
     no_traceback(d.log)
