@@ -432,11 +432,21 @@ def test_decimal_scaled_fields_decode_to_their_decimal_value() -> None:
 
 
 def test_a_frame_type_with_another_decode_uses_it() -> None:
-    # The layout's builders are derived from decode: replacing decode replaces them too.
     nav = FROM_DEVICE[NAV_FRAME_ID]
-    assert set(nav.builders) == set(nav.lengths)
     raw = dataclasses.replace(nav, decode=lambda buf, offset, n: bytes(buf[offset : offset + 2]))
-    assert not raw.builders
     data = encode_nav_frame(sample_nav(), 122)
     assert FrameDecoder({NAV_FRAME_ID: raw}).feed(data) == [data[4:6]]
     assert FrameDecoder({NAV_FRAME_ID: raw}).feed(data + data) == [data[4:6]] * 2
+
+
+def test_what_is_left_of_a_read_is_kept_not_the_callers_buffer() -> None:
+    # A read that ends inside a frame: the decoder keeps its own copy of the rest, so a caller
+    # reusing its buffer for the next read loses nothing.
+    data = encode_nav_frame(sample_nav(), 122)
+    chunk = bytearray(data + data[:50])
+    decoder = FrameDecoder()
+    assert len(decoder.feed(chunk)) == 1
+    chunk[:] = bytes(len(chunk))
+    (frame,) = decoder.feed(data[50:])
+    assert frame == FrameDecoder().feed(data)[0]
+    assert decoder.stats.bytes_skipped == 0 and decoder.buffered == 0

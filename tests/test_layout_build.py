@@ -1,4 +1,4 @@
-"""Layout.build: the very object ``cls(*unpack(...))`` gives, for every frame length."""
+"""Layout.build: the declared class made from the unpacked values, for every frame length."""
 
 from __future__ import annotations
 
@@ -31,11 +31,11 @@ def test_build_equals_init(length: int) -> None:
             assert a == b or (a != a and b != b), name
 
 
-def test_navigation_frames_are_built_by_generated_code() -> None:
-    # No silent fallback to the frozen dataclass's __init__, several times slower.
-    for length in (*NAV_LENGTHS, 120, 140):
-        assert NAV_LAYOUT.builder(length).__name__ == "generated_build_NavFrame"
-    assert COMPASS_LAYOUT.builder(0).__name__ == "generated_build_CompassCalState"
+def test_fields_a_short_frame_lacks_are_none() -> None:
+    payload = bytes(NAV_LAYOUT.payload_size(116))
+    frame = NAV_LAYOUT.build(payload, 0, 116)
+    assert (frame.gps_ms, frame.gps_week, frame.pitch2) == (None, None, None)
+    assert NAV_LAYOUT.build(bytes(128), 0, 134).pitch2 == 0.0
 
 
 def test_build_of_an_encoded_frame_is_the_frame() -> None:
@@ -63,7 +63,6 @@ class _Checked:
 
 def test_a_class_with_post_init_is_built_by_init() -> None:
     layout = Layout(_Checked)
-    assert not layout.builder(0).__name__.startswith("generated")
     assert layout.build(b"\x05", 0, 0) == _Checked(5)
     with pytest.raises(ValueError, match="too big"):
         layout.build(b"\xff", 0, 0)

@@ -17,7 +17,6 @@ Accounting: ``bytes_received == bytes_decoded + bytes_skipped + buffered`` at al
 
 from __future__ import annotations
 
-import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -36,13 +35,10 @@ from navbridge.nav.frames import (
     MagCalCommand,
     MagCalStatus,
 )
-from navbridge.nav.framing import HEADER, MIN_FRAME_LENGTH
-from navbridge.nav.layout import Layout
+from navbridge.nav.framing import HEADER, MIN_FRAME_LENGTH, checksum
 
 # Compact the buffer once this many consumed bytes sit at its front.
 _COMPACT_AT = 4096
-_adler32 = zlib.adler32
-_HEADER_0, _HEADER_1 = HEADER
 _Bytes = bytes | bytearray | memoryview
 
 
@@ -54,19 +50,6 @@ class FrameType:
     min_length: int  # shorter frames are rejected as bad length
     lengths: tuple[int, ...]  # the documented lengths; others at or above min_length decode
     decode: Callable[[_Bytes, int, int], Frame]  # (buffer, payload offset, N) -> frame
-    # When ``decode`` is a layout's build: its builders of the documented lengths, (buffer,
-    # payload offset) -> frame, called directly without build's look-up of the length.
-    builders: Mapping[int, Callable[[_Bytes, int], Frame]] = field(
-        init=False, repr=False, compare=False
-    )
-
-    def __post_init__(self) -> None:
-        # Derived here, so a FrameType made with another decode (dataclasses.replace) has none.
-        layout = getattr(self.decode, "__self__", None)
-        builders = {}
-        if isinstance(layout, Layout) and getattr(self.decode, "__func__", None) is Layout.build:
-            builders = {n: layout.builder(n) for n in self.lengths}
-        object.__setattr__(self, "builders", builders)
 
 
 _COMPASS_SIZE = COMPASS_LAYOUT.size
@@ -148,40 +131,19 @@ class FrameDecoder:
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Add ``data`` and return the frames it completed, in stream order."""
         stats = self.stats
-        length = len(data)
-        if not self._buf and length >= MIN_FRAME_LENGTH and data[2] == length:
-            # The usual read: nothing pending and exactly one frame, decoded where it lies. What
-            # the loop below would do with it, minus copying it in and out of the buffer; the
-            # checksum from Adler-32 over all of it (see below), less the checksum's own bytes.
-            ftype = self._types.get(data[3])
-            if (
-                ftype is not None
-                and data[0] == _HEADER_0
-                and data[1] == _HEADER_1
-                and length >= ftype.min_length
-                and (_adler32(data) & 0xFFFF) - 1 - data[-2] - data[-1]
-                == (data[-2] | data[-1] << 8)
-            ):
-                stats.bytes_received += length
-                build = ftype.builders.get(length)
-                if build is not None:
-                    frame = build(data, 4)
-                else:
-                    if length not in ftype.lengths:
-                        stats.odd_length += 1
-                    frame = ftype.decode(data, 4, length)
-                frames = stats.frames
-                frames[ftype.frame_id] = frames.get(ftype.frame_id, 0) + 1
-                stats.bytes_decoded += length
-                return [frame]
-        stats.bytes_received += length
-        buf = self._buf
-        buf += data
-        pos = self._pos
+        stats.bytes_received += len(data)
+        if self._buf:
+            self._buf += data
+            buf: bytes | bytearray = self._buf
+            pos = self._pos
+        else:
+            # Nothing pending, the usual read: the frames are decoded where they lie and only
+            # what is left over is kept.
+            buf = data if isinstance(data, (bytes, bytearray)) else bytes(data)
+            pos = 0
         end = len(buf)
         out: list[Frame] = []
-        types = self._types
-        while True:
+        while pos < end:
             start = buf.find(HEADER, pos)
             if start < 0:
                 # Keep a trailing EB: it may be the first half of a header.
@@ -195,7 +157,7 @@ class FrameDecoder:
             if end - pos < 4:
                 break  # length and id not here yet
             length = buf[pos + 2]
-            ftype = types.get(buf[pos + 3])
+            ftype = self._types.get(buf[pos + 3])
             if length < MIN_FRAME_LENGTH or (ftype is not None and length < ftype.min_length):
                 stats.bad_length += 1
                 stats.bytes_skipped += 1
@@ -204,10 +166,7 @@ class FrameDecoder:
             if end - pos < length:
                 break  # wait for the rest of the candidate
             body_end = pos + length - 2
-            # The additive checksum, in C: Adler-32's first sum is 1 + the bytes' sum modulo
-            # 65521, and N <= 255 bytes sum to at most 64515, so it is never reduced.
-            total = (_adler32(buf[pos:body_end]) & 0xFFFF) - 1
-            if total != (buf[body_end] | buf[body_end + 1] << 8):
+            if checksum(buf[pos:body_end]) != (buf[body_end] | buf[body_end + 1] << 8):
                 stats.bad_checksum += 1
                 stats.bytes_skipped += 1
                 pos += 1
@@ -217,19 +176,18 @@ class FrameDecoder:
                 stats.bytes_skipped += length
                 pos += length
                 continue
-            build = ftype.builders.get(length)
-            if build is not None:
-                out.append(build(buf, pos + 4))
-            else:
-                if length not in ftype.lengths:
-                    stats.odd_length += 1
-                out.append(ftype.decode(buf, pos + 4, length))
-            frames = stats.frames
-            frames[ftype.frame_id] = frames.get(ftype.frame_id, 0) + 1
+            if length not in ftype.lengths:
+                stats.odd_length += 1
+            out.append(ftype.decode(buf, pos + 4, length))
+            stats.frames[ftype.frame_id] = stats.frames.get(ftype.frame_id, 0) + 1
             stats.bytes_decoded += length
             pos += length
-        if pos >= _COMPACT_AT or pos == end:
+        if buf is not self._buf:
+            if pos < end:
+                self._buf, self._pos = bytearray(buf[pos:]), 0
+        elif pos >= _COMPACT_AT or pos == end:
             del buf[:pos]
-            pos = 0
-        self._pos = pos
+            self._pos = 0
+        else:
+            self._pos = pos
         return out

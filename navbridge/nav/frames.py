@@ -1,5 +1,7 @@
 """The frames the NAV unit exchanges, declared once (see ``layout.py``).
 
+``python -m navbridge.nav.frames`` prints their field tables, for the docs.
+
 The field order is the wire order. Field names are the vendor's, so JSON keys and CSV columns
 match the manual. Values are in the declared unit: angles in radians (the vendor's degree and
 0.1-degree fields are converted), latitude/longitude in degrees, lengths in metres.
@@ -69,7 +71,9 @@ FIX_NAMES: dict[int, str] = {
 }
 
 
-@dataclass(frozen=True, slots=True)
+# Frames are values that nothing changes, yet not frozen: a frozen dataclass's __init__ stores
+# each field through object.__setattr__, which made decoding a frame several times slower.
+@dataclass(slots=True)
 class NavFrame:
     """A decoded 0xD1 navigation frame."""
 
@@ -131,7 +135,7 @@ class NavFrame:
         return self.state & STATE_AHRS_MASK
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen, as NavFrame
 class CompassCalState:
     """One mag_cali_state_t: field for field MAVLink's MAG_CAL_PROGRESS."""
 
@@ -181,3 +185,14 @@ assert NAV_LAYOUT.payload_size(NAV_LENGTH_FULL) == NAV_LENGTH_FULL - 6
 assert COMPASS_LAYOUT.size * 3 == MAGCAL_STATUS_LENGTH - 6
 
 Frame = NavFrame | MagCalStatus | MagCalCommand
+
+
+def main() -> None:
+    print("## 0xD1 navigation frame payload\n")
+    print(NAV_LAYOUT.doc_table())
+    print("\n## 0xA1 compass calibration status: three of these structs\n")
+    print(COMPASS_LAYOUT.doc_table())
+
+
+if __name__ == "__main__":
+    main()

@@ -4,7 +4,7 @@ Every payload is declared once, as the fields of a dataclass (see ``frames.py``)
 carrying a :class:`FieldSpec`: its wire type, the scale that turns the raw number into the
 declared unit, the unit, and since which frame length it exists. Everything else derives from
 that declaration: payload offsets, the ``struct`` formats used to decode and encode, the JSON and
-CSV field names, and the field table in the docs (``python -m navbridge.nav.layout``).
+CSV field names, and the field table in the docs (``python -m navbridge.nav.frames``).
 
 Decoded values are in the declared unit: ``value = raw * scale``. Angles are radians, except
 latitude and longitude, which stay in degrees as every consumer wants them.
@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import struct
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -111,8 +111,6 @@ class Layout:
         self.size = offset
         self.names: tuple[str, ...] = tuple(f.name for f in fields)
         self._plans: dict[int, _Plan] = {}
-        # frame length -> its plan's builder, for the one lookup ``build`` makes per frame.
-        self._builders: dict[int, Callable[[Any, int], Any]] = {}
 
     def __iter__(self) -> Iterator[LayoutField]:
         return iter(self.fields)
@@ -135,22 +133,9 @@ class Layout:
         return values
 
     def build(self, buf: bytes | bytearray | memoryview, offset: int, frame_length: int) -> Any:
-        """``cls(*self.unpack(buf, offset, frame_length))``, the same object, built faster.
-
-        A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__``, which
-        looks the attribute up by name every time: for the 41 fields of a navigation frame that
-        was the largest cost of decoding it. Each frame length has a builder generated from the
-        declaration instead (see ``_builder``). Classes it does not apply to are built by
-        ``__init__``.
-        """
-        build = self._builders.get(frame_length)
-        if build is None:
-            build = self._plan(frame_length).build
-        return build(buf, offset)
-
-    def builder(self, frame_length: int) -> Callable[[Any, int], Any]:
-        """``build`` for frames of ``frame_length``: ``(buf, offset) -> instance``."""
-        return self._plan(frame_length).build
+        """The declared class's instance from the payload at ``offset`` of a ``frame_length``
+        frame."""
+        return self.cls(*self.unpack(buf, offset, frame_length))
 
     def pack(self, obj: Any, frame_length: int) -> bytes:
         """The payload bytes of ``obj`` (a declared dataclass) for a frame of ``frame_length``.
@@ -177,9 +162,7 @@ class Layout:
         if plan is None:
             present = tuple(f for f in self.fields if f.spec.since <= frame_length)
             plan = _Plan(present)
-            plan.build = _builder(self.cls, plan) or _by_init(self.cls, self, frame_length)
             self._plans[frame_length] = plan
-            self._builders[frame_length] = plan.build
         return plan
 
     def doc_table(self) -> str:
@@ -198,77 +181,10 @@ class Layout:
         return "\n".join(rows)
 
 
-def _by_init(cls: type, layout: Layout, frame_length: int) -> Callable[[Any, int], Any]:
-    """The builder of a class ``_builder`` does not apply to: its own ``__init__``."""
-
-    def build(buf: Any, offset: int) -> Any:
-        return cls(*layout.unpack(buf, offset, frame_length))
-
-    return build
-
-
-def _builder(cls: type, plan: _Plan) -> Callable[[Any, int], Any] | None:
-    """A function ``(buf, offset) -> cls instance`` for ``plan``, generated from the declaration;
-    None when ``cls`` must be built by its ``__init__``.
-
-    The generated code unpacks the payload, scales each field with its declared scale as a
-    constant, and stores every slot with a plain attribute assignment, the fastest store Python
-    has. That needs a class whose ``__setattr__`` is object's, which a frozen dataclass is not:
-    the instance is made as a twin class with the very same slots, filled in, then given its
-    real class (``__class__`` assignment, which Python allows between identical layouts). Each
-    value is the one ``unpack`` gives, and fields a frame is too short for get their defaults.
-    """
-    if not dataclasses.is_dataclass(cls) or hasattr(cls, "__post_init__"):
-        return None
-    slots = getattr(cls, "__slots__", ())
-    fields = dataclasses.fields(cls)
-    if cls.__bases__ != (object,) or set(slots) != {f.name for f in fields}:
-        return None
-    present = {f.name for f in plan.fields}
-    if any(f.name not in present and f.default is dataclasses.MISSING for f in fields):
-        return None  # a field without a value: let __init__ say so
-    twin = type(f"_{cls.__name__}Slots", (), {"__slots__": tuple(slots)})
-    try:
-        _new(twin).__class__ = cls
-    except TypeError:
-        return None
-    factors = (*plan.multiplied, *plan.divided)
-    if not all(isinstance(x, float) and math.isfinite(x) for _, x in factors):
-        return None  # written into the code as literals, which only finite floats have
-    scaled = {i: f"* {scale!r}" for i, scale in plan.multiplied}
-    scaled.update({i: f"/ {divisor!r}" for i, divisor in plan.divided})
-    names = [f"v{i}" for i in range(len(plan.fields))]
-    namespace: dict[str, Any] = {
-        "new": _new,
-        "twin": twin,
-        "cls": cls,
-        "unpack": plan.struct.unpack_from,
-    }
-    lines = [
-        "def build(buf, offset):",
-        f"    ({', '.join(names)},) = unpack(buf, offset)",
-        "    obj = new(twin)",
-    ]
-    for i, f in enumerate(plan.fields):
-        lines.append(f"    obj.{f.name} = {names[i]} {scaled.get(i, '')}".rstrip())
-    for f in fields:
-        if f.name not in present:
-            namespace[f"default_{f.name}"] = f.default
-            lines.append(f"    obj.{f.name} = default_{f.name}")
-    lines += ["    obj.__class__ = cls", "    return obj"]
-    exec("\n".join(lines), namespace)  # source generated from the declaration alone
-    build: Callable[[Any, int], Any] = namespace["build"]
-    build.__qualname__ = build.__name__ = f"generated_build_{cls.__name__}"
-    return build
-
-
-_new = object.__new__
-
-
 class _Plan:
     """Precomputed decoding for one frame length: the fields present and their struct."""
 
-    __slots__ = ("build", "divided", "fields", "multiplied", "size", "struct")
+    __slots__ = ("divided", "fields", "multiplied", "size", "struct")
 
     def __init__(self, fields: Sequence[LayoutField]) -> None:
         self.fields = tuple(fields)
@@ -286,17 +202,3 @@ class _Plan:
                 multiplied.append((i, f.spec.scale))
         self.multiplied = tuple(multiplied)
         self.divided = tuple(divided)
-        self.build: Callable[[Any, int], Any] = _new  # set by Layout._plan
-
-
-def main() -> None:
-    from navbridge.nav.frames import COMPASS_LAYOUT, NAV_LAYOUT
-
-    print("## 0xD1 navigation frame payload\n")
-    print(NAV_LAYOUT.doc_table())
-    print("\n## 0xA1 compass calibration status: three of these structs\n")
-    print(COMPASS_LAYOUT.doc_table())
-
-
-if __name__ == "__main__":
-    main()
