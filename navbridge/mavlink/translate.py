@@ -110,7 +110,7 @@ from operator import attrgetter
 from typing import Any
 
 from navbridge.config import HEARTBEAT_MIN_HZ, DeviceConfig, MavlinkConfig
-from navbridge.mavlink.dialect import MAVLinkMessage, constructor
+from navbridge.mavlink.dialect import MAVLinkMessage
 from navbridge.mavlink.dialect import mavlink as _ml
 from navbridge.mavlink.gps_input import gps_input_message
 from navbridge.mavlink.gpstime import nav_gps_time
@@ -151,17 +151,16 @@ from navbridge.nav.frames import (
     NavFrame,
 )
 
-# Each made as its class would make it, minus pymavlink's two-level __init__ (dialect.py).
-_Attitude = constructor(_ml.MAVLink_attitude_message)
-_GlobalPositionInt = constructor(_ml.MAVLink_global_position_int_message)
-_VfrHud = constructor(_ml.MAVLink_vfr_hud_message)
-_GpsRawInt = constructor(_ml.MAVLink_gps_raw_int_message)
-_Altitude = constructor(_ml.MAVLink_altitude_message)
-_AttitudeQuaternion = constructor(_ml.MAVLink_attitude_quaternion_message)
-_Ahrs2 = constructor(_ml.MAVLink_ahrs2_message)
-_ScaledPressure = constructor(_ml.MAVLink_scaled_pressure_message)
-_SysStatus = constructor(_ml.MAVLink_sys_status_message)
-_SystemTime = constructor(_ml.MAVLink_system_time_message)
+_Attitude = _ml.MAVLink_attitude_message
+_GlobalPositionInt = _ml.MAVLink_global_position_int_message
+_VfrHud = _ml.MAVLink_vfr_hud_message
+_GpsRawInt = _ml.MAVLink_gps_raw_int_message
+_Altitude = _ml.MAVLink_altitude_message
+_AttitudeQuaternion = _ml.MAVLink_attitude_quaternion_message
+_Ahrs2 = _ml.MAVLink_ahrs2_message
+_ScaledPressure = _ml.MAVLink_scaled_pressure_message
+_SysStatus = _ml.MAVLink_sys_status_message
+_SystemTime = _ml.MAVLink_system_time_message
 _HomePosition = _ml.MAVLink_home_position_message
 _Statustext = _ml.MAVLink_statustext_message
 
