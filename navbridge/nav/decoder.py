@@ -132,15 +132,9 @@ class FrameDecoder:
         """Add ``data`` and return the frames it completed, in stream order."""
         stats = self.stats
         stats.bytes_received += len(data)
-        if self._buf:
-            self._buf += data
-            buf: bytes | bytearray = self._buf
-            pos = self._pos
-        else:
-            # Nothing pending, the usual read: the frames are decoded where they lie and only
-            # what is left over is kept.
-            buf = data if isinstance(data, (bytes, bytearray)) else bytes(data)
-            pos = 0
+        buf = self._buf
+        buf += data
+        pos = self._pos
         end = len(buf)
         out: list[Frame] = []
         while pos < end:
@@ -182,12 +176,8 @@ class FrameDecoder:
             stats.frames[ftype.frame_id] = stats.frames.get(ftype.frame_id, 0) + 1
             stats.bytes_decoded += length
             pos += length
-        if buf is not self._buf:
-            if pos < end:
-                self._buf, self._pos = bytearray(buf[pos:]), 0
-        elif pos >= _COMPACT_AT or pos == end:
+        if pos >= _COMPACT_AT or pos == end:
             del buf[:pos]
-            self._pos = 0
-        else:
-            self._pos = pos
+            pos = 0
+        self._pos = pos
         return out

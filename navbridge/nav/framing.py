@@ -7,8 +7,6 @@ The checksum is the sum of bytes 0 .. N-3 (header through payload), low 16 bits,
 
 from __future__ import annotations
 
-import zlib
-
 HEADER = b"\xeb\x90"
 MIN_FRAME_LENGTH = 6  # header, length, id, checksum: an empty payload
 MAX_FRAME_LENGTH = 255  # N is one byte
@@ -16,11 +14,7 @@ MAX_FRAME_LENGTH = 255  # N is one byte
 
 def checksum(data: bytes | bytearray | memoryview) -> int:
     """The 16-bit additive checksum of ``data`` (header through payload)."""
-    if len(data) > MAX_FRAME_LENGTH:
-        return sum(data) & 0xFFFF
-    # The same sum computed in C, a third of decoding's cost otherwise: Adler-32's first half is
-    # 1 + the bytes' sum modulo 65521, and 255 bytes sum to at most 65025, never reduced.
-    return (zlib.adler32(data) & 0xFFFF) - 1
+    return sum(data) & 0xFFFF
 
 
 def encode_frame(frame_id: int, payload: bytes) -> bytes:
