@@ -11,7 +11,7 @@ import logging
 from dataclasses import astuple, dataclass
 from typing import TYPE_CHECKING
 
-from navbridge.nav.frames import FIX_NAMES
+from navbridge.nav.names import FIX_NAMES
 
 if TYPE_CHECKING:
     from navbridge.app import Bridge

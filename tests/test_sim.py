@@ -21,15 +21,8 @@ import serial
 from navbridge.mavlink.units import euler_to_quaternion
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
-from navbridge.nav.frames import (
-    STATE_BARO_FAULT,
-    STATE_COMPASS_NEEDS_CAL,
-    STATE_GYRO_FAULT,
-    Frame,
-    MagCalAction,
-    MagCalStatus,
-    NavFrame,
-)
+from navbridge.nav.frames import Frame, MagCalAction, MagCalStatus, NavFrame
+from navbridge.nav.names import STATE_BARO_FAULT, STATE_COMPASS_NEEDS_CAL, STATE_GYRO_FAULT
 from navbridge.sim.calibration import CalibrationTiming, CalStatus, CompassCalibration
 from navbridge.sim.device import (
     SimulatedDevice,

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from navbridge.cli import main
-from navbridge.nav.frames import FIX_NAMES
+from navbridge.nav.names import FIX_NAMES
 from navbridge.sim.device import SimulatedDevice
 from navbridge.sim.faults import parse_faults
 from navbridge.tools.capture import pack_header, pack_records

@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from navbridge.config import DeviceConfig, MavlinkConfig, RatesConfig
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.identity import Identity
+from navbridge.mavlink.statustext import statustext
 from navbridge.mavlink.translate import SENSORS_PRESENT, Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
 from navbridge.nav.encoder import encode_nav_frame
@@ -30,14 +31,16 @@ from navbridge.nav.frames import (
     NAV_LENGTH_DEFAULT,
     NAV_LENGTH_LEGACY,
     NAV_LENGTHS,
+    NavFrame,
+)
+from navbridge.nav.framing import encode_frame
+from navbridge.nav.names import (
     STATE_ACCEL_FAULT,
     STATE_BARO_FAULT,
     STATE_COMPASS_FAULT,
     STATE_COMPASS_NEEDS_CAL,
     STATE_GYRO_FAULT,
-    NavFrame,
 )
-from navbridge.nav.framing import encode_frame
 
 BOOT = 1000.0  # the monotonic time the bridge started
 UNIX = datetime(2025, 6, 1, 12, tzinfo=UTC).timestamp()  # the host's wall clock
@@ -931,11 +934,10 @@ def test_port_back_but_device_silent() -> None:
 
 
 def test_statustext_helper() -> None:
-    t = translator()
-    (msg,) = over_the_wire([t.statustext("x" * 60, M.MAV_SEVERITY_INFO)])
+    (msg,) = over_the_wire([statustext("x" * 60, M.MAV_SEVERITY_INFO)])
     assert msg.text == "x" * 50
     assert msg.severity == M.MAV_SEVERITY_INFO
-    (msg,) = over_the_wire([t.statustext("café ok", 99)])
+    (msg,) = over_the_wire([statustext("café ok", 99)])
     assert msg.text == "caf? ok"
     assert msg.severity == 7
 

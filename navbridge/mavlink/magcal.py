@@ -122,6 +122,7 @@ from typing import Any
 
 from navbridge.config import MagcalConfig
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.statustext import ERROR, INFO, NOTICE, WARNING, statustext
 from navbridge.nav.frames import CompassCalState, MagCalAction, MagCalStatus
 
 COMPASS_SLOTS = 3  # an 0xA1 frame always carries three structs
@@ -149,11 +150,6 @@ START = mavlink.MAV_CMD_DO_START_MAG_CAL
 ACCEPT = mavlink.MAV_CMD_DO_ACCEPT_MAG_CAL
 CANCEL = mavlink.MAV_CMD_DO_CANCEL_MAG_CAL
 
-_INFO = mavlink.MAV_SEVERITY_INFO
-_NOTICE = mavlink.MAV_SEVERITY_NOTICE
-_WARNING = mavlink.MAV_SEVERITY_WARNING
-_ERROR = mavlink.MAV_SEVERITY_ERROR
-_STATUSTEXT_MAX = 50
 
 _NAN = math.nan
 
@@ -412,7 +408,7 @@ class MagCalMachine:
         cal = _Calibration(mask, _flag(p[1]), _flag(p[2]), start_at=now + delay)
         self._cal = cal
         if delay > 0:
-            out.messages.append(_text(_INFO, f"Compass calibration starts in {delay:g} s"))
+            out.messages.append(statustext(f"Compass calibration starts in {delay:g} s", INFO))
             self._fire(Event.START_DELAYED)
         else:
             self._send_start(cal, now, out)
@@ -446,7 +442,7 @@ class MagCalMachine:
         out.device.append(MagCalAction.CANCEL)
         if self._state in (State.WAITING, State.RUNNING) or self._awaiting_accept():
             self._fire(Event.CANCEL)
-            out.messages.append(_text(_NOTICE, "Compass calibration cancelled"))
+            out.messages.append(statustext("Compass calibration cancelled", NOTICE))
         return ACCEPTED
 
     def stop(self) -> MagCalOutput:
@@ -456,7 +452,7 @@ class MagCalMachine:
         if self._state in (State.WAITING, State.RUNNING):
             out.device.append(MagCalAction.CANCEL)
             self._fire(Event.CANCEL)
-            out.messages.append(_text(_NOTICE, "Compass calibration cancelled: bridge stops"))
+            out.messages.append(statustext("Compass calibration cancelled: bridge stops", NOTICE))
         return out
 
     # -- steps -------------------------------------------------------------------------------
@@ -471,7 +467,7 @@ class MagCalMachine:
             comp.restart()
         out.device.append(MagCalAction.START)
         if cal.attempt == 1:
-            out.messages.append(_text(_INFO, "Compass calibration started"))
+            out.messages.append(statustext("Compass calibration started", INFO))
 
     def _end_attempt(self, cal: _Calibration, now: float, out: MagCalOutput) -> None:
         """Close the attempt once every compass in the mask has a final status."""
@@ -482,7 +478,7 @@ class MagCalMachine:
         if failed and cal.retry:
             for comp in failed:
                 out.messages.append(
-                    _text(_WARNING, f"Compass {comp.index} calibration failed, retrying")
+                    statustext(f"Compass {comp.index} calibration failed, retrying", WARNING)
                 )
             self._send_start(cal, now, out)
             self._fire(Event.RETRY)
@@ -493,16 +489,18 @@ class MagCalMachine:
             self._report(cal, comp, comp.result or _FAILED, now, out)
         for comp in compasses:
             if comp.succeeded:
-                out.messages.append(_text(_NOTICE, f"Compass {comp.index} calibration succeeded"))
+                out.messages.append(
+                    statustext(f"Compass {comp.index} calibration succeeded", NOTICE)
+                )
             else:
-                out.messages.append(_text(_WARNING, f"Compass {comp.index} calibration failed"))
+                out.messages.append(statustext(f"Compass {comp.index} calibration failed", WARNING))
         if failed:
             self._fire(Event.SOME_FAILED)
         elif cal.autosave:
-            out.messages.append(_text(_INFO, "Compass calibration saved"))
+            out.messages.append(statustext("Compass calibration saved", INFO))
             self._fire(Event.ALL_SUCCEEDED)
         else:
-            out.messages.append(_text(_INFO, "Compass calibrated: ACCEPT to save"))
+            out.messages.append(statustext("Compass calibrated: ACCEPT to save", INFO))
             self._fire(Event.ALL_SUCCEEDED)
 
     def _time_out(self, cal: _Calibration, now: float, out: MagCalOutput) -> None:
@@ -512,7 +510,7 @@ class MagCalMachine:
                 # Even a compass that had succeeded: the 0x02 above discards its result.
                 comp.result = _FAILED
                 self._report(cal, comp, _FAILED, now, out)
-        out.messages.append(_text(_ERROR, "Compass calibration failed: device silent"))
+        out.messages.append(statustext("Compass calibration failed: device silent", ERROR))
         self._fire(Event.TIMEOUT)
 
     def _save(self, cal: _Calibration, out: MagCalOutput, announce: bool = True) -> None:
@@ -522,7 +520,7 @@ class MagCalMachine:
             if comp.succeeded:
                 comp.saved = True
         if announce:
-            out.messages.append(_text(_INFO, "Compass calibration saved"))
+            out.messages.append(statustext("Compass calibration saved", INFO))
 
     def _report(
         self, cal: _Calibration, comp: _Compass, cal_status: int, now: float, out: MagCalOutput
@@ -634,11 +632,6 @@ def _report(compass_id: int, mask: int, cal_status: int, autosaved: int) -> MAVL
         new_orientation=0,
         scale_factor=_NAN,
     )
-
-
-def _text(severity: int, text: str) -> MAVLinkMessage:
-    assert len(text) <= _STATUSTEXT_MAX, text
-    return mavlink.MAVLink_statustext_message(severity, text.encode("ascii"))
 
 
 def _status_name(status: int) -> str | None:

@@ -116,6 +116,7 @@ from navbridge.mavlink.gps_input import gps_input_message
 from navbridge.mavlink.gpstime import nav_gps_time
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.rates import RateLimiter
+from navbridge.mavlink.statustext import CRITICAL, INFO, NOTICE, WARNING, statustext
 from navbridge.mavlink.units import (
     FLT_MAX,
     INT16_MAX,
@@ -139,7 +140,12 @@ from navbridge.mavlink.units import (
     wrap_pi,
 )
 from navbridge.nav.decoder import DecoderStats
-from navbridge.nav.frames import (
+from navbridge.nav.frames import NavFrame
+from navbridge.nav.names import (
+    AHRS_NAMES,
+    FAULTS,
+    FIX_BY_STATUS,
+    REDUNDANCY,
     STATE_ACCEL_FAULT,
     STATE_AHRS_MASK,
     STATE_BARO_FAULT,
@@ -148,7 +154,6 @@ from navbridge.nav.frames import (
     STATE_GYRO_FAULT,
     AhrsState,
     GpsStatus,
-    NavFrame,
 )
 
 _Attitude = _ml.MAVLink_attitude_message
@@ -162,14 +167,6 @@ _ScaledPressure = _ml.MAVLink_scaled_pressure_message
 _SysStatus = _ml.MAVLink_sys_status_message
 _SystemTime = _ml.MAVLink_system_time_message
 _HomePosition = _ml.MAVLink_home_position_message
-_Statustext = _ml.MAVLink_statustext_message
-
-SEVERITY_CRITICAL = _ml.MAV_SEVERITY_CRITICAL
-SEVERITY_WARNING = _ml.MAV_SEVERITY_WARNING
-SEVERITY_NOTICE = _ml.MAV_SEVERITY_NOTICE
-SEVERITY_INFO = _ml.MAV_SEVERITY_INFO
-
-STATUSTEXT_MAX = 50  # STATUSTEXT.text is char[50]
 
 _SENSOR_GYRO = _ml.MAV_SYS_STATUS_SENSOR_3D_GYRO
 _SENSOR_ACCEL = _ml.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -185,7 +182,6 @@ SENSORS_PRESENT = (
 _GEOFENCE_NOT_BREACHED = _ml.MAV_SYS_STATUS_GEOFENCE
 
 # The gps_status a frame must report for a position (2D) and for home and GPS health (3D).
-# Plain ints: every frame compares with them, and int with int is Python's quickest comparison.
 FIX_FOR_POSITION = int(GpsStatus.FIX_2D)
 FIX_FOR_HOME = int(GpsStatus.FIX_3D)
 _MAX_FIX = int(GpsStatus.RTK_FIXED)
@@ -239,24 +235,6 @@ PERIODIC_MIN_INTERVAL = 0.05
 # A tick this close before a slot takes it: float rounding of a time computed one way and a
 # slot computed another must not push a message to the next tick.
 SLOT_EARLY = 1e-3
-
-_FAULTS = (
-    (STATE_COMPASS_FAULT, "compass"),
-    (STATE_GYRO_FAULT, "gyro"),
-    (STATE_ACCEL_FAULT, "accelerometer"),
-    (STATE_BARO_FAULT, "barometer"),
-)
-
-# redundancy byte: (shift, sensor, names of the sources by value)
-_IMU_SOURCES = ("external", "internal #1", "internal #2")
-_REDUNDANCY = (
-    (0, "accelerometer", _IMU_SOURCES),
-    (2, "gyro", _IMU_SOURCES),
-    (4, "compass", ("external", "internal")),
-    (6, "GPS", ("internal", "external")),
-)
-
-_FIX_NAMES = {2: "2D", 3: "3D", 4: "DGPS", 5: "RTK float", 6: "RTK fixed"}
 
 # Everything GPS_RAW_INT reports that comes from the receiver: a change in any is news.
 _gps_part = attrgetter(
@@ -680,10 +658,10 @@ class Translator:
         if roll2 is None or pitch2 is None or yaw2 is None:
             if self._base_missing is not True:
                 self._base_missing = True
-                out.append(self.statustext(TEXT_NO_VERTICAL, SEVERITY_WARNING))
+                out.append(statustext(TEXT_NO_VERTICAL, WARNING))
             return frame
         if self._base_missing:
-            out.append(self.statustext(TEXT_VERTICAL, SEVERITY_NOTICE))
+            out.append(statustext(TEXT_VERTICAL, NOTICE))
         self._base_missing = False
         primary = (frame.roll, frame.pitch, frame.yaw)
         p, q, r = rates_in_base(
@@ -783,46 +761,46 @@ class Translator:
         self._state = state
         # Problems present in the first frame are news, so the baseline is "no problems".
         changed = (previous or 0) ^ state
-        text = self.statustext
         if changed & STATE_COMPASS_NEEDS_CAL:
             if state & STATE_COMPASS_NEEDS_CAL:
-                out.append(text("NAV: compass needs calibration", SEVERITY_WARNING))
+                out.append(statustext("NAV: compass needs calibration", WARNING))
             else:
-                out.append(text("NAV: compass calibration OK", SEVERITY_INFO))
-        for bit, name in _FAULTS:
-            if changed & bit:
-                if state & bit:
-                    out.append(text(f"NAV: {name} fault", SEVERITY_CRITICAL))
+                out.append(statustext("NAV: compass calibration OK", INFO))
+        for fault in FAULTS:
+            if changed & fault.bit:
+                if state & fault.bit:
+                    out.append(statustext(f"NAV: {fault.label} fault", CRITICAL))
                 else:
-                    out.append(text(f"NAV: {name} fault cleared", SEVERITY_NOTICE))
+                    out.append(statustext(f"NAV: {fault.label} fault cleared", NOTICE))
         ahrs = _ahrs_class(state)
         before = None if previous is None else _ahrs_class(previous)
         if ahrs == before:
             return
         if ahrs == AhrsState.ERROR:
-            out.append(text("NAV: AHRS error", SEVERITY_CRITICAL))
+            out.append(statustext("NAV: AHRS error", CRITICAL))
         elif before is None:
             pass  # initialising or normal at start: nothing to report
         elif ahrs == AhrsState.NORMAL:
             if before == AhrsState.ERROR:
-                out.append(text("NAV: AHRS normal", SEVERITY_NOTICE))
+                out.append(statustext("NAV: AHRS normal", NOTICE))
             else:
-                out.append(text("NAV: AHRS ready", SEVERITY_INFO))
+                out.append(statustext("NAV: AHRS ready", INFO))
         else:
             # Re-initialising: the filter's position is not one until the next fix.
             self._position_valid = False
-            out.append(text("NAV: AHRS re-initialising", SEVERITY_WARNING))
+            out.append(statustext("NAV: AHRS re-initialising", WARNING))
 
     def _on_redundancy_change(self, redundancy: int, out: list[MAVLinkMessage]) -> None:
         previous = self._redundancy
         self._redundancy = redundancy
         if previous is None:
             return  # the first frame's selection is the baseline
-        for shift, sensor, names in _REDUNDANCY:
-            source = (redundancy >> shift) & 0x03
-            if source != (previous >> shift) & 0x03:
-                name = names[source] if source < len(names) else f"source {source}"
-                out.append(self.statustext(f"NAV: {sensor} now {name}", SEVERITY_NOTICE))
+        for selection in REDUNDANCY:
+            value = selection.value(redundancy)
+            if value != selection.value(previous):
+                source = selection.source(redundancy)
+                name = f"source {value}" if source is None else source.label
+                out.append(statustext(f"NAV: {selection.label} now {name}", NOTICE))
 
     def _on_fix_change(self, has_fix: bool, fix: int, out: list[MAVLinkMessage]) -> None:
         previous = self._has_fix
@@ -830,15 +808,15 @@ class Translator:
         if previous is None:
             return  # the first frame's fix state is the baseline
         if has_fix:
-            out.append(self.statustext(f"NAV: GPS {_FIX_NAMES[fix]} fix", SEVERITY_INFO))
+            out.append(statustext(f"NAV: GPS {FIX_BY_STATUS[fix].kind} fix", INFO))
         else:
-            out.append(self.statustext("NAV: GPS fix lost", SEVERITY_WARNING))
+            out.append(statustext("NAV: GPS fix lost", WARNING))
 
     def _resume(self, out: list[MAVLinkMessage]) -> None:
         """The first frame after a silence (or after a reconnection)."""
         self._silent = False
         if self._silence_reported:
-            out.append(self.statustext("NAV: receiving device data", SEVERITY_NOTICE))
+            out.append(statustext("NAV: receiving device data", NOTICE))
         self._silence_reported = False
 
     def _go_silent(self) -> None:
@@ -878,7 +856,7 @@ class Translator:
             if not self._silent:
                 self._go_silent()
             text = f"NAV: no data from device for {self._silent_timeout:g} s"
-            out.append(self.statustext(text, SEVERITY_CRITICAL))
+            out.append(statustext(text, CRITICAL))
         # The floor as it was before this tick: messages due together all go out together.
         floor = self._periodic_floor
         sent = len(out)
@@ -934,13 +912,13 @@ class Translator:
             # Give the device silent_timeout from now to start talking before calling it silent.
             self._silence_ref = now
             self._silence_reported = False
-            out.append(self.statustext("NAV: serial port open", SEVERITY_NOTICE))
+            out.append(statustext("NAV: serial port open", NOTICE))
         else:
             self._go_silent()
             self._silence_reported = True  # the port's loss says it all
             # A frame came through it, so it was open even if no tick saw it so.
             if self._port_opened or self._frame is not None:
-                out.append(self.statustext("NAV: serial port lost", SEVERITY_CRITICAL))
+                out.append(statustext("NAV: serial port lost", CRITICAL))
 
     def _system_status(self) -> int:
         frame = self._frame
@@ -1044,11 +1022,6 @@ class Translator:
     # -----------------------------------------------------------------------------------------
     # For others
 
-    def statustext(self, text: str, severity: int) -> MAVLinkMessage:
-        """A STATUSTEXT: ASCII (others become "?"), truncated to its 50 characters."""
-        data = text.encode("ascii", "replace")[:STATUSTEXT_MAX]
-        return _Statustext(min(max(int(severity), 0), 7), data)
-
     def _count_frame(self, now: float) -> None:
         start = self._window_start
         if start is None:  # the first frame, or the first after a silence: it opens the window
@@ -1068,7 +1041,7 @@ class Translator:
         last = self._last_frame_at
         ahrs: str | None = None
         if frame is not None:
-            ahrs = AhrsState(_ahrs_class(frame.state)).name.lower()
+            ahrs = AHRS_NAMES[_ahrs_class(frame.state)]
         return {
             "connected": self._connected,
             "silent": self._silent or frame is None,  # a device never heard is silent too

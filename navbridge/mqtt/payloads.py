@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import platform
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from datetime import UTC, datetime, timedelta
 from importlib import metadata
 from typing import Any, Literal
@@ -32,37 +32,30 @@ from navbridge.nav.frames import (
     NAV_LENGTH_DEFAULT,
     NAV_LENGTH_FULL,
     NAV_LENGTH_LEGACY,
-    STATE_ACCEL_FAULT,
-    STATE_AHRS_MASK,
-    STATE_BARO_FAULT,
-    STATE_COMPASS_FAULT,
-    STATE_COMPASS_NEEDS_CAL,
-    STATE_GYRO_FAULT,
-    AhrsState,
-    GpsStatus,
     NavFrame,
 )
 from navbridge.nav.layout import LayoutField
+from navbridge.nav.names import (
+    AHRS_NAMES,
+    FAULTS,
+    FIX_BY_STATUS,
+    FIXES,
+    REDUNDANCY,
+    STATE_AHRS_MASK,
+    STATE_COMPASS_NEEDS_CAL,
+)
 
 # ---------------------------------------------------------------------------------------------
 # Names of the decoded values
 
-AhrsName = Literal["initialising", "normal", "error"]
-FixName = Literal["no_gps", "no_fix", "fix_2d", "fix_3d", "dgps", "rtk_float", "rtk_fixed"]
-ImuSource = Literal["external", "internal_1", "internal_2"]
-CompassSource = Literal["external", "internal"]
-GpsSource = Literal["internal", "external"]
 
-_AHRS_NAMES: dict[int, str] = {s.value: s.name.lower() for s in AhrsState}
-_FIX_NAMES: dict[int, str] = {s.value: s.name.lower() for s in GpsStatus}
-# The redundancy byte, from the manual: bits 0-1 accel, 2-3 gyro, 4-5 compass, 6-7 GPS.
-_IMU_SOURCES = ("external", "internal_1", "internal_2")
-_COMPASS_SOURCES = ("external", "internal")
-_GPS_SOURCES = ("internal", "external")
+def _one_of(values: Iterable[str]) -> Any:
+    """The type (and JSON Schema enum) of a value that is one of ``values``, from nav/names."""
+    return Literal[tuple(values)]
 
 
-def _pick(names: tuple[str, ...], index: int) -> str | None:
-    return names[index] if index < len(names) else None
+AhrsName = _one_of(AHRS_NAMES.values())
+FixName = _one_of(f.key for f in FIXES)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -98,14 +91,14 @@ def _layout_field(f: LayoutField) -> tuple[Any, Any]:
 _DECODED_FIELDS: dict[str, tuple[Any, Any]] = {
     "ahrs": (AhrsName | None, Field(description="state bits 0-2 by name; null if undocumented")),
     "compass_needs_calibration": (bool, Field(description="state bit 3")),
-    "compass_fault": (bool, Field(description="state bit 4")),
-    "gyro_fault": (bool, Field(description="state bit 5")),
-    "accel_fault": (bool, Field(description="state bit 6")),
-    "baro_fault": (bool, Field(description="state bit 7")),
-    "accel_source": (ImuSource | None, Field(description="redundancy bits 0-1")),
-    "gyro_source": (ImuSource | None, Field(description="redundancy bits 2-3")),
-    "compass_source": (CompassSource | None, Field(description="redundancy bits 4-5")),
-    "gps_source": (GpsSource | None, Field(description="redundancy bits 6-7")),
+    **{f.key: (bool, Field(description=f"state bit {f.bit.bit_length() - 1}")) for f in FAULTS},
+    **{
+        s.key: (
+            _one_of(source.key for source in s.sources) | None,
+            Field(description=f"redundancy bits {s.shift}-{s.shift + 1}"),
+        )
+        for s in REDUNDANCY
+    },
     "gps_fix": (FixName | None, Field(description="gps_status by name; null if undocumented")),
     "position_valid": (
         bool,
@@ -213,17 +206,14 @@ def nav_payload(
             out[name] = float(f"{value:.{digits}g}")
     state = frame.state
     red = frame.redundancy
-    out["ahrs"] = _AHRS_NAMES.get(state & STATE_AHRS_MASK)
+    out["ahrs"] = ahrs_name(state)
     out["compass_needs_calibration"] = bool(state & STATE_COMPASS_NEEDS_CAL)
-    out["compass_fault"] = bool(state & STATE_COMPASS_FAULT)
-    out["gyro_fault"] = bool(state & STATE_GYRO_FAULT)
-    out["accel_fault"] = bool(state & STATE_ACCEL_FAULT)
-    out["baro_fault"] = bool(state & STATE_BARO_FAULT)
-    out["accel_source"] = _pick(_IMU_SOURCES, red & 0x03)
-    out["gyro_source"] = _pick(_IMU_SOURCES, (red >> 2) & 0x03)
-    out["compass_source"] = _pick(_COMPASS_SOURCES, (red >> 4) & 0x03)
-    out["gps_source"] = _pick(_GPS_SOURCES, (red >> 6) & 0x03)
-    out["gps_fix"] = _FIX_NAMES.get(frame.gps_status)
+    for fault in FAULTS:
+        out[fault.key] = bool(state & fault.bit)
+    for selection in REDUNDANCY:
+        source = selection.source(red)
+        out[selection.key] = None if source is None else source.key
+    out["gps_fix"] = fix_name(frame.gps_status)
     out["position_valid"] = position_valid
     out["frame_length"] = frame_length(frame)
     out["gps_time"] = None if gps_time is None else iso_utc_usec(gps_time.unix_usec)
@@ -340,11 +330,12 @@ def status_payload(
 
 
 def fix_name(gps_status: int | None) -> str | None:
-    return None if gps_status is None else _FIX_NAMES.get(gps_status)
+    fix = None if gps_status is None else FIX_BY_STATUS.get(gps_status)
+    return None if fix is None else fix.key
 
 
 def ahrs_name(state: int | None) -> str | None:
-    return None if state is None else _AHRS_NAMES.get(state & STATE_AHRS_MASK)
+    return None if state is None else AHRS_NAMES.get(state & STATE_AHRS_MASK)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from navbridge.nav.layout import Layout, spec
+from navbridge.nav.names import STATE_AHRS_MASK
 
 NAV_FRAME_ID = 0xD1
 MAGCAL_STATUS_ID = 0xA1
@@ -30,45 +31,6 @@ MAGCAL_COMMAND_LENGTH = 7
 
 DEG = math.pi / 180.0
 DECIDEG = math.pi / 1800.0
-
-
-class AhrsState(IntEnum):
-    INITIALISING = 0
-    NORMAL = 1
-    ERROR = 2
-
-
-# Bits of NavFrame.state above the 3-bit AHRS state.
-STATE_AHRS_MASK = 0x07
-STATE_COMPASS_NEEDS_CAL = 0x08
-STATE_COMPASS_FAULT = 0x10
-STATE_GYRO_FAULT = 0x20
-STATE_ACCEL_FAULT = 0x40
-STATE_BARO_FAULT = 0x80
-
-
-class GpsStatus(IntEnum):
-    """The device's gps_status; the values equal MAVLink's GPS_FIX_TYPE."""
-
-    NO_GPS = 0
-    NO_FIX = 1
-    FIX_2D = 2
-    FIX_3D = 3
-    DGPS = 4
-    RTK_FLOAT = 5
-    RTK_FIXED = 6
-
-
-# How people read gps_status (and MAVLink's fix_type): logs, status lines, the monitor, plots.
-FIX_NAMES: dict[int, str] = {
-    0: "no GPS",
-    1: "no fix",
-    2: "2D fix",
-    3: "3D fix",
-    4: "DGPS fix",
-    5: "RTK float",
-    6: "RTK fixed",
-}
 
 
 # Frames are values that nothing changes, yet not frozen: a frozen dataclass's __init__ stores

@@ -31,14 +31,16 @@ from navbridge.nav.encoder import encode_magcal_status, encode_nav_frame
 from navbridge.nav.frames import (
     NAV_LENGTH_DEFAULT,
     NAV_LENGTHS,
+    MagCalAction,
+    MagCalCommand,
+    NavFrame,
+)
+from navbridge.nav.names import (
     STATE_ACCEL_FAULT,
     STATE_COMPASS_NEEDS_CAL,
     STATE_GYRO_FAULT,
     AhrsState,
     GpsStatus,
-    MagCalAction,
-    MagCalCommand,
-    NavFrame,
 )
 from navbridge.sim.calibration import COMPASS_COUNT, CalibrationTiming, CompassCalibration
 from navbridge.sim.faults import FaultConfig, SensorFault, parse_fault, parse_faults

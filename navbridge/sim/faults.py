@@ -26,19 +26,9 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
-from navbridge.nav.frames import (
-    STATE_ACCEL_FAULT,
-    STATE_BARO_FAULT,
-    STATE_COMPASS_FAULT,
-    STATE_GYRO_FAULT,
-)
+from navbridge.nav.names import FAULTS
 
-SENSOR_BITS = {
-    "compass": STATE_COMPASS_FAULT,
-    "gyro": STATE_GYRO_FAULT,
-    "accel": STATE_ACCEL_FAULT,
-    "baro": STATE_BARO_FAULT,
-}
+SENSOR_BITS = {fault.sensor: fault.bit for fault in FAULTS}
 
 
 @dataclass(frozen=True, slots=True)

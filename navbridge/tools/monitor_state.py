@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from navbridge.mavlink.dialect import mavlink
-from navbridge.nav.frames import FIX_NAMES
+from navbridge.nav.names import FIX_NAMES
 
 RATE_WINDOW = 5.0  # s over which message rates are counted
 TEXTS_KEPT = 6

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from navbridge.nav.frames import FIX_NAMES
+from navbridge.nav.names import FIX_NAMES
 from navbridge.tools.extras import require
 from navbridge.tools.inputs import EX_CANTCREAT, EX_DATAERR, ToolError, read_bytes
 
