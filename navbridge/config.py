@@ -34,6 +34,7 @@ from pydantic import (
     model_validator,
 )
 
+from navbridge.nav.baud import FACTORY_BAUD
 from navbridge.tools.rotation import DEFAULT_MAX_BYTES, check_size, parse_size
 
 EX_CONFIG = 78
@@ -165,7 +166,6 @@ def _parse_baud(value: Any) -> int | str:
 
 # A baud rate, or "auto": search the usual rates until frames decode (navbridge/nav/baud.py).
 Baud = Annotated[int | Literal["auto"], BeforeValidator(_parse_baud)]
-FACTORY_BAUD = 115200
 
 # The URLs whose handler takes HOST:PORT (pyserial's protocol_socket and rfc2217), with the
 # ?options each knows. Checked here rather than by pyserial's from_url, which with ?logging=

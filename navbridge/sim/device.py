@@ -26,6 +26,7 @@ import math
 import random
 from dataclasses import dataclass
 
+from navbridge.mavlink.gpstime import GPS_EPOCH_UNIX, GPS_UTC_LEAP_SECONDS, SECONDS_PER_WEEK
 from navbridge.nav.decoder import FROM_HOST, FrameDecoder
 from navbridge.nav.encoder import encode_magcal_status, encode_nav_frame
 from navbridge.nav.frames import (
@@ -62,9 +63,6 @@ MODELS = tuple(COMPASS_COUNT)
 MIN_RATE_HZ = 1.0
 MAX_RATE_HZ = 200.0
 GPS_RATE_HZ = 5.0  # the u-blox NEO-M8N's navigation rate
-GPS_EPOCH_UNIX = 315964800  # 1980-01-06T00:00:00Z
-GPS_LEAP_SECONDS = 18  # GPS - UTC since 2017-01-01
-SECONDS_PER_WEEK = 604800
 DEFAULT_GPS_START_UNIX = 1_718_000_000.0  # 2024-06-10T06:13:20Z: fixed, so output is repeatable
 
 _NO_FIX_DOP = 99.99  # what u-blox receivers report without a fix
@@ -101,7 +99,7 @@ def hover_base(roll: float, pitch: float, yaw: float) -> tuple[float, float, flo
 
 def gps_time_fields(unix_utc: float) -> tuple[int, int, int, int, int, int]:
     """(hh, mm, ss, ms, day of week, 10-bit week) of GPS time at UNIX UTC time ``unix_utc``."""
-    total_ms = round((unix_utc - GPS_EPOCH_UNIX + GPS_LEAP_SECONDS) * 1000)
+    total_ms = round((unix_utc - GPS_EPOCH_UNIX + GPS_UTC_LEAP_SECONDS) * 1000)
     week, ms_of_week = divmod(total_ms, SECONDS_PER_WEEK * 1000)
     day, ms_of_day = divmod(ms_of_week, 86400 * 1000)
     seconds, ms = divmod(ms_of_day, 1000)

@@ -24,6 +24,11 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 sys.path.insert(0, str(HERE.parent))  # tests/uart.py
 
+from navbridge.mavlink.gpstime import (  # noqa: E402
+    GPS_EPOCH_UNIX,
+    GPS_UTC_LEAP_SECONDS,
+    SECONDS_PER_WEEK,
+)
 from navbridge.nav.decoder import FROM_DEVICE, FROM_HOST, FrameDecoder, FrameType  # noqa: E402
 from navbridge.nav.encoder import encode_magcal_command, encode_magcal_status  # noqa: E402
 from navbridge.nav.frames import (  # noqa: E402
@@ -38,18 +43,13 @@ from navbridge.nav.frames import (  # noqa: E402
 )
 from navbridge.nav.framing import HEADER, encode_frame  # noqa: E402
 from navbridge.sim.calibration import CalibrationTiming  # noqa: E402
-from navbridge.sim.device import (  # noqa: E402
-    GPS_EPOCH_UNIX,
-    GPS_LEAP_SECONDS,
-    SECONDS_PER_WEEK,
-    SimulatedDevice,
-)
+from navbridge.sim.device import SimulatedDevice  # noqa: E402
 from navbridge.sim.faults import parse_faults  # noqa: E402
 
 
 def week_start_unix(week: int) -> float:
     """The UNIX time at which full GPS week ``week`` begins."""
-    return GPS_EPOCH_UNIX + week * SECONDS_PER_WEEK - GPS_LEAP_SECONDS
+    return GPS_EPOCH_UNIX + week * SECONDS_PER_WEEK - GPS_UTC_LEAP_SECONDS
 
 
 # ---------------------------------------------------------------------------------------------
