@@ -1,8 +1,7 @@
 """The ``navbridge`` command: subcommands -> configuration -> the daemon or a tool.
 
-Exit statuses follow sysexits.h, so systemd can tell a bad configuration (78, EX_CONFIG: do not
-restart) from a crash. No traceback reaches a user: unexpected errors print one line (the whole
-traceback with --log-level debug) and exit 70 (EX_SOFTWARE).
+Exit statuses are navbridge/exits.py's. No traceback reaches a user: unexpected errors print one
+line (the whole traceback with --log-level debug) and exit EX_SOFTWARE.
 """
 
 from __future__ import annotations
@@ -18,7 +17,6 @@ from typing import Any, NoReturn
 
 from navbridge import __version__
 from navbridge.config import (
-    EX_CONFIG,
     MAX_BAUD,
     MIN_BAUD,
     Config,
@@ -26,6 +24,16 @@ from navbridge.config import (
     blame,
     config_origin,
     load_config,
+)
+from navbridge.exits import (
+    EX_CANTCREAT,
+    EX_CONFIG,
+    EX_DATAERR,
+    EX_INTERRUPTED,
+    EX_NOINPUT,
+    EX_OK,
+    EX_SOFTWARE,
+    exit_help,
 )
 from navbridge.tools.commands import (
     TOOL_NAMES,
@@ -35,28 +43,32 @@ from navbridge.tools.commands import (
     run_tool,
     run_tools,
 )
-from navbridge.tools.inputs import EX_CANTCREAT, EX_DATAERR, EX_NOINPUT
-
-EX_OK = 0
-EX_SOFTWARE = 70
 
 DEFAULT_CONFIG = Path("/etc/navbridge/navbridge.toml")
 
-RUN_EXIT_HELP = f"""\
-exit status:
-  {EX_OK}    stopped by SIGTERM or SIGINT (Ctrl-C), or at the end of a --replay
-  {EX_DATAERR}   the --replay file is not a capture
-  {EX_NOINPUT}   the --replay file cannot be read
-  {EX_SOFTWARE}   an internal error (one line; --log-level debug shows the traceback)
-  {EX_CANTCREAT}   the capture or tlog to record cannot be created
-  {EX_CONFIG}   a bad configuration or flag, or an endpoint or metrics port that cannot be opened:
-       one line naming the key; systemd does not restart it
-"""
-CHECK_EXIT_HELP = f"""\
-exit status:
-  {EX_OK}    valid (a serial port path that is not there now is said: the daemon waits for it)
-  {EX_CONFIG}   not valid: one line naming the key, or the file that cannot be read
-"""
+RUN_EXIT_HELP = exit_help(
+    [
+        (EX_OK, "stopped by SIGTERM or SIGINT (Ctrl-C), or at the end of a --replay"),
+        (EX_DATAERR, "the --replay file is not a capture"),
+        (EX_NOINPUT, "the --replay file cannot be read"),
+        (EX_SOFTWARE, "an internal error (one line; --log-level debug shows the traceback)"),
+        (EX_CANTCREAT, "the capture or tlog to record cannot be created"),
+        (
+            EX_CONFIG,
+            "a bad configuration or flag, or an endpoint or metrics port that cannot be opened:"
+            "\none line naming the key; systemd does not restart it",
+        ),
+    ]
+)
+CHECK_EXIT_HELP = exit_help(
+    [
+        (
+            EX_OK,
+            "valid (a serial port path that is not there now is said: the daemon waits for it)",
+        ),
+        (EX_CONFIG, "not valid: one line naming the key, or the file that cannot be read"),
+    ]
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -415,7 +427,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"navbridge {args.command}: {exc}", file=sys.stderr)
         return exc.status
     except KeyboardInterrupt:
-        return 130
+        return EX_INTERRUPTED
     except Exception as exc:
         if debug:
             raise

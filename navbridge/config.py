@@ -3,7 +3,7 @@
 Every setting has a default, so an empty file (or none) is a valid configuration. Command-line
 flags are merged into the file's table before validation, so a bad flag is reported by the key it
 sets, exactly like a bad file. Any problem raises :class:`ConfigError` with one line that names
-the key; the CLI prints it and exits with status 78 (EX_CONFIG), which systemd does not restart.
+the key; the CLI prints it and exits with EX_CONFIG (navbridge/exits.py).
 """
 
 from __future__ import annotations
@@ -36,8 +36,6 @@ from pydantic import (
 
 from navbridge.nav.baud import FACTORY_BAUD
 from navbridge.tools.rotation import DEFAULT_MAX_BYTES, check_size, parse_size
-
-EX_CONFIG = 78
 
 
 class ConfigError(Exception):

@@ -11,8 +11,7 @@ from helpers import REPO
 
 from navbridge import __version__
 from navbridge.config import EVERY_FRAME, ConfigError, load_config, parse_endpoint
-
-EX_CONFIG = 78
+from navbridge.exits import EX_CONFIG
 
 
 def navbridge(*args: str, timeout: float = 20) -> subprocess.CompletedProcess[str]:

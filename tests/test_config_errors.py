@@ -14,8 +14,7 @@ from helpers import REPO, PtyDevice
 
 from navbridge.cli import build_parser
 from navbridge.config import ConfigError, load_config
-
-EX_CONFIG = 78
+from navbridge.exits import EX_CONFIG
 
 
 def navbridge(*args: str) -> subprocess.CompletedProcess[str]:

@@ -34,10 +34,9 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from navbridge.cli import _config_for_run, build_parser
 from navbridge.config import load_config
+from navbridge.exits import EX_CANTCREAT, EX_CONFIG
 from navbridge.tools.capture import parse
 
-EX_CANTCREAT = 73
-EX_CONFIG = 78
 ROLLS = [round(0.01 * i, 4) for i in range(20)]
 
 

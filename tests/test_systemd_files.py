@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from navbridge.cli import DEFAULT_CONFIG
-from navbridge.config import EX_CONFIG
+from navbridge.exits import EX_CONFIG
 
 REPO = Path(__file__).resolve().parent.parent
 UNIT = REPO / "systemd" / "navbridge.service"

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from navbridge.tools.inputs import EX_CANTCREAT, ToolError, read_capture
+from navbridge.exits import EX_CANTCREAT
+from navbridge.tools.inputs import ToolError, read_capture
 from navbridge.tools.record import Recorder
 from navbridge.tools.rotation import DEFAULT_MAX_BYTES
 

@@ -12,12 +12,11 @@ import importlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from navbridge.exits import EX_CONFIG
 from navbridge.tools.inputs import ToolError
 
 if TYPE_CHECKING:
     from navbridge.config import Config
-
-EX_CONFIG = 78
 
 
 def _speed(text: str) -> float:

@@ -27,11 +27,12 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
+from navbridge.exits import EX_CANTCREAT
 from navbridge.nav.decoder import FROM_DEVICE
 from navbridge.nav.frames import COMPASS_LAYOUT, MAGCAL_STATUS_ID, NAV_FRAME_ID, NAV_LAYOUT
 from navbridge.tools.capture import Capture
 from navbridge.tools.extras import require
-from navbridge.tools.inputs import EX_CANTCREAT, ToolError, no_frames, read_capture
+from navbridge.tools.inputs import ToolError, no_frames, read_capture
 
 FORMATS = ("csv", "jsonl")
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-from navbridge.tools.inputs import EX_UNAVAILABLE, ToolError
+from navbridge.exits import EX_UNAVAILABLE
+from navbridge.tools.inputs import ToolError
 
 INSTALL_HINT = "pip install 'navbridge[tools]'"
 

@@ -4,13 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from navbridge.exits import EX_DATAERR, EX_NOINPUT
 from navbridge.tools.capture import Capture, CaptureError, parse
-
-# sysexits.h, as every navbridge command
-EX_DATAERR = 65
-EX_NOINPUT = 66
-EX_UNAVAILABLE = 69
-EX_CANTCREAT = 73
 
 
 class ToolError(Exception):

@@ -14,18 +14,21 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass
 
+from navbridge.exits import EX_CONFIG, EX_INTERRUPTED, EX_OK, EX_UNAVAILABLE, exit_help
+
 DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
 DEFAULT_START_TIMEOUT = 300.0  # s: a real calibration takes a minute or two of waving
 DEFAULT_STATUS_TIMEOUT = 5.0
 
-EXIT_OK = 0
+# The command's own statuses below 64, and the shared ones (navbridge/exits.py).
+EXIT_OK = EX_OK
 EXIT_FAILED = 1  # a compass failed (or the device went silent)
 EXIT_CANCELLED = 2  # another ground station cancelled the calibration
 EXIT_TIMEOUT = 3  # no result within --timeout (the calibration is cancelled)
 EXIT_REJECTED = 4  # the daemon answered the command with something other than ACCEPTED
-EXIT_UNREACHABLE = 69  # no HEARTBEAT, no COMMAND_ACK, or the daemon went quiet (EX_UNAVAILABLE)
-EXIT_CONFIG = 78  # a bad option (EX_CONFIG, as every navbridge command)
-EXIT_INTERRUPTED = 130  # Ctrl-C (after a CANCEL, if a calibration was started)
+EXIT_UNREACHABLE = EX_UNAVAILABLE  # no HEARTBEAT, no COMMAND_ACK, or the daemon went quiet
+EXIT_CONFIG = EX_CONFIG  # a bad option
+EXIT_INTERRUPTED = EX_INTERRUPTED  # Ctrl-C (after a CANCEL, if a calibration was started)
 
 ACTIONS = ("start", "cancel", "accept", "status")
 
@@ -44,17 +47,21 @@ The default --connect {DEFAULT_CONNECT} listens like a ground station, where
 second --out). For a daemon endpoint udpin:HOST:PORT use --connect udpout:HOST:PORT.
 """
 
-EXIT_HELP = f"""\
-exit status:
-  {EXIT_OK}    success (start: every compass calibrated; cancel, accept: ACCEPTED)
-  {EXIT_FAILED}    start: a compass failed, or the device stopped answering
-  {EXIT_CANCELLED}    start: the calibration was cancelled by another ground station
-  {EXIT_TIMEOUT}    start: no result within --timeout (the calibration is then cancelled)
-  {EXIT_REJECTED}    the daemon did not accept the command (DENIED, TEMPORARILY_REJECTED, ...)
-  {EXIT_UNREACHABLE}   the daemon cannot be reached, or stopped answering
-  {EXIT_CONFIG}   a bad option
-  {EXIT_INTERRUPTED}  interrupted (start: after sending CANCEL)
-"""
+EXIT_HELP = exit_help(
+    [
+        (EXIT_OK, "success (start: every compass calibrated; cancel, accept: ACCEPTED)"),
+        (EXIT_FAILED, "start: a compass failed, or the device stopped answering"),
+        (EXIT_CANCELLED, "start: the calibration was cancelled by another ground station"),
+        (EXIT_TIMEOUT, "start: no result within --timeout (the calibration is then cancelled)"),
+        (
+            EXIT_REJECTED,
+            "the daemon did not accept the command (DENIED, TEMPORARILY_REJECTED, ...)",
+        ),
+        (EXIT_UNREACHABLE, "the daemon cannot be reached, or stopped answering"),
+        (EXIT_CONFIG, "a bad option"),
+        (EXIT_INTERRUPTED, "interrupted (start: after sending CANCEL)"),
+    ]
+)
 
 
 @dataclass(slots=True)

@@ -19,10 +19,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from navbridge.exits import EX_CONFIG, EX_UNAVAILABLE
+
 DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
 REFRESH_HZ = 4.0
-EX_UNAVAILABLE = 69
-EX_CONFIG = 78
 
 DESCRIPTION = f"""\
 A live terminal view of a running navbridge daemon over MAVLink: attitude, position, fix, sensor

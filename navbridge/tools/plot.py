@@ -15,9 +15,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from navbridge.exits import EX_CANTCREAT, EX_DATAERR
 from navbridge.nav.names import FIX_NAMES
 from navbridge.tools.extras import require
-from navbridge.tools.inputs import EX_CANTCREAT, EX_DATAERR, ToolError, read_bytes
+from navbridge.tools.inputs import ToolError, read_bytes
 
 DESCRIPTION = """\
 Plot a capture, a raw dump or a tlog on one page: attitude, speeds, altitudes (INS, GPS, baro),

@@ -27,6 +27,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
 
+from navbridge.exits import EX_CANTCREAT
 from navbridge.tools.capture import HEADER_SIZE, pack_header, pack_records
 from navbridge.tools.rotation import DEFAULT_MAX_BYTES, add_rotation_argument, open_new
 
@@ -152,7 +153,7 @@ def main(args: argparse.Namespace) -> int:
         recorder = Recorder(args.output, args.max_size, args.baud)
     except OSError as exc:
         print(f"navbridge record: {args.output}: {exc.strerror or exc}", file=sys.stderr)
-        return 73  # EX_CANTCREAT
+        return EX_CANTCREAT
 
     async def run() -> None:
         stop = asyncio.Event()
