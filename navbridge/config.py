@@ -3,7 +3,7 @@
 Every setting has a default, so an empty file (or none) is a valid configuration. Command-line
 flags are merged into the file's table before validation, so a bad flag is reported by the key it
 sets, exactly like a bad file. Any problem raises :class:`ConfigError` with one line that names
-the key; the CLI prints it and exits with status 78 (EX_CONFIG), which systemd does not restart.
+the key; the CLI prints it and exits with EX_CONFIG (navbridge/exits.py).
 """
 
 from __future__ import annotations
@@ -34,9 +34,8 @@ from pydantic import (
     model_validator,
 )
 
+from navbridge.nav.baud import FACTORY_BAUD
 from navbridge.tools.rotation import DEFAULT_MAX_BYTES, check_size, parse_size
-
-EX_CONFIG = 78
 
 
 class ConfigError(Exception):
@@ -165,7 +164,6 @@ def _parse_baud(value: Any) -> int | str:
 
 # A baud rate, or "auto": search the usual rates until frames decode (navbridge/nav/baud.py).
 Baud = Annotated[int | Literal["auto"], BeforeValidator(_parse_baud)]
-FACTORY_BAUD = 115200
 
 # The URLs whose handler takes HOST:PORT (pyserial's protocol_socket and rfc2217), with the
 # ?options each knows. Checked here rather than by pyserial's from_url, which with ?logging=

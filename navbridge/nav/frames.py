@@ -1,5 +1,7 @@
 """The frames the NAV unit exchanges, declared once (see ``layout.py``).
 
+``python -m navbridge.nav.frames`` prints their field tables, for the docs.
+
 The field order is the wire order. Field names are the vendor's, so JSON keys and CSV columns
 match the manual. Values are in the declared unit: angles in radians (the vendor's degree and
 0.1-degree fields are converted), latitude/longitude in degrees, lengths in metres.
@@ -12,6 +14,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from navbridge.nav.layout import Layout, spec
+from navbridge.nav.names import STATE_AHRS_MASK
 
 NAV_FRAME_ID = 0xD1
 MAGCAL_STATUS_ID = 0xA1
@@ -30,46 +33,9 @@ DEG = math.pi / 180.0
 DECIDEG = math.pi / 1800.0
 
 
-class AhrsState(IntEnum):
-    INITIALISING = 0
-    NORMAL = 1
-    ERROR = 2
-
-
-# Bits of NavFrame.state above the 3-bit AHRS state.
-STATE_AHRS_MASK = 0x07
-STATE_COMPASS_NEEDS_CAL = 0x08
-STATE_COMPASS_FAULT = 0x10
-STATE_GYRO_FAULT = 0x20
-STATE_ACCEL_FAULT = 0x40
-STATE_BARO_FAULT = 0x80
-
-
-class GpsStatus(IntEnum):
-    """The device's gps_status; the values equal MAVLink's GPS_FIX_TYPE."""
-
-    NO_GPS = 0
-    NO_FIX = 1
-    FIX_2D = 2
-    FIX_3D = 3
-    DGPS = 4
-    RTK_FLOAT = 5
-    RTK_FIXED = 6
-
-
-# How people read gps_status (and MAVLink's fix_type): logs, status lines, the monitor, plots.
-FIX_NAMES: dict[int, str] = {
-    0: "no GPS",
-    1: "no fix",
-    2: "2D fix",
-    3: "3D fix",
-    4: "DGPS fix",
-    5: "RTK float",
-    6: "RTK fixed",
-}
-
-
-@dataclass(frozen=True, slots=True)
+# Frames are values that nothing changes, yet not frozen: a frozen dataclass's __init__ stores
+# each field through object.__setattr__, which made decoding a frame several times slower.
+@dataclass(slots=True)
 class NavFrame:
     """A decoded 0xD1 navigation frame."""
 
@@ -131,7 +97,7 @@ class NavFrame:
         return self.state & STATE_AHRS_MASK
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)  # not frozen, as NavFrame
 class CompassCalState:
     """One mag_cali_state_t: field for field MAVLink's MAG_CAL_PROGRESS."""
 
@@ -181,3 +147,14 @@ assert NAV_LAYOUT.payload_size(NAV_LENGTH_FULL) == NAV_LENGTH_FULL - 6
 assert COMPASS_LAYOUT.size * 3 == MAGCAL_STATUS_LENGTH - 6
 
 Frame = NavFrame | MagCalStatus | MagCalCommand
+
+
+def main() -> None:
+    print("## 0xD1 navigation frame payload\n")
+    print(NAV_LAYOUT.doc_table())
+    print("\n## 0xA1 compass calibration status: three of these structs\n")
+    print(COMPASS_LAYOUT.doc_table())
+
+
+if __name__ == "__main__":
+    main()
