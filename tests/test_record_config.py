@@ -34,7 +34,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from navbridge.cli import _config_for_run, build_parser
 from navbridge.config import load_config
-from navbridge.tools.capture import parse
+from navbridge.sizes import MIN_BYTES
+from navbridge.tools.capture import HEADER_SIZE, parse
 
 EX_CANTCREAT = 73
 EX_CONFIG = 78
@@ -260,3 +261,8 @@ def test_a_file_that_cannot_be_created_is_one_line(tmp_path, key) -> None:
     assert proc.returncode == EX_CANTCREAT, proc.stderr
     line = one_error_line(proc)
     assert line == "navbridge run: /nonexistent/dir/x: No such file or directory"
+
+
+def test_the_smallest_rotation_size_holds_a_capture_header_and_a_kilobyte() -> None:
+    # sizes.py writes the header's size as a number, so as not to import the capture format.
+    assert MIN_BYTES == HEADER_SIZE + 1024
