@@ -31,7 +31,7 @@ from navbridge.adapters.notify import Notifier
 from navbridge.adapters.serial import SerialLink
 from navbridge.adapters.signing_files import SigningService
 from navbridge.adapters.udp import Address, UdpEndpoint
-from navbridge.config import Config
+from navbridge.config import Config, core_settings
 from navbridge.health import Health
 from navbridge.mavlink.authority import Authority
 from navbridge.mavlink.commands import CommandHandler
@@ -101,13 +101,14 @@ class Bridge:
         mav = config.mavlink
         self.system_id = mav.system_id
         self.component_id = mav.effective_component_id
+        # The core is built from plain values; the configuration's models stop here.
+        settings = core_settings(config)
         self.decoder = FrameDecoder()
-        self.translator = Translator(mav, config.device, boot_time=clock())
-        self.magcal = MagCalMachine(config.magcal)
-        gps_input = mav.gps_input.enabled
+        self.translator = Translator(settings.translator, boot_time=clock())
+        self.magcal = MagCalMachine(settings.magcal)
         identity = self.translator.identity
-        self.params = bridge_params(self.translator, self.magcal, identity, gps_input)
-        self.streams = StreamControl(self.translator, lambda: self.decoder.stats, gps_input)
+        self.params = bridge_params(self.translator, self.magcal, identity)
+        self.streams = StreamControl(self.translator, lambda: self.decoder.stats)
         self.authority = Authority(mav.command_sources, signed_only=mav.signing)
         self.commands = CommandHandler(
             self.system_id,
@@ -149,7 +150,7 @@ class Bridge:
         ]
         self._parsers = {id(ep): _parser() for ep in self.endpoints}
         # Endpoints with caps ([[mavlink.endpoint_limits]]) apart, so the others pay nothing.
-        caps = endpoint_caps(mav)
+        caps = endpoint_caps(settings.caps)
         self._uncapped = [ep for ep in self.endpoints if ep.endpoint not in caps]
         self._capped: list[tuple[UdpEndpoint, EndpointCaps]] = [
             (ep, caps[ep.endpoint]) for ep in self.endpoints if ep.endpoint in caps

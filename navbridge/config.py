@@ -30,10 +30,14 @@ from pydantic import (
     ValidationError,
     ValidatorFunctionWrapHandler,
     WrapValidator,
+    create_model,
     field_validator,
     model_validator,
 )
 
+from navbridge.core.settings import CoreSettings, MagcalSettings, TranslatorSettings
+from navbridge.core.streams import EVERY_FRAME, MAX_RATE_HZ, STREAMS, Stream
+from navbridge.mavlink.identity import Identity
 from navbridge.sizes import DEFAULT_MAX_BYTES, check_size, parse_size
 
 EX_CONFIG = 78
@@ -105,10 +109,9 @@ def _port(digits: str, text: str) -> int:
 # ---------------------------------------------------------------------------------------------
 # Sections
 
-EVERY_FRAME = math.inf
-# Faster than any device sends frames; the rate parameters' range too (MAX_RATE_HZ of
-# mavlink/translate.py). "frame" says "every frame": a number above this says nothing more.
-MAX_RATE_HZ = 1000.0
+# EVERY_FRAME, MAX_RATE_HZ (the rate parameters' range too) and HEARTBEAT_MIN_HZ are the stream
+# table's (core/streams.py). "frame" says "every frame": a number above MAX_RATE_HZ says
+# nothing more.
 
 
 def _parse_rate(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
@@ -127,27 +130,27 @@ def _parse_rate(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
 Rate = Annotated[float, Field(ge=0, le=MAX_RATE_HZ), WrapValidator(_parse_rate)]
 
 
+def _floored_rate(stream: Stream) -> Any:
+    """The rate of a stream that is never off (HEARTBEAT): at least its ``min_hz``."""
+    name, floor = stream.message, stream.min_hz
+
+    def parse(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
+        try:
+            return _parse_rate(value, handler)
+        except ValueError:
+            raise ValueError(
+                f"{shown(value)} is not a {name} rate: Hz from {floor:g} ({name} is never off) "
+                f'to {MAX_RATE_HZ:g}, or "frame" for every frame'
+            ) from None
+
+    return Annotated[float, Field(ge=floor, le=MAX_RATE_HZ), WrapValidator(parse)]
+
+
+def _rate_type(stream: Stream) -> Any:
+    return _floored_rate(stream) if stream.min_hz else Rate
+
+
 MIN_BAUD, MAX_BAUD = 50, 4_000_000
-
-# HEARTBEAT is never off and never slower than this: routers and ground stations tell a live
-# component from a dead one by it (mavlink-router, QGroundControl and MAVSDK time out after a
-# few seconds without one). Every path that sets a rate keeps to it.
-HEARTBEAT_MIN_HZ = 0.2
-
-
-def _parse_heartbeat_rate(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
-    try:
-        return _parse_rate(value, handler)
-    except ValueError:
-        raise ValueError(
-            f"{shown(value)} is not a HEARTBEAT rate: Hz from {HEARTBEAT_MIN_HZ:g} (HEARTBEAT is "
-            f'never off) to {MAX_RATE_HZ:g}, or "frame" for every frame'
-        ) from None
-
-
-HeartbeatRate = Annotated[
-    float, Field(ge=HEARTBEAT_MIN_HZ, le=MAX_RATE_HZ), WrapValidator(_parse_heartbeat_rate)
-]
 
 
 def _parse_baud(value: Any) -> int | str:
@@ -245,42 +248,18 @@ class DeviceConfig(_Model):
     the second ("vertical mode") one of 134-byte frames; AHRS2 carries the other."""
 
 
-class RatesConfig(_Model):
-    attitude: Rate = EVERY_FRAME
-    global_position_int: Rate = EVERY_FRAME
-    vfr_hud: Rate = EVERY_FRAME
-    gps_raw_int: Rate = 5.0
-    altitude: Rate = 5.0
-    attitude_quaternion: Rate = 0.0
-    ahrs2: Rate = 5.0
-    """The other mounting base's attitude, only while frames carry both (134 bytes)."""
-    scaled_pressure: Rate = 1.0
-    heartbeat: HeartbeatRate = 1.0
-    sys_status: Rate = 1.0
-    system_time: Rate = 1.0
+# [mavlink.rates]: a key per stream of the table (core/streams.py) but the optional ones, whose
+# rate is their own section's, with the table's default.
+RatesConfig = create_model(
+    "RatesConfig",
+    __base__=_Model,
+    **{s.name: (_rate_type(s), s.default) for s in STREAMS if not s.optional},
+)
 
 
-class EndpointLimit(_Model):
-    """Caps for one endpoint (Hz, 0 = never; HEARTBEAT at least HEARTBEAT_MIN_HZ): a slow radio
-    link can get less than the others.
-
-    A message not named here goes to the endpoint at the bridge's rate; one named goes at most
-    at this rate, whatever a ground station asks for."""
-
+class _EndpointLimitBase(_Model):
     endpoint: str
     """One of mavlink.endpoints, written the same way."""
-    attitude: Rate | None = None
-    global_position_int: Rate | None = None
-    vfr_hud: Rate | None = None
-    gps_raw_int: Rate | None = None
-    altitude: Rate | None = None
-    attitude_quaternion: Rate | None = None
-    ahrs2: Rate | None = None
-    scaled_pressure: Rate | None = None
-    heartbeat: HeartbeatRate | None = None
-    sys_status: Rate | None = None
-    system_time: Rate | None = None
-    gps_input: Rate | None = None
 
     @field_validator("endpoint")
     @classmethod
@@ -289,8 +268,23 @@ class EndpointLimit(_Model):
         return value
 
     def caps(self) -> dict[str, float]:
-        """The capped messages by rate name (RatesConfig's field names, and gps_input)."""
+        """The capped messages by rate name (the stream table's names)."""
         return {k: v for k, v in self.model_dump(exclude={"endpoint"}).items() if v is not None}
+
+
+# [[mavlink.endpoint_limits]]: the endpoint, and a key per stream of the table, unset = no cap.
+EndpointLimit = create_model(
+    "EndpointLimit",
+    __base__=_EndpointLimitBase,
+    __doc__=(
+        "Caps for one endpoint (Hz, 0 = never; HEARTBEAT at least HEARTBEAT_MIN_HZ): a slow radio\n"
+        "link can get less than the others.\n\n"
+        "A message not named here goes to the endpoint at the bridge's rate; "
+        "one named goes at most\n"
+        "at this rate, whatever a ground station asks for."
+    ),
+    **{s.name: (_rate_type(s) | None, None) for s in STREAMS},
+)
 
 
 class GpsInputConfig(_Model):
@@ -706,3 +700,45 @@ def _validate(raw: dict[str, Any], origin: str, flags: Mapping[str, str] | None)
         return Config.model_validate(raw)
     except ValidationError as err:
         raise blame(_format_error(err), origin, flags) from None
+
+
+# ---------------------------------------------------------------------------------------------
+# The core's settings
+
+
+def core_settings(config: Config) -> CoreSettings:
+    """The plain values the core is built with (core/settings.py): the one place that reads
+    the configuration for it."""
+    mav = config.mavlink
+    device = config.device
+    identity = Identity.of(
+        mav.identity, mav.system_id, mav.effective_component_id, mav_type_number(mav.vehicle_type)
+    )
+    rates = {s.name: getattr(mav.rates, s.name) for s in STREAMS if not s.optional}
+    caps: dict[Endpoint, dict[str, float]] = {}
+    for limit in mav.endpoint_limits:
+        caps.setdefault(parse_endpoint(limit.endpoint), {}).update(limit.caps())
+    for stream in STREAMS:
+        # An optional stream (GPS_INPUT) has a section of its own under [mavlink], by its name,
+        # with its rate and, since the message has no target field, the endpoints it goes to.
+        section = getattr(mav, stream.name) if stream.optional else None
+        if section is None or not section.enabled:
+            continue
+        rates[stream.name] = section.rate
+        if section.endpoints:
+            toward = {parse_endpoint(text) for text in section.endpoints}
+            for ep in mav.parsed_endpoints():
+                if ep not in toward:
+                    caps.setdefault(ep, {})[stream.name] = 0.0
+    return CoreSettings(
+        translator=TranslatorSettings(
+            identity=identity,
+            rates=rates,
+            gps_id=mav.gps_input.gps_id,
+            dual_antenna=device.dual_antenna,
+            silent_timeout=device.silent_timeout,
+            attitude_base=device.attitude_base,
+        ),
+        magcal=MagcalSettings(poll_rate=config.magcal.poll_rate, timeout=config.magcal.timeout),
+        caps={ep: table for ep, table in caps.items() if table},
+    )

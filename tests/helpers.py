@@ -28,6 +28,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
 from navbridge.bench.children import die_with_parent
+from navbridge.config import Config, core_settings
+from navbridge.core.settings import CoreSettings
 from navbridge.nav.encoder import encode_nav_frame
 from navbridge.nav.frames import NavFrame
 from navbridge.sim.samples import LEVEL_FLIGHT
@@ -36,6 +38,12 @@ REPO = Path(__file__).resolve().parent.parent
 
 # A frame of plausible values: level flight near Zürich with a 3D fix, GPS week 2345 (mod 1024).
 BASE_FRAME = LEVEL_FLIGHT
+
+
+def core(mavlink: Any = None, device: Any = None, magcal: Any = None) -> CoreSettings:
+    """The core's settings (as the daemon makes them) of a configuration with these sections."""
+    sections = {"mavlink": mavlink, "device": device, "magcal": magcal}
+    return core_settings(Config(**{k: v for k, v in sections.items() if v is not None}))
 
 
 def nav_frame(**changes: Any) -> NavFrame:

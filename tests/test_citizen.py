@@ -10,10 +10,10 @@ import math
 import struct
 
 import pytest
-from helpers import nav_frame
+from helpers import core, nav_frame
 
-from navbridge.config import DeviceConfig, MagcalConfig, MavlinkConfig
-from navbridge.mavlink import streams as streams_module
+from navbridge.config import MavlinkConfig
+from navbridge.core.streams import STREAMS
 from navbridge.mavlink.authority import Authority
 from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import mavlink
@@ -41,10 +41,11 @@ ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
 
 def bridge(cfg: MavlinkConfig | None = None, signed_only: bool = False, sources=()):
     cfg = cfg or MavlinkConfig()
-    t = Translator(cfg, DeviceConfig(), boot_time=0.0)
-    magcal = MagCalMachine(MagcalConfig())
-    params = bridge_params(t, magcal, t.identity, cfg.gps_input.enabled)
-    streams = StreamControl(t, DecoderStats, cfg.gps_input.enabled)
+    settings = core(cfg)
+    t = Translator(settings.translator, boot_time=0.0)
+    magcal = MagCalMachine(settings.magcal)
+    params = bridge_params(t, magcal, t.identity)
+    streams = StreamControl(t, DecoderStats)
     handler = CommandHandler(1, 1, magcal, params, streams, Authority(sources, signed_only))
     return t, handler
 
@@ -280,7 +281,7 @@ def test_heartbeat_intervals_down_to_the_floor_and_back_to_the_default() -> None
 def test_interval_edge_cases_for_every_other_message(interval, result, hz) -> None:
     t, h = bridge()
     set_ = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
-    for name, msg_id in streams_module.RATE_MESSAGE_IDS.items():
+    for name, msg_id in ((s.name, s.msg_id) for s in STREAMS):
         if name in ("heartbeat", "gps_input"):
             continue
         t.set_rate(name, 4.0)
@@ -480,7 +481,7 @@ def test_endpoint_caps_and_gps_input_endpoints() -> None:
         endpoint_limits=[{"endpoint": "udpin:0.0.0.0:14551", "attitude": 2, "vfr_hud": 0}],
         gps_input={"enabled": True, "endpoints": ["udp:127.0.0.1:14550"]},
     )
-    caps = endpoint_caps(cfg)
+    caps = endpoint_caps(core(cfg).caps)
     radio, gcs = cfg.parsed_endpoints()[1], cfg.parsed_endpoints()[0]
     assert gcs not in caps
     limits = caps[radio]
@@ -493,9 +494,10 @@ def test_endpoint_caps_and_gps_input_endpoints() -> None:
 
 def test_beside_an_autopilot_broadcasts_are_left_to_it_except_the_parameter_list() -> None:
     cfg = MavlinkConfig(identity="component")
-    t = Translator(cfg, DeviceConfig(), boot_time=0.0)
-    magcal = MagCalMachine(MagcalConfig())
-    params = bridge_params(t, magcal, t.identity, False)
+    settings = core(cfg)
+    t = Translator(settings.translator, boot_time=0.0)
+    magcal = MagCalMachine(settings.magcal)
+    params = bridge_params(t, magcal, t.identity)
     h = CommandHandler(1, 220, magcal, params, broadcast=False)
     to_any = mavlink.MAVLink_command_long_message(1, 0, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # arm
     assert h.handle(wire(to_any), NOW) is None and h.stats.not_for_us == 1

@@ -20,7 +20,7 @@ from pydantic import BaseModel
 
 from navbridge.cli import FLAG_KEYS
 from navbridge.config import MAX_RATE_HZ, Config, ConfigError, load_config
-from navbridge.mavlink.translate import MAX_RATE_HZ as TRANSLATOR_MAX_RATE_HZ
+from navbridge.mavlink.params import RATE_MAX as PARAM_MAX_RATE_HZ
 
 EX_CONFIG = 78
 # Values for the required keys of a model held in a list (e.g. [[mavlink.endpoint_limits]]).
@@ -183,4 +183,4 @@ def test_the_flags_that_set_a_numeric_key_refuse_inf_nan_and_huge(flag: str, key
 
 
 def test_the_rate_bound_is_the_rate_parameters_bound() -> None:
-    assert MAX_RATE_HZ == TRANSLATOR_MAX_RATE_HZ
+    assert MAX_RATE_HZ == PARAM_MAX_RATE_HZ

@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import pytest
+from helpers import core
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -103,7 +104,7 @@ class Bench:
     """One machine, a fake clock, and everything it has produced, parsed."""
 
     def __init__(self, **config: float) -> None:
-        self.m = MagCalMachine(MagcalConfig(**config))
+        self.m = MagCalMachine(core(magcal=MagcalConfig(**config)).magcal)
         self.now = 0.0
         self.messages: list[Any] = []
         self.device: list[MagCalAction] = []
@@ -847,7 +848,7 @@ _steps = st.lists(
 def test_no_sequence_breaks_it(steps: list[tuple[Any, ...]]) -> None:
     """Whatever the ground station and the device do: no exception, every message packs, at
     most one report per compass and one 0x03 per calibration."""
-    m = MagCalMachine(MagcalConfig())
+    m = MagCalMachine(core().magcal)
     now = 0.0
     reports: dict[int, int] = {}
     accepts = 0

@@ -15,13 +15,15 @@ from datetime import UTC, datetime
 from typing import Any
 
 import pytest
+from helpers import core
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from navbridge.config import DeviceConfig, MavlinkConfig, RatesConfig
+from navbridge.core.messages import SENSORS_PRESENT
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.identity import Identity
-from navbridge.mavlink.translate import SENSORS_PRESENT, Translator
+from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
 from navbridge.nav.encoder import encode_nav_frame
 from navbridge.nav.frames import (
@@ -98,7 +100,7 @@ def translator(identity: str = "vehicle", dual_antenna: bool = False, **rates: f
     # EVERY (inf) is how the Translator holds "frame"; the configuration takes only the word.
     given = {name: "frame" if hz == EVERY else hz for name, hz in rates.items()}
     cfg = MavlinkConfig(identity=identity, rates=RatesConfig(**given))  # type: ignore[arg-type]
-    return Translator(cfg, DeviceConfig(dual_antenna=dual_antenna), boot_time=BOOT)
+    return Translator(core(cfg, DeviceConfig(dual_antenna=dual_antenna)).translator, BOOT)
 
 
 def over_the_wire(msgs: Iterable[MAVLinkMessage], system: int = 1, component: int = 1) -> list:
@@ -642,7 +644,7 @@ def test_tick_messages_at_1hz() -> None:
 
 def test_vehicle_heartbeat() -> None:
     cfg = MavlinkConfig(vehicle_type="QUADROTOR", system_id=7)
-    t = Translator(cfg, DeviceConfig(), BOOT)
+    t = Translator(core(cfg).translator, BOOT)
     assert t.identity == Identity(7, 1, M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, "vehicle")
     msgs = over_the_wire(t.tick(BOOT + 0.1, UNIX, True, stats()), 7, 1)
     hb = one(msgs, "HEARTBEAT")
@@ -657,7 +659,7 @@ def test_vehicle_heartbeat() -> None:
 )
 def test_component_heartbeat(component_id: int | None, expected_id: int, mav_type: int) -> None:
     cfg = MavlinkConfig(identity="component", system_id=3, component_id=component_id)
-    t = Translator(cfg, DeviceConfig(), BOOT)
+    t = Translator(core(cfg).translator, BOOT)
     ident = t.identity
     assert (ident.system_id, ident.component_id) == (3, expected_id)
     msgs = over_the_wire(t.tick(BOOT + 0.1, UNIX, True, stats()), 3, ident.component_id)
@@ -1049,75 +1051,6 @@ def test_any_hand_built_frame_packs(floats: dict[str, float], ints: dict[str, in
     frame = nav(**floats, **ints)
     msgs = t.on_frame(frame, BOOT + 1, UNIX) + t.tick(BOOT + 1.1, UNIX, True, stats())
     assert len(over_the_wire(msgs)) == len(msgs)
-
-
-# ---------------------------------------------------------------------------------------------
-# The per-frame messages spell out the value helpers' usual case: still the helpers' values
-
-_ODD_FLOATS = st.sampled_from(
-    [NAN, -NAN, INF, -INF, -0.0, 3.5e38, -3.5e38, 1e300, 327.675, 327.68, -327.685, 21474836.48]
-)
-_ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True), _ODD_FLOATS)
-
-
-@settings(max_examples=300)
-@given(
-    st.lists(_ANY_FLOAT, min_size=11, max_size=11),
-    st.one_of(st.none(), _ANY_FLOAT),
-)
-def test_per_frame_messages_equal_the_helpers(values: list[float], home: float | None) -> None:
-    from navbridge.mavlink import units as u
-
-    roll, pitch, yaw, rr, pr, yr, vn, ve, vd, alt, _ = values
-    frame = nav(
-        roll=roll,
-        pitch=pitch,
-        yaw=yaw,
-        roll_rate=rr,
-        pitch_rate=pr,
-        yaw_rate=yr,
-        velocity_n=vn,
-        velocity_e=ve,
-        velocity_d=vd,
-        alt=alt,
-    )
-    t = translator()
-    encoder = mavlink.MAVLink(None, 1, 1)
-
-    def same(ours: MAVLinkMessage, *reference: Any) -> None:
-        expected = type(ours)(*reference)
-        assert ours.pack(encoder) == expected.pack(encoder), ours.get_type()
-
-    same(
-        t._attitude_message(frame, 5),
-        5,
-        *map(u.f32, (roll, pitch)),
-        u.wrap_pi(yaw),
-        *map(u.f32, (rr, pr, yr)),
-    )
-    same(
-        t._vfr_hud_message(frame),
-        0.0,
-        u.f32(math.hypot(vn, ve)),
-        u.wrap_deg(yaw),
-        0,
-        u.f32(alt),
-        u.f32(-vd),
-    )
-    i16 = (u.INT16_MIN, u.INT16_MAX, 0)
-    i32 = (u.INT32_MIN, u.INT32_MAX, 0)
-    same(
-        t._global_position_int(frame, 5, 7, 8, home),
-        5,
-        7,
-        8,
-        u.clamp_int(alt * 1000.0, *i32),
-        u.clamp_int((alt - home) * 1000.0, *i32) if home is not None else 0,
-        u.clamp_int(vn * 100.0, *i16),
-        u.clamp_int(ve * 100.0, *i16),
-        u.clamp_int(vd * 100.0, *i16),
-        u.wrap_cdeg(yaw),
-    )
 
 
 @given(st.floats(min_value=-1e12, max_value=1e12))

@@ -14,14 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import REPO, nav_frame
+from helpers import REPO, core, nav_frame
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from navbridge.config import (
     ConfigError,
     DeviceConfig,
-    MagcalConfig,
     MavlinkConfig,
     RatesConfig,
     load_config,
@@ -65,7 +64,7 @@ def translator(base: str = "primary", **rates: float | str) -> Translator:
     rates.setdefault("attitude_quaternion", EVERY)
     rates.setdefault("ahrs2", EVERY)
     cfg = MavlinkConfig(rates=RatesConfig(**rates))
-    return Translator(cfg, DeviceConfig(attitude_base=base), boot_time=BOOT)
+    return Translator(core(cfg, DeviceConfig(attitude_base=base)).translator, BOOT)
 
 
 def wire(frame: NavFrame, length: int) -> NavFrame:
@@ -228,7 +227,7 @@ def test_any_134_byte_payload_translates_and_packs(data: st.DataObject, base: st
 
 
 def stream_control(t: Translator) -> StreamControl:
-    return StreamControl(t, DecoderStats, gps_input=False)
+    return StreamControl(t, DecoderStats)
 
 
 def test_ahrs2_on_request_only_while_the_frames_carry_both_attitudes() -> None:
@@ -252,7 +251,7 @@ def test_ahrs2_on_request_only_while_the_frames_carry_both_attitudes() -> None:
 
 def test_ahrs2_has_a_rate_like_every_stream() -> None:
     # 5 Hz by default: of 100 Hz of frames, one in twenty.
-    t = Translator(MavlinkConfig(), DeviceConfig(), boot_time=BOOT)
+    t = Translator(core().translator, BOOT)
     sent = sum("AHRS2" in feed(t, now=BOOT + 1 + i / 100) for i in range(100))
     assert sent == 5
     streams = stream_control(t)
@@ -268,8 +267,8 @@ def test_ahrs2_has_a_rate_like_every_stream() -> None:
 
 def test_ahrs2_rate_and_attitude_base_are_parameters() -> None:
     t = translator()
-    magcal = MagCalMachine(MagcalConfig())
-    params = bridge_params(t, magcal, t.identity, gps_input=False)
+    magcal = MagCalMachine(core().magcal)
+    params = bridge_params(t, magcal, t.identity)
     assert params.get("RATE_AHRS2") == -1.0  # every frame, as configured here
     assert params.get("DEV_ATT_BASE") == 0
     (value,) = params.set("DEV_ATT_BASE", 1.0)
@@ -287,7 +286,7 @@ def test_ahrs2_can_be_capped_per_endpoint() -> None:
         endpoints=["udp:127.0.0.1:14550"],
         endpoint_limits=[{"endpoint": "udp:127.0.0.1:14550", "ahrs2": 1}],
     )
-    (caps,) = endpoint_caps(cfg).values()
+    (caps,) = endpoint_caps(core(cfg).caps).values()
     assert caps.caps == {mavlink.MAVLINK_MSG_ID_AHRS2: 1.0}
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from navbridge.bench.stream import FrameStream
-from navbridge.config import Config
+from navbridge.config import Config, core_settings
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
@@ -78,7 +78,7 @@ def sent_messages(stream: FrameStream, count: int) -> list[list[MAVLinkMessage]]
     """For each of ``count`` frames, what the bridge sends for it at default rates, ticks
     included (each tick's messages counted with the frame before it)."""
     config = Config()
-    translator = Translator(config.mavlink, config.device, boot_time=0.0)
+    translator = Translator(core_settings(config).translator, boot_time=0.0)
     stats = DecoderStats()
     per_frame: list[list[MAVLinkMessage]] = []
     tick_at = 0.0
@@ -204,7 +204,7 @@ def translating(stream: FrameStream, count: int, repeat: int) -> float:
     stats = DecoderStats()
 
     def run() -> int:
-        translator = Translator(config.mavlink, config.device, boot_time=0.0)
+        translator = Translator(core_settings(config).translator, boot_time=0.0)
         tick_at = 0.0
         for k, frame in enumerate(frames):
             now = k / stream.rate

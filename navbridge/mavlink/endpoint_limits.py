@@ -9,16 +9,18 @@ changes the other endpoints, never the cap. Answers (COMMAND_ACK, PARAM_VALUE, S
 are never capped.
 
 GPS_INPUT has no target field, so ``gps_input.endpoints`` (when set) is where it goes: every
-other endpoint gets a cap of 0 for it.
+other endpoint gets a cap of 0 for it (``config.core_settings`` says so in the caps).
 """
 
 from __future__ import annotations
 
-from navbridge.config import Endpoint, MavlinkConfig, parse_endpoint
-from navbridge.mavlink.rates import RateLimiter
-from navbridge.mavlink.streams import RATE_MESSAGE_IDS
+from collections.abc import Hashable, Mapping
+from typing import TypeVar
 
-_GPS_INPUT = RATE_MESSAGE_IDS["gps_input"]
+from navbridge.core.streams import BY_NAME
+from navbridge.mavlink.rates import RateLimiter
+
+E = TypeVar("E", bound=Hashable)
 
 
 class EndpointCaps:
@@ -38,16 +40,11 @@ class EndpointCaps:
         return {msg_id: lim.rate_hz for msg_id, lim in self._limiters.items()}
 
 
-def endpoint_caps(cfg: MavlinkConfig) -> dict[Endpoint, EndpointCaps]:
-    """The caps of every endpoint that has any (by its parsed Endpoint)."""
-    caps: dict[Endpoint, dict[int, float]] = {}
-    for limit in cfg.endpoint_limits:
-        table = caps.setdefault(parse_endpoint(limit.endpoint), {})
-        for name, hz in limit.caps().items():
-            table[RATE_MESSAGE_IDS[name]] = hz
-    if cfg.gps_input.enabled and cfg.gps_input.endpoints:
-        toward = {parse_endpoint(text) for text in cfg.gps_input.endpoints}
-        for ep in cfg.parsed_endpoints():
-            if ep not in toward:
-                caps.setdefault(ep, {})[_GPS_INPUT] = 0.0
-    return {ep: EndpointCaps(table) for ep, table in caps.items() if table}
+def endpoint_caps(caps: Mapping[E, Mapping[str, float]]) -> dict[E, EndpointCaps]:
+    """The caps of every endpoint that has any: endpoint -> {stream name: Hz} (the stream
+    table's names; config.core_settings adds GPS_INPUT's routing)."""
+    return {
+        endpoint: EndpointCaps({BY_NAME[name].msg_id: hz for name, hz in table.items()})
+        for endpoint, table in caps.items()
+        if table
+    }

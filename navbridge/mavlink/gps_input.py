@@ -19,11 +19,15 @@ yaw: the dual-antenna heading in cdeg, 0 = not available and 36000 = north, as G
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.gpstime import GpsTime
 from navbridge.mavlink.units import UINT8_MAX, clamp_int, f32
 from navbridge.nav.frames import NavFrame
+
+if TYPE_CHECKING:
+    from navbridge.core.messages import Source
 
 IGNORE_ALT = mavlink.GPS_INPUT_IGNORE_FLAG_ALT
 IGNORE_HDOP = mavlink.GPS_INPUT_IGNORE_FLAG_HDOP
@@ -95,3 +99,9 @@ def gps_input_message(
         clamp_int(frame.satellite_num, 0, UINT8_MAX, 0),
         yaw_cdeg,
     )
+
+
+def gps_input(frame: NavFrame, s: Source) -> MAVLinkMessage:
+    """The stream table's builder (core/messages.py): GPS_INPUT as of the frame."""
+    yaw, _ = s.gps_heading(frame)
+    return gps_input_message(frame, s.gps_id, s.fix, s.lat_e7, s.lon_e7, s.gps_time(frame), yaw)

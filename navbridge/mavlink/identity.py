@@ -11,14 +11,14 @@
   MAV_TYPE_GPS (41).
 
 A ``component_id`` set in the configuration overrides the default in both roles
-(``MavlinkConfig.effective_component_id``).
+(``MavlinkConfig.effective_component_id``); the configuration hands over the numbers
+(``config.core_settings``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from navbridge.config import MavlinkConfig, mav_type_number
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 
 MAVLINK_VERSION = 3  # HEARTBEAT.mavlink_version: always 3 for MAVLink 1 and 2 alike
@@ -39,19 +39,21 @@ class Identity:
         return self.role == "vehicle"
 
     @classmethod
-    def from_config(cls, cfg: MavlinkConfig) -> Identity:
-        compid = cfg.effective_component_id
-        if cfg.identity == "vehicle":
+    def of(cls, role: str, system_id: int, component_id: int, vehicle_type: int) -> Identity:
+        """The identity of ``role`` ("vehicle" or "component"); ``vehicle_type`` is the
+        vehicle's MAV_TYPE (a component's follows from its id)."""
+        compid = component_id
+        if role == "vehicle":
             return cls(
-                system_id=cfg.system_id,
+                system_id=system_id,
                 component_id=compid,
-                mav_type=mav_type_number(cfg.vehicle_type),
+                mav_type=vehicle_type,
                 autopilot=mavlink.MAV_AUTOPILOT_GENERIC,
                 role="vehicle",
             )
         mav_type = mavlink.MAV_TYPE_IMU if compid in _IMU_COMPONENTS else mavlink.MAV_TYPE_GPS
         return cls(
-            system_id=cfg.system_id,
+            system_id=system_id,
             component_id=compid,
             mav_type=mav_type,
             autopilot=mavlink.MAV_AUTOPILOT_INVALID,

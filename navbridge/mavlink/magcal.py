@@ -6,7 +6,7 @@ the device. It never reads a clock; the daemon calls :meth:`MagCalMachine.tick` 
 :meth:`MagCalMachine.next_deadline` (and whenever it wakes for something else) for the delayed
 start, the polls and the timeout. ::
 
-    machine = MagCalMachine(config.magcal)
+    machine = MagCalMachine(settings.magcal)  # core/settings.py
     result, out = machine.command(MAV_CMD_DO_START_MAG_CAL, params, now)   # -> COMMAND_ACK
     out = machine.on_status(status, now)                                   # each 0xA1 frame
     out = machine.tick(now)                                                # periodically
@@ -120,7 +120,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
-from navbridge.config import MagcalConfig
+from navbridge.core.settings import MagcalSettings
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.nav.frames import CompassCalState, MagCalAction, MagCalStatus
 
@@ -279,7 +279,7 @@ class MagCalMachine:
 
     HANDLED: frozenset[int] = frozenset((START, ACCEPT, CANCEL))
 
-    def __init__(self, config: MagcalConfig) -> None:
+    def __init__(self, config: MagcalSettings) -> None:
         self._period = 1.0 / config.poll_rate
         self._timeout = config.timeout
         self._state = State.IDLE

@@ -24,8 +24,9 @@ production systems are asked not to use, and no ground station we know reads it.
 
 The set (``bridge_params``), in index order:
 
-- ``RATE_*`` (Hz): each message's rate, as [mavlink.rates]; 0 = off, -1 = with every device
-  frame. RATE_HEARTBEAT is at least HEARTBEAT_MIN_HZ (routers forget a silent component).
+- ``RATE_*`` (Hz): each message's rate, as [mavlink.rates], in the stream table's order
+  (core/streams.py); 0 = off, -1 = with every device frame. RATE_HEARTBEAT is at least
+  HEARTBEAT_MIN_HZ (routers forget a silent component).
 - ``SYSID_THISMAV``, ``SYSID_COMPID``, ``SYSID_MAV_TYPE`` (whole numbers, read-only): the identity.
   Changing it under a connected ground station would make it lose the vehicle; it comes from
   the configuration.
@@ -41,11 +42,11 @@ import struct
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from navbridge.config import HEARTBEAT_MIN_HZ
+from navbridge.core.streams import MAX_RATE_HZ, Stream
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.magcal import MagCalMachine
-from navbridge.mavlink.translate import ATTITUDE_BASES, MAX_RATE_HZ, Translator
+from navbridge.mavlink.translate import ATTITUDE_BASES, Translator
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 
@@ -160,35 +161,20 @@ class ParamSet:
 # ---------------------------------------------------------------------------------------------
 # The bridge's parameters
 
-# (parameter name, rate name): the order is the index order ground stations see.
-RATE_PARAMS = (
-    ("RATE_ATTITUDE", "attitude"),
-    ("RATE_GLOBAL_POS", "global_position_int"),
-    ("RATE_VFR_HUD", "vfr_hud"),
-    ("RATE_GPS_RAW", "gps_raw_int"),
-    ("RATE_ALTITUDE", "altitude"),
-    ("RATE_ATT_QUAT", "attitude_quaternion"),
-    ("RATE_AHRS2", "ahrs2"),
-    ("RATE_PRESSURE", "scaled_pressure"),
-    ("RATE_HEARTBEAT", "heartbeat"),
-    ("RATE_SYS_STATUS", "sys_status"),
-    ("RATE_SYSTEM_TIME", "system_time"),
-    ("RATE_GPS_INPUT", "gps_input"),
-)
 RATE_MAX = MAX_RATE_HZ  # Hz: faster than any device frame rate, so the same as every frame
 
 
-def _rate_param(name: str, rate: str, translator: Translator) -> Param:
+def _rate_param(stream: Stream, translator: Translator) -> Param:
     def get() -> float:
-        hz = translator.rate(rate)
+        hz = translator.rate(stream.name)
         return EVERY_FRAME if math.isinf(hz) else hz
 
     def set_(value: float) -> None:
-        translator.set_rate(rate, math.inf if value == EVERY_FRAME else value)
+        translator.set_rate(stream.name, math.inf if value == EVERY_FRAME else value)
 
-    if rate == "heartbeat":
-        return Param(name, False, get, set_, HEARTBEAT_MIN_HZ, RATE_MAX)
-    return _RateParam(name, False, get, set_, 0.0, RATE_MAX)
+    if stream.min_hz:
+        return Param(stream.param, False, get, set_, stream.min_hz, RATE_MAX)
+    return _RateParam(stream.param, False, get, set_, 0.0, RATE_MAX)
 
 
 @dataclass(frozen=True, slots=True)
@@ -198,15 +184,10 @@ class _RateParam(Param):
         return value == EVERY_FRAME or Param.accepts(self, value)
 
 
-def bridge_params(
-    translator: Translator, magcal: MagCalMachine, identity: Identity, gps_input: bool
-) -> ParamSet:
-    """The parameter set over the live objects; RATE_GPS_INPUT only when GPS_INPUT is on."""
-    params = [
-        _rate_param(name, rate, translator)
-        for name, rate in RATE_PARAMS
-        if rate != "gps_input" or gps_input
-    ]
+def bridge_params(translator: Translator, magcal: MagCalMachine, identity: Identity) -> ParamSet:
+    """The parameter set over the live objects: a RATE_* parameter for each stream in use
+    (RATE_GPS_INPUT only when GPS_INPUT is on)."""
+    params = [_rate_param(stream, translator) for stream in translator.streams]
 
     def set_dual(v: float) -> None:
         translator.dual_antenna = bool(v)

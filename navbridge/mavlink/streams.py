@@ -23,6 +23,8 @@
   sets the rate of a group of messages as ArduPilot groups them; HEARTBEAT and GPS_INPUT are in
   no group.
 
+Which messages, their ids, floors and groups: the stream table, core/streams.py.
+
 AUTOPILOT_VERSION: capabilities MAVLINK2 | PARAM_FLOAT | PARAM_ENCODE_C_CAST (every parameter
 is a REAL32 whose float is its value: params.py) | COMMAND_INT | COMPASS_CALIBRATION; no mission
 protocol (MISSION_COUNT 0), so no fence or rally either. flight_sw_version is navbridge's
@@ -35,7 +37,7 @@ import math
 from collections.abc import Callable
 
 from navbridge import __version__
-from navbridge.config import HEARTBEAT_MIN_HZ
+from navbridge.core.streams import DATA_STREAMS, Stream
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats
@@ -71,36 +73,6 @@ CAPABILITIES = (
     | mavlink.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION
 )
 
-# Every message we stream, by id, with the name of its rate (RatesConfig's fields).
-MESSAGE_RATES: dict[int, str] = {
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: "attitude",
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "global_position_int",
-    mavlink.MAVLINK_MSG_ID_VFR_HUD: "vfr_hud",
-    mavlink.MAVLINK_MSG_ID_GPS_RAW_INT: "gps_raw_int",
-    mavlink.MAVLINK_MSG_ID_ALTITUDE: "altitude",
-    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "attitude_quaternion",
-    mavlink.MAVLINK_MSG_ID_AHRS2: "ahrs2",
-    mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE: "scaled_pressure",
-    mavlink.MAVLINK_MSG_ID_HEARTBEAT: "heartbeat",
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: "sys_status",
-    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: "system_time",
-    mavlink.MAVLINK_MSG_ID_GPS_INPUT: "gps_input",
-}
-RATE_MESSAGE_IDS = {name: msg_id for msg_id, name in MESSAGE_RATES.items()}
-
-# REQUEST_DATA_STREAM groups, as ArduPilot fills them (of the messages we have).
-DATA_STREAMS: dict[int, tuple[str, ...]] = {
-    mavlink.MAV_DATA_STREAM_RAW_SENSORS: ("scaled_pressure",),
-    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("sys_status", "gps_raw_int"),
-    mavlink.MAV_DATA_STREAM_POSITION: ("global_position_int",),
-    mavlink.MAV_DATA_STREAM_EXTRA1: ("attitude", "ahrs2"),
-    mavlink.MAV_DATA_STREAM_EXTRA2: ("vfr_hud",),
-    mavlink.MAV_DATA_STREAM_EXTRA3: ("altitude", "system_time"),
-}
-DATA_STREAMS[mavlink.MAV_DATA_STREAM_ALL] = tuple(
-    name for group in list(DATA_STREAMS.values()) for name in group
-)
-
 _USEC = 1e6
 
 
@@ -123,25 +95,20 @@ class StreamControl:
         self,
         translator: Translator,
         stats: Callable[[], DecoderStats],
-        gps_input: bool,
     ) -> None:
         self._translator = translator
         self._stats = stats
-        self._emitted = {
-            msg_id: name
-            for msg_id, name in MESSAGE_RATES.items()
-            if name != "gps_input" or gps_input
-        }
+        self._emitted: dict[int, Stream] = {s.msg_id: s for s in translator.streams}
 
     def emits(self, msg_id: int) -> bool:
         return msg_id in self._emitted
 
     def interval_us(self, msg_id: int) -> int:
         """MESSAGE_INTERVAL.interval_us for ``msg_id``."""
-        name = self._emitted.get(msg_id)
-        if name is None:
+        stream = self._emitted.get(msg_id)
+        if stream is None:
             return 0
-        hz = self._translator.rate(name)
+        hz = self._translator.rate(stream.name)
         if hz == 0:
             return -1
         if math.isinf(hz):
@@ -175,8 +142,8 @@ class StreamControl:
         return self._request(msg_id, now, unix_now)
 
     def _set_interval(self, msg_id: int, interval: float) -> tuple[int, list[MAVLinkMessage]]:
-        name = self._emitted.get(msg_id)
-        if name is None:
+        stream = self._emitted.get(msg_id)
+        if stream is None:
             return UNSUPPORTED, []
         # -1 disables, 0 restores the default, anything else must be a positive interval of
         # at most int32 µs, as MESSAGE_INTERVAL.interval_us (and ArduPilot, PX4) carry it: a
@@ -189,14 +156,14 @@ class StreamControl:
         if interval == -1:
             hz = 0.0
         elif interval == 0:
-            hz = self._translator.configured_rate(name)
+            hz = self._translator.configured_rate(stream.name)
         else:
             hz = _USEC / interval
-        if name == "heartbeat" and hz < HEARTBEAT_MIN_HZ:
-            # Off or slower than the floor: a router would forget the bridge, and nobody could
-            # tell a dead bridge from a live one.
+        if hz < stream.min_hz:
+            # Off or slower than HEARTBEAT's floor: a router would forget the bridge, and nobody
+            # could tell a dead bridge from a live one.
             return DENIED, []
-        self._translator.set_rate(name, hz)
+        self._translator.set_rate(stream.name, hz)
         return ACCEPTED, [self._interval_message(msg_id)]
 
     def _request(
@@ -207,10 +174,10 @@ class StreamControl:
         if msg_id == HOME_POSITION_ID:
             home = self._translator.home_position(now)
             return (TEMPORARILY_REJECTED, []) if home is None else (ACCEPTED, [home])
-        name = self._emitted.get(msg_id)
-        if name is None:
+        stream = self._emitted.get(msg_id)
+        if stream is None:
             return UNSUPPORTED, []
-        msg = self._translator.message(name, now, unix_now, self._stats())
+        msg = self._translator.message(stream.name, now, unix_now, self._stats())
         if msg is None:
             return TEMPORARILY_REJECTED, []
         return ACCEPTED, [msg]
@@ -220,14 +187,14 @@ class StreamControl:
         group = DATA_STREAMS.get(stream_id)
         if group is None:
             return False
-        for name in group:
+        for stream in group:
             if not start:
                 hz = 0.0
             elif rate_hz <= 0:
-                hz = self._translator.configured_rate(name)
+                hz = self._translator.configured_rate(stream.name)
             else:
                 hz = float(rate_hz)
-            self._translator.set_rate(name, hz)
+            self._translator.set_rate(stream.name, hz)
         return True
 
     def autopilot_version(self) -> MAVLinkMessage:

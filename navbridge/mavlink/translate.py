@@ -8,35 +8,10 @@ daemon sleeps until then instead of ticking at a fixed rate. Every message retur
 ``units.py`` for how values are kept within their fields (integers rounded, clamped, NaN/±inf
 to the field's "unknown"; floats that are not finite become NaN).
 
-Per frame, each at most at its configured rate (``RatesConfig``; ``inf`` = every frame):
-
-- ATTITUDE: roll, pitch, rates as given; yaw wrapped to −π..π.
-- GLOBAL_POSITION_INT: lat/lon degE7 (0/0 while there is no position, below), alt mm,
-  relative_alt mm above home (0 until home exists), vx/vy/vz cm/s (0 when not finite), hdg cdeg
-  0..35999 from yaw (65535 when not finite).
-- VFR_HUD: groundspeed hypot(vn, ve), heading whole degrees 0..359 from yaw (0 when not finite:
-  the field has no "unknown"), alt m, climb −velocity_d, airspeed 0 and throttle 0 (the device's
-  velocity_air is marked invalid by the vendor).
-- GPS_RAW_INT: when the GPS part of the frame changes (alt_gps, GPS_vn/ve/vd, yaw_gps,
-  satellite_num, hdop, vdop, gps_status, HDT, the GPS clock fields), at most at
-  ``rates.gps_raw_int``, and at least once a second (or at the configured rate, if that is
-  lower) even when nothing changes; 0 turns it off. fix_type ← gps_status (values above 6 are
-  undocumented and sent as 0, no GPS); eph/epv ← hdop/vdop × 100 (65535 unknown); vel ←
-  hypot(GPS_vn, GPS_ve) cm/s (65534 at most, 65535 unknown); cog ← yaw_gps cdeg 0..35999;
-  satellites_visible (255 unknown); alt ← alt_gps mm; time_usec ← the GPS time as UTC UNIX µs
-  when known, else 0. Extension yaw ← HDT in cdeg, 36000 meaning north and 0 meaning no
-  dual-antenna heading: HDT ≤ 0 or above 360° is "no heading" unless ``device.dual_antenna``,
-  with which HDT = 0 is north. hdg_acc ← HDG_Dev (degE5) while that heading is valid.
-- ALTITUDE: altitude_monotonic ← alt_baro, altitude_amsl ← alt, altitude_relative ← alt above
-  home (NaN until home), altitude_local/terrain and bottom_clearance NaN (not measured; NaN is
-  what PX4 sends for them). time_usec is the bridge's boot time in µs, like time_boot_ms.
-- ATTITUDE_QUATERNION: the ZYX (yaw-pitch-roll) quaternion of the Euler angles.
-- SCALED_PRESSURE: temperature cdegC ← temperature; press_abs and press_diff NaN, since the
-  device reports no pressure (0 hPa would read as a vacuum); temperature_press_diff 0 ("not
-  available" by the message's definition).
-- AHRS2: the attitude of the mounting base ``device.attitude_base`` did not choose (below), at
-  the position and altitude of GLOBAL_POSITION_INT; only for frames with a second attitude.
-- GPS_INPUT (``gps_input.py``), only with ``mavlink.gps_input.enabled``, at its rate.
+Per frame, each at most at its configured rate (``inf`` = every frame); what each message is
+(its rate's name, id, default, parameter...) is its row of the stream table, ``core/streams.py``,
+and its fields are filled by its builder (``core/messages.py``, whose docstring says how).
+Position, home and the GPS time below are the translator's, and the builders read them from it.
 
 Mounting bases: 134-byte frames carry a second ("vertical mode") attitude, roll2/pitch2/yaw2.
 With ``device.attitude_base = "vertical"`` each such frame is first seen from that base: its two
@@ -48,8 +23,9 @@ ATTITUDE_QUATERNION.repr_offset_q is always 0 (no display rotation): QGroundCont
 the attitude turned by it, not the base chosen.
 
 Rates change at run time (``set_rate``, from stream control and parameters: streams.py,
-params.py); ``configured_rate`` is what "default" restores. ``message`` builds any of these
-messages on request (MAV_CMD_REQUEST_MESSAGE) from the latest frame, outside the schedules.
+params.py); ``configured_rate`` is what "default" restores. The translator is built from plain
+values (``core/settings.py``), never from the configuration's models. ``message`` builds any of
+these messages on request (MAV_CMD_REQUEST_MESSAGE) from the latest frame, outside the schedules.
 
 Position: the INS lat/lon are not a position until the device has reported a 2D or better fix
 (gps_status ≥ 2) since the translator started, since the device came back from silence, or
@@ -105,38 +81,26 @@ news.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import fields
 from operator import attrgetter
 from typing import Any
 
-from navbridge.config import HEARTBEAT_MIN_HZ, DeviceConfig, MavlinkConfig
-from navbridge.mavlink.dialect import MAVLinkMessage, constructor
+from navbridge.core.settings import TranslatorSettings
+from navbridge.core.streams import MAX_RATE_HZ, STREAMS, Stream
+from navbridge.mavlink.dialect import MAVLinkMessage
 from navbridge.mavlink.dialect import mavlink as _ml
-from navbridge.mavlink.gps_input import gps_input_message
-from navbridge.mavlink.gpstime import nav_gps_time
-from navbridge.mavlink.identity import Identity
+from navbridge.mavlink.gpstime import GpsTime, nav_gps_time
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.units import (
-    FLT_MAX,
-    INT16_MAX,
-    INT16_MIN,
     INT32_MAX,
     INT32_MIN,
-    NAN,
-    RAD_TO_CDEG,
     RAD_TO_DEG,
-    UINT8_MAX,
-    UINT16_MAX,
     UINT32_MAX,
     UINT64_MAX,
     cdeg_north_36000,
     clamp_int,
-    euler_to_quaternion,
-    f32,
     rates_in_base,
-    wrap_cdeg,
-    wrap_deg,
-    wrap_pi,
 )
 from navbridge.nav.decoder import DecoderStats
 from navbridge.nav.frames import (
@@ -151,17 +115,6 @@ from navbridge.nav.frames import (
     NavFrame,
 )
 
-# Each made as its class would make it, minus pymavlink's two-level __init__ (dialect.py).
-_Attitude = constructor(_ml.MAVLink_attitude_message)
-_GlobalPositionInt = constructor(_ml.MAVLink_global_position_int_message)
-_VfrHud = constructor(_ml.MAVLink_vfr_hud_message)
-_GpsRawInt = constructor(_ml.MAVLink_gps_raw_int_message)
-_Altitude = constructor(_ml.MAVLink_altitude_message)
-_AttitudeQuaternion = constructor(_ml.MAVLink_attitude_quaternion_message)
-_Ahrs2 = constructor(_ml.MAVLink_ahrs2_message)
-_ScaledPressure = constructor(_ml.MAVLink_scaled_pressure_message)
-_SysStatus = constructor(_ml.MAVLink_sys_status_message)
-_SystemTime = constructor(_ml.MAVLink_system_time_message)
 _HomePosition = _ml.MAVLink_home_position_message
 _Statustext = _ml.MAVLink_statustext_message
 
@@ -178,12 +131,6 @@ _SENSOR_MAG = _ml.MAV_SYS_STATUS_SENSOR_3D_MAG
 _SENSOR_BARO = _ml.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
 _SENSOR_GPS = _ml.MAV_SYS_STATUS_SENSOR_GPS
 _SENSOR_AHRS = _ml.MAV_SYS_STATUS_AHRS
-SENSORS_PRESENT = (
-    _SENSOR_GYRO | _SENSOR_ACCEL | _SENSOR_MAG | _SENSOR_BARO | _SENSOR_GPS | _SENSOR_AHRS
-)
-# Healthy, though neither present nor enabled: there is no fence, so it is not breached. A
-# clear bit reads as a breach (MAVProxy says "fence breach"); ArduPilot sets it the same way.
-_GEOFENCE_NOT_BREACHED = _ml.MAV_SYS_STATUS_GEOFENCE
 
 # The gps_status a frame must report for a position (2D) and for home and GPS health (3D).
 # Plain ints: every frame compares with them, and int with int is Python's quickest comparison.
@@ -191,36 +138,12 @@ FIX_FOR_POSITION = int(GpsStatus.FIX_2D)
 FIX_FOR_HOME = int(GpsStatus.FIX_3D)
 _MAX_FIX = int(GpsStatus.RTK_FIXED)
 
-# The attribute holding each rate's limiter (read on the hot path without a dict lookup).
-_LIMITER_ATTRS = {
-    "attitude": "_attitude",
-    "global_position_int": "_global_position",
-    "vfr_hud": "_vfr_hud",
-    "gps_raw_int": "_gps_raw",
-    "altitude": "_altitude",
-    "attitude_quaternion": "_quaternion",
-    "ahrs2": "_ahrs2",
-    "scaled_pressure": "_pressure",
-    "heartbeat": "_heartbeat",
-    "sys_status": "_sys_status",
-    "system_time": "_system_time",
-    "gps_input": "_gps_input",
-}
-
 # device.attitude_base: which mounting base ATTITUDE and all made from roll/pitch/yaw report.
 ATTITUDE_BASE_PRIMARY = "primary"
 ATTITUDE_BASE_VERTICAL = "vertical"
 ATTITUDE_BASES = (ATTITUDE_BASE_PRIMARY, ATTITUDE_BASE_VERTICAL)
 TEXT_NO_VERTICAL = "NAV: no vertical attitude; ATTITUDE is primary"
 TEXT_VERTICAL = "NAV: ATTITUDE is the vertical base"
-
-# "At least once a second" for GPS_RAW_INT, whatever changes.
-GPS_RAW_MIN_RATE = 1.0
-
-# Faster than any device sends frames, so the same as with every frame. A rate is also a
-# PARAM_VALUE (float32): SET_MESSAGE_INTERVAL of 1e-37 µs must not become 1e43 Hz, which
-# no parameter could report.
-MAX_RATE_HZ = 1000.0
 
 
 def _every_frame_above_max(hz: float) -> float:
@@ -259,26 +182,6 @@ _REDUNDANCY = (
 
 _FIX_NAMES = {2: "2D", 3: "3D", 4: "DGPS", 5: "RTK float", 6: "RTK fixed"}
 
-# Everything GPS_RAW_INT reports that comes from the receiver: a change in any is news.
-_gps_part = attrgetter(
-    "alt_gps",
-    "GPS_vn",
-    "GPS_ve",
-    "GPS_vd",
-    "yaw_gps",
-    "satellite_num",
-    "hdop",
-    "vdop",
-    "gps_status",
-    "HDT",
-    "gps_hh",
-    "gps_mm",
-    "gps_ss",
-    "gps_ms",
-    "gps_day",
-    "gps_week",
-)
-
 # A frame's values in field order, and where the attitude goes among them: a frame seen from the
 # vertical base is built from them at half the cost of dataclasses.replace.
 _FRAME_FIELDS = tuple(f.name for f in fields(NavFrame))
@@ -299,12 +202,6 @@ _ATTITUDE_SLOTS = tuple(
 )
 
 _DEG_E5_PER_RAD = RAD_TO_DEG * 1e5
-_PI = math.pi
-_INF = math.inf
-_hypot = math.hypot
-# Field bounds as floats: a float compares with a float at once, with an int the long way.
-_INT16_LO, _INT16_HI = float(INT16_MIN), float(INT16_MAX)
-_INT32_LO, _INT32_HI = float(INT32_MIN), float(INT32_MAX)
 _FULL_CIRCLE = 2.0 * math.pi
 
 
@@ -314,29 +211,77 @@ def _ahrs_class(state: int) -> int:
     return ahrs if ahrs <= AhrsState.NORMAL else AhrsState.ERROR
 
 
+class _Scheduled:
+    """A stream's schedule: its row, its limiter and, for one sent on change, its keepalive."""
+
+    __slots__ = ("keepalive", "limiter", "sent", "stream")
+
+    def __init__(self, stream: Stream) -> None:
+        self.stream = stream
+        self.limiter = RateLimiter(0.0)
+        self.keepalive = RateLimiter(0.0)
+        self.sent: object = None  # the part of the frame last sent (``on_change``)
+
+    def due(self, frame: NavFrame, now: float) -> bool:
+        """Whether a stream with conditions (``needs``, ``on_change``) goes with ``frame``."""
+        needs = self.stream.needs
+        if needs is not None and not needs(frame):
+            return False
+        on_change = self.stream.on_change
+        limiter = self.limiter
+        if on_change is None:
+            return limiter.always or limiter.ready(now)
+        # Sent when its part of the frame changed (rate permitting), or when the keepalive is.
+        part = on_change(frame)
+        if part != self.sent and limiter.ready(now):
+            self.keepalive.restart(now)
+        elif self.keepalive.ready(now):
+            # Book the rate limiter too, so a change just after this one waits its turn.
+            limiter.restart(now)
+        else:
+            return False
+        self.sent = part
+        return True
+
+
+# A per-frame stream as on_frame goes through them: its builder, its limiter and, for one with
+# conditions, what decides instead of the limiter alone.
+_PerFrame = tuple[
+    Callable[..., MAVLinkMessage | None], RateLimiter, Callable[[NavFrame, float], bool] | None
+]
+
+
 class Translator:
     """NavFrames in, MAVLink messages out; see the module docstring for the mapping."""
 
-    def __init__(self, mavlink: MavlinkConfig, device: DeviceConfig, boot_time: float) -> None:
-        self.identity = Identity.from_config(mavlink)
+    def __init__(self, settings: TranslatorSettings, boot_time: float) -> None:
+        self.identity = settings.identity
         self._boot = boot_time
-        self._dual_antenna = device.dual_antenna
-        self._silent_timeout = device.silent_timeout
-        self._vertical = device.attitude_base == ATTITUDE_BASE_VERTICAL
+        self._dual_antenna = settings.dual_antenna
+        self._silent_timeout = settings.silent_timeout
+        self._vertical = settings.attitude_base == ATTITUDE_BASE_VERTICAL
         # Whether the latest frame lacked the vertical attitude that was asked for (None: no
         # frame since the base was chosen), so that only a change is announced.
         self._base_missing: bool | None = None
 
-        # One limiter per rate name (RatesConfig's fields), replaced whole by ``set_rate``.
+        self.gps_id = settings.gps_id
+        # The streams in use (an optional one only when enabled), in the table's order.
+        self.streams = tuple(s for s in STREAMS if s.name in settings.rates)
+        # One schedule per stream of the table, its limiter replaced whole by ``set_rate``.
         self._configured: dict[str, float] = {
-            name: _every_frame_above_max(hz) for name, hz in mavlink.rates.model_dump().items()
+            s.name: _every_frame_above_max(settings.rates.get(s.name, 0.0)) for s in STREAMS
         }
-        gps_input = mavlink.gps_input
-        self._gps_id = gps_input.gps_id
-        self._configured["gps_input"] = gps_input.rate if gps_input.enabled else 0.0
-        self._limiters: dict[str, RateLimiter] = {}
+        self._scheduled = {s.name: _Scheduled(s) for s in STREAMS}
+        self._periodic = [x for x in self._scheduled.values() if not x.stream.per_frame]
+        self._per_frame: list[_PerFrame] = []  # those not off, in the table's order
         for name, hz in self._configured.items():
             self.set_rate(name, hz)
+
+        # What the builders read (core/messages.py: Source), as of the frame or tick answered.
+        self.boot_ms = 0
+        self.unix_now = 0.0
+        self.lat_e7 = self.lon_e7 = 0  # the position last sent (0/0: none)
+        self.stats = DecoderStats()
 
         # The latest frame and what has been concluded from the frames so far.
         self._frame: NavFrame | None = None
@@ -350,8 +295,6 @@ class Translator:
         self._gps_trusted = False  # the clock fields mean something (see the docstring)
         self._home_alt: float | None = None
         self._home: tuple[int, int, int] | None = None  # lat, lon degE7 and alt mm of home
-        self._gps_sent: tuple[Any, ...] | None = None  # the GPS part last sent in GPS_RAW_INT
-        self._lat_e7 = self._lon_e7 = 0  # the position last sent (0/0: none)
 
         # GPS time: the frame whose clock fields last changed, resolved lazily at 1 Hz.
         self._time_ms: int | None = None
@@ -381,35 +324,43 @@ class Translator:
     # -----------------------------------------------------------------------------------------
     # Rates, changed live by the ground station (streams.py, params.py)
 
-    @property
-    def rate_names(self) -> tuple[str, ...]:
-        return tuple(self._configured)
-
     def rate(self, name: str) -> float:
-        """The current rate of ``name`` (a RatesConfig field or "gps_input") in Hz."""
-        return self._limiters[name].rate_hz
+        """The current rate of stream ``name`` (core/streams.py) in Hz."""
+        return self._scheduled[name].limiter.rate_hz
 
     def configured_rate(self, name: str) -> float:
         """The rate the configuration gave ``name``: what "default" restores."""
         return self._configured[name]
 
     def set_rate(self, name: str, hz: float) -> None:
-        """Change a message's rate from now on; raises KeyError/ValueError for a bad one,
-        HEARTBEAT below HEARTBEAT_MIN_HZ included (callers refuse that before they get here)."""
-        if name not in self._configured:
-            raise KeyError(name)
-        if name == "heartbeat" and not hz >= HEARTBEAT_MIN_HZ:
-            raise ValueError(f"HEARTBEAT at {hz} Hz: it is never below {HEARTBEAT_MIN_HZ} Hz")
+        """Change a message's rate from now on; raises KeyError/ValueError for a bad one, one
+        below the stream's floor included (callers refuse that before they get here)."""
+        scheduled = self._scheduled[name]
+        stream = scheduled.stream
+        if stream.min_hz and not hz >= stream.min_hz:
+            raise ValueError(f"{stream.message} at {hz} Hz: it is never below {stream.min_hz} Hz")
         hz = _every_frame_above_max(hz)
-        limiter = RateLimiter(hz)
-        self._limiters[name] = limiter
-        setattr(self, _LIMITER_ATTRS[name], limiter)
-        if name == "gps_raw_int":
-            self._gps_keepalive = RateLimiter(min(GPS_RAW_MIN_RATE, hz) if hz else 0.0)
+        scheduled.limiter = RateLimiter(hz)
+        if stream.on_change is not None:
+            scheduled.keepalive = RateLimiter(min(stream.keepalive_hz, hz) if hz else 0.0)
+        self._per_frame = [
+            (x.stream.build, x.limiter, x.due if x.stream.needs or x.stream.on_change else None)
+            for x in self._scheduled.values()
+            if x.stream.per_frame and not x.limiter.never
+        ]
 
     @property
     def dual_antenna(self) -> bool:
         return self._dual_antenna
+
+    @property
+    def fix(self) -> int:
+        """gps_status of the latest frame, undocumented values as 0."""
+        return self._fix
+
+    @property
+    def home_alt(self) -> float | None:
+        return self._home_alt
 
     @dual_antenna.setter
     def dual_antenna(self, value: bool) -> None:
@@ -489,48 +440,18 @@ class Translator:
             self._time_ss = frame.gps_ss
             self._time_pending = (frame, now, unix_now)
 
-        self._lat_e7, self._lon_e7 = lat_e7, lon_e7
-        ms = (now - self._boot) * 1000.0  # _boot_ms(now), spelled out
-        boot_ms = int(ms + 0.5) & UINT32_MAX if 0.0 <= ms < _INF else 0
-        # ``always`` and ``never`` first: most rates are one or the other, decided without a call.
-        limiter = self._attitude
-        if limiter.always or limiter.ready(now):
-            out.append(self._attitude_message(frame, boot_ms))
-        limiter = self._global_position
-        if limiter.always or limiter.ready(now):
-            out.append(self._global_position_int(frame, boot_ms, lat_e7, lon_e7, home))
-        limiter = self._vfr_hud
-        if limiter.always or limiter.ready(now):
-            out.append(self._vfr_hud_message(frame))
-        gps_raw = self._gps_raw
-        if not gps_raw.never:
-            # When the GPS part changed (rate permitting) or a keepalive is due.
-            part = _gps_part(frame)
-            send = part != self._gps_sent and gps_raw.ready(now)
-            if send:
-                self._gps_keepalive.restart(now)
-            elif self._gps_keepalive.ready(now):
-                # Book the rate limiter too, so a change just after this one waits its turn.
-                gps_raw.restart(now)
-                send = True
-            if send:
-                self._gps_sent = part
-                out.append(self._gps_raw_int(frame, unix_now, fix, lat_e7, lon_e7))
-        limiter = self._altitude
-        if not limiter.never and limiter.ready(now):
-            out.append(self._altitude_message(frame, now, home))
-        limiter = self._quaternion
-        if not limiter.never and limiter.ready(now):
-            out.append(self._quaternion_message(frame, boot_ms))
-        limiter = self._ahrs2
-        if frame.roll2 is not None and not limiter.never and limiter.ready(now):
-            out.append(self._ahrs2_message(frame, lat_e7, lon_e7))
-        limiter = self._pressure
-        if not limiter.never and limiter.ready(now):
-            out.append(self._pressure_message(frame, boot_ms))
-        limiter = self._gps_input
-        if not limiter.never and limiter.ready(now):
-            out.append(self._gps_input_message(frame, unix_now, fix, lat_e7, lon_e7))
+        self.lat_e7, self.lon_e7 = lat_e7, lon_e7
+        self.boot_ms = self._boot_ms(now)
+        self.unix_now = unix_now
+        for build, limiter, due in self._per_frame:
+            if due is None:
+                if not (limiter.always or limiter.ready(now)):
+                    continue
+            elif not due(frame, now):
+                continue
+            message = build(frame, self)
+            if message is not None:
+                out.append(message)
         return out
 
     def _set_home(
@@ -571,104 +492,17 @@ class Translator:
     def message(
         self, name: str, now: float, unix_now: float, stats: DecoderStats
     ) -> MAVLinkMessage | None:
-        """The message of rate ``name`` as it would be sent now (MAV_CMD_REQUEST_MESSAGE), or
+        """The message of stream ``name`` as it would be sent now (MAV_CMD_REQUEST_MESSAGE), or
         None while there is nothing to put in it (no frame yet)."""
+        scheduled = self._scheduled[name]
         self._now = now
-        if name == "heartbeat":
-            return self.identity.heartbeat(self._system_status())
-        if name == "sys_status":
-            return self._sys_status_message(stats)
-        if name == "system_time":
-            return _SystemTime(self._unix_usec(now), self._boot_ms(now))
+        self.boot_ms = self._boot_ms(now)
+        self.unix_now = unix_now
+        self.stats = stats
         frame = self._frame
-        if frame is None:
+        if scheduled.stream.per_frame and frame is None:
             return None
-        boot_ms = self._boot_ms(now)
-        lat_e7, lon_e7, home = self._lat_e7, self._lon_e7, self._home_alt
-        if name == "attitude":
-            return self._attitude_message(frame, boot_ms)
-        if name == "global_position_int":
-            return self._global_position_int(frame, boot_ms, lat_e7, lon_e7, home)
-        if name == "vfr_hud":
-            return self._vfr_hud_message(frame)
-        if name == "gps_raw_int":
-            return self._gps_raw_int(frame, unix_now, self._fix, lat_e7, lon_e7)
-        if name == "altitude":
-            return self._altitude_message(frame, now, home)
-        if name == "attitude_quaternion":
-            return self._quaternion_message(frame, boot_ms)
-        if name == "scaled_pressure":
-            return self._pressure_message(frame, boot_ms)
-        if name == "ahrs2":
-            # Nothing to put in it while the frames carry one attitude.
-            return None if frame.roll2 is None else self._ahrs2_message(frame, lat_e7, lon_e7)
-        if name == "gps_input":
-            return self._gps_input_message(frame, unix_now, self._fix, lat_e7, lon_e7)
-        raise KeyError(name)
-
-    # The messages sent with every frame spell out f32's and clamp_int's usual case (a value
-    # already in range, passed on or rounded) and call them only for the others: the same
-    # values, a function call fewer per field.
-
-    def _attitude_message(self, frame: NavFrame, boot_ms: int) -> MAVLinkMessage:
-        roll = frame.roll
-        pitch = frame.pitch
-        yaw = frame.yaw
-        roll_rate = frame.roll_rate
-        pitch_rate = frame.pitch_rate
-        yaw_rate = frame.yaw_rate
-        return _Attitude(
-            boot_ms,
-            roll if -FLT_MAX <= roll <= FLT_MAX else NAN,
-            pitch if -FLT_MAX <= pitch <= FLT_MAX else NAN,
-            yaw if -_PI <= yaw <= _PI else wrap_pi(yaw),
-            roll_rate if -FLT_MAX <= roll_rate <= FLT_MAX else NAN,
-            pitch_rate if -FLT_MAX <= pitch_rate <= FLT_MAX else NAN,
-            yaw_rate if -FLT_MAX <= yaw_rate <= FLT_MAX else NAN,
-        )
-
-    def _vfr_hud_message(self, frame: NavFrame) -> MAVLinkMessage:
-        groundspeed = _hypot(frame.velocity_n, frame.velocity_e)
-        heading = frame.yaw * RAD_TO_DEG
-        alt = frame.alt
-        climb = -frame.velocity_d
-        return _VfrHud(
-            0.0,
-            groundspeed if groundspeed <= FLT_MAX else NAN,  # never negative
-            round(heading) % 360 if -_INF < heading < _INF else wrap_deg(frame.yaw),
-            0,
-            alt if -FLT_MAX <= alt <= FLT_MAX else NAN,
-            climb if -FLT_MAX <= climb <= FLT_MAX else NAN,
-        )
-
-    def _altitude_message(self, frame: NavFrame, now: float, home: float | None) -> MAVLinkMessage:
-        alt = frame.alt
-        rel = alt - home if home is not None else NAN
-        return _Altitude(
-            self._boot_usec(now), f32(frame.alt_baro), f32(alt), NAN, f32(rel), NAN, NAN
-        )
-
-    def _quaternion_message(self, frame: NavFrame, boot_ms: int) -> MAVLinkMessage:
-        q = euler_to_quaternion(frame.roll, frame.pitch, frame.yaw)
-        return _AttitudeQuaternion(
-            boot_ms,
-            q[0],
-            q[1],
-            q[2],
-            q[3],
-            f32(frame.roll_rate),
-            f32(frame.pitch_rate),
-            f32(frame.yaw_rate),
-        )
-
-    def _ahrs2_message(self, frame: NavFrame, lat_e7: int, lon_e7: int) -> MAVLinkMessage:
-        """The other base's attitude (roll2..yaw2 as the translator sees the frame: see
-        ``_in_vertical_base``) at the INS position and altitude."""
-        roll2 = frame.roll2
-        pitch2 = frame.pitch2
-        yaw2 = frame.yaw2
-        assert roll2 is not None and pitch2 is not None and yaw2 is not None
-        return _Ahrs2(f32(roll2), f32(pitch2), wrap_pi(yaw2), f32(frame.alt), lat_e7, lon_e7)
+        return scheduled.stream.build(frame, self)
 
     def _in_vertical_base(self, frame: NavFrame, out: list[MAVLinkMessage]) -> NavFrame:
         """``frame`` as seen from the vertical base: its two attitudes change places and the
@@ -696,81 +530,15 @@ class Translator:
             values[slot] = value
         return NavFrame(*values)
 
-    def _pressure_message(self, frame: NavFrame, boot_ms: int) -> MAVLinkMessage:
-        temperature = clamp_int(frame.temperature * 100, INT16_MIN, INT16_MAX, 0)
-        return _ScaledPressure(boot_ms, NAN, NAN, temperature, 0)
+    def gps_time(self, frame: NavFrame) -> GpsTime | None:
+        """The frame's GPS time, once its clock fields are trusted (see the docstring)."""
+        return nav_gps_time(frame, self.unix_now) if self._gps_trusted else None
 
-    def _gps_input_message(
-        self, frame: NavFrame, unix_now: float, fix: int, lat_e7: int, lon_e7: int
-    ) -> MAVLinkMessage:
-        gps_time = None
-        if self._gps_trusted:
-            gps_time = nav_gps_time(frame, unix_now)
-        yaw, _ = self._dual_antenna_heading(frame.HDT, frame.HDG_Dev)
-        return gps_input_message(frame, self._gps_id, fix, lat_e7, lon_e7, gps_time, yaw)
-
-    def _global_position_int(
-        self, frame: NavFrame, boot_ms: int, lat_e7: int, lon_e7: int, home: float | None
-    ) -> MAVLinkMessage:
-        alt = frame.alt * 1000.0
-        relative = 0
-        if home is not None:
-            relative = (frame.alt - home) * 1000.0
-            relative = (
-                round(relative)
-                if _INT32_LO <= relative <= _INT32_HI
-                else clamp_int(relative, INT32_MIN, INT32_MAX, 0)
-            )
-        vx = frame.velocity_n * 100.0
-        vy = frame.velocity_e * 100.0
-        vz = frame.velocity_d * 100.0
-        hdg = frame.yaw * RAD_TO_CDEG
-        return _GlobalPositionInt(
-            boot_ms,
-            lat_e7,
-            lon_e7,
-            round(alt)
-            if _INT32_LO <= alt <= _INT32_HI
-            else clamp_int(alt, INT32_MIN, INT32_MAX, 0),
-            relative,
-            round(vx) if _INT16_LO <= vx <= _INT16_HI else clamp_int(vx, INT16_MIN, INT16_MAX, 0),
-            round(vy) if _INT16_LO <= vy <= _INT16_HI else clamp_int(vy, INT16_MIN, INT16_MAX, 0),
-            round(vz) if _INT16_LO <= vz <= _INT16_HI else clamp_int(vz, INT16_MIN, INT16_MAX, 0),
-            round(hdg) % 36000 if -_INF < hdg < _INF else wrap_cdeg(frame.yaw),
-        )
-
-    def _gps_raw_int(
-        self, frame: NavFrame, unix_now: float, fix: int, lat_e7: int, lon_e7: int
-    ) -> MAVLinkMessage:
-        time_usec = 0
-        if self._gps_trusted:
-            t = nav_gps_time(frame, unix_now)
-            if t is not None and 0 <= t.unix_usec <= UINT64_MAX:
-                time_usec = t.unix_usec
-        yaw, hdg_acc = self._dual_antenna_heading(frame.HDT, frame.HDG_Dev)
-        return _GpsRawInt(
-            time_usec,
-            fix,
-            lat_e7,
-            lon_e7,
-            clamp_int(frame.alt_gps * 1000.0, INT32_MIN, INT32_MAX, 0),
-            clamp_int(frame.hdop * 100.0, 0, UINT16_MAX, UINT16_MAX),
-            clamp_int(frame.vdop * 100.0, 0, UINT16_MAX, UINT16_MAX),
-            clamp_int(
-                math.hypot(frame.GPS_vn, frame.GPS_ve) * 100.0, 0, UINT16_MAX - 1, UINT16_MAX
-            ),
-            wrap_cdeg(frame.yaw_gps),
-            clamp_int(frame.satellite_num, 0, UINT8_MAX, UINT8_MAX),
-            0,  # alt_ellipsoid: not reported
-            0,  # h_acc
-            0,  # v_acc
-            0,  # vel_acc
-            hdg_acc,
-            yaw,
-        )
+    def gps_heading(self, frame: NavFrame) -> tuple[int, int]:
+        """GPS_RAW_INT (yaw, hdg_acc) from HDT and HDG_Dev; (0, 0) without a heading."""
+        return self._dual_antenna_heading(frame.HDT, frame.HDG_Dev)
 
     def _dual_antenna_heading(self, hdt: float, dev: float) -> tuple[int, int]:
-        """GPS_RAW_INT (yaw, hdg_acc) from HDT and HDG_Dev; (0, 0) without a heading."""
         if not (0.0 < hdt <= _FULL_CIRCLE or (hdt == 0.0 and self._dual_antenna)):
             return 0, 0
         hdg_acc = clamp_int(dev * _DEG_E5_PER_RAD, 0, UINT32_MAX, 0) if dev > 0.0 else 0
@@ -883,12 +651,13 @@ class Translator:
         # The floor as it was before this tick: messages due together all go out together.
         floor = self._periodic_floor
         sent = len(out)
-        if self._slot(self._heartbeat, now, floor):
-            out.append(self.identity.heartbeat(self._system_status()))
-        if self._slot(self._sys_status, now, floor):
-            out.append(self._sys_status_message(stats))
-        if self._slot(self._system_time, now, floor):
-            out.append(_SystemTime(self._unix_usec(now), self._boot_ms(now)))
+        self.stats = stats
+        self.boot_ms = self._boot_ms(now)
+        for scheduled in self._periodic:
+            if self._slot(scheduled.limiter, now, floor):
+                message = scheduled.stream.build(self._frame, self)
+                if message is not None:
+                    out.append(message)
         if len(out) > sent:
             self._periodic_floor = now + PERIODIC_MIN_INTERVAL
         return out
@@ -911,8 +680,8 @@ class Translator:
         a silence wakes nobody, and if the device stops again its silence must still be reported
         on time (the look finds the new deadline)."""
         due = math.inf
-        for limiter in (self._heartbeat, self._sys_status, self._system_time):
-            slot = limiter.next_due(now)
+        for scheduled in self._periodic:
+            slot = scheduled.limiter.next_due(now)
             if slot is not None and slot < due:
                 due = slot
         if due < self._periodic_floor:
@@ -943,7 +712,8 @@ class Translator:
             if self._port_opened or self._frame is not None:
                 out.append(self.statustext("NAV: serial port lost", SEVERITY_CRITICAL))
 
-    def _system_status(self) -> int:
+    def system_status(self) -> int:
+        """HEARTBEAT.system_status (see the module docstring)."""
         frame = self._frame
         if frame is None or self._silent or not self._connected:
             return _ml.MAV_STATE_CRITICAL
@@ -954,7 +724,8 @@ class Translator:
             return _ml.MAV_STATE_ACTIVE
         return _ml.MAV_STATE_CRITICAL
 
-    def _sensor_health(self) -> int:
+    def sensor_health(self) -> int:
+        """SYS_STATUS's healthy sensors (see the module docstring)."""
         frame = self._frame
         if frame is None or self._silent or not self._connected:
             return 0
@@ -974,8 +745,9 @@ class Translator:
             health |= _SENSOR_AHRS
         return health
 
-    def _sys_status_message(self, stats: DecoderStats) -> MAVLinkMessage:
-        present = SENSORS_PRESENT if self._frame is not None else 0
+    def drop_rate(self) -> int:
+        """SYS_STATUS.drop_rate_comm: frames dropped since the previous one, in 0.01 %."""
+        stats = self.stats
         decoded = stats.frames_decoded
         dropped = stats.frames_dropped
         new_decoded = decoded - self._prev_decoded
@@ -985,22 +757,7 @@ class Translator:
             new_decoded, new_dropped = decoded, dropped
         self._prev_decoded, self._prev_dropped = decoded, dropped
         seen = new_decoded + new_dropped
-        drop_rate = clamp_int(new_dropped * 10000 / seen, 0, 10000, 0) if seen > 0 else 0
-        return _SysStatus(
-            present,
-            present,
-            self._sensor_health() & present | _GEOFENCE_NOT_BREACHED,
-            0,  # load: not measured
-            UINT16_MAX,  # voltage_battery: not sent
-            -1,  # current_battery: not sent
-            -1,  # battery_remaining: not sent
-            drop_rate,
-            min(dropped, UINT16_MAX),
-            min(stats.bad_checksum, UINT16_MAX),
-            min(stats.bad_length, UINT16_MAX),
-            min(stats.unknown_id, UINT16_MAX),
-            min(stats.odd_length, UINT16_MAX),
-        )
+        return clamp_int(new_dropped * 10000 / seen, 0, 10000, 0) if seen > 0 else 0
 
     # -----------------------------------------------------------------------------------------
     # Time
@@ -1011,6 +768,10 @@ class Translator:
         if not 0.0 <= ms < math.inf:
             return 0
         return int(ms + 0.5) & UINT32_MAX
+
+    def boot_usec(self) -> int:
+        """The bridge's boot time in µs (ALTITUDE, HOME_POSITION.time_usec) as of now."""
+        return self._boot_usec(self._now)
 
     def _boot_usec(self, now: float) -> int:
         usec = (now - self._boot) * 1e6
@@ -1028,6 +789,10 @@ class Translator:
         t = nav_gps_time(frame, unix_at)
         if t is not None:
             self._time_anchor = (t.unix_usec, at)
+
+    def unix_usec(self) -> int:
+        """The current UTC UNIX time in µs from the GPS clock, or 0 while it is not known."""
+        return self._unix_usec(self._now)
 
     def _unix_usec(self, now: float) -> int:
         """The current UTC UNIX time in µs from the GPS clock, or 0 while it is not known."""
