@@ -222,16 +222,12 @@ class _Scheduled:
         self.keepalive = RateLimiter(0.0)
         self.sent: object = None  # the part of the frame last sent (``on_change``)
 
-    def due(self, frame: NavFrame, now: float) -> bool:
-        """Whether a stream with conditions (``needs``, ``on_change``) goes with ``frame``."""
-        needs = self.stream.needs
-        if needs is not None and not needs(frame):
-            return False
+    def changed(self, frame: NavFrame, now: float) -> bool:
+        """For a stream sent on change: whether it goes with ``frame``, because its part of the
+        frame changed (rate permitting) or because its keepalive is due."""
         on_change = self.stream.on_change
+        assert on_change is not None
         limiter = self.limiter
-        if on_change is None:
-            return limiter.always or limiter.ready(now)
-        # Sent when its part of the frame changed (rate permitting), or when the keepalive is.
         part = on_change(frame)
         if part != self.sent and limiter.ready(now):
             self.keepalive.restart(now)
@@ -244,10 +240,13 @@ class _Scheduled:
         return True
 
 
-# A per-frame stream as on_frame goes through them: its builder, its limiter and, for one with
-# conditions, what decides instead of the limiter alone.
+# A per-frame stream as on_frame goes through them: its builder, its limiter, what a frame
+# needs to have for it, and for one sent on change what decides instead of the limiter alone.
 _PerFrame = tuple[
-    Callable[..., MAVLinkMessage | None], RateLimiter, Callable[[NavFrame, float], bool] | None
+    Callable[..., MAVLinkMessage | None],
+    RateLimiter,
+    Callable[[NavFrame], bool] | None,
+    Callable[[NavFrame, float], bool] | None,
 ]
 
 
@@ -344,7 +343,7 @@ class Translator:
         if stream.on_change is not None:
             scheduled.keepalive = RateLimiter(min(stream.keepalive_hz, hz) if hz else 0.0)
         self._per_frame = [
-            (x.stream.build, x.limiter, x.due if x.stream.needs or x.stream.on_change else None)
+            (x.stream.build, x.limiter, x.stream.needs, x.changed if x.stream.on_change else None)
             for x in self._scheduled.values()
             if x.stream.per_frame and not x.limiter.never
         ]
@@ -443,11 +442,13 @@ class Translator:
         self.lat_e7, self.lon_e7 = lat_e7, lon_e7
         self.boot_ms = self._boot_ms(now)
         self.unix_now = unix_now
-        for build, limiter, due in self._per_frame:
-            if due is None:
+        for build, limiter, needs, changed in self._per_frame:
+            if needs is not None and not needs(frame):
+                continue
+            if changed is None:
                 if not (limiter.always or limiter.ready(now)):
                     continue
-            elif not due(frame, now):
+            elif not changed(frame, now):
                 continue
             message = build(frame, self)
             if message is not None:

@@ -22,6 +22,8 @@ import math
 
 FLT_MAX = 3.4028234663852886e38
 NAN = math.nan
+_INF = math.inf
+_PI = math.pi
 
 INT8_MIN, INT8_MAX = -(2**7), 2**7 - 1
 INT16_MIN, INT16_MAX = -(2**15), 2**15 - 1
@@ -38,7 +40,7 @@ RAD_TO_DEG = 180.0 / math.pi
 def clamp_int(value: float, lo: int, hi: int, unknown: int) -> int:
     """``value`` rounded and clamped to ``lo..hi``; NaN and ±inf give ``unknown``."""
     # One chained comparison rejects NaN (all comparisons false) and both infinities.
-    if not -math.inf < value < math.inf:
+    if not -_INF < value < _INF:
         return unknown
     n = round(value)
     if n < lo:
@@ -57,9 +59,9 @@ def f32(value: float) -> float:
 
 def wrap_pi(rad: float) -> float:
     """An angle in radians wrapped to −π..π; NaN when it is not finite."""
-    if not -math.inf < rad < math.inf:
+    if not -_INF < rad < _INF:
         return NAN
-    if -math.pi <= rad <= math.pi:
+    if -_PI <= rad <= _PI:
         return rad  # the usual case: leave the value bit-for-bit alone
     # sin and cos reduce their argument exactly, which remainder(rad, 2π) cannot do with an
     # inexact 2π: for large angles its error grows with the number of turns.
@@ -72,7 +74,7 @@ def wrap_cdeg(rad: float, unknown: int = UINT16_MAX) -> int:
     Rounded before wrapping, so −0.0001 rad (−0.57 cdeg) is 35999 and 2π is 0, never 36000.
     """
     cdeg = rad * RAD_TO_CDEG  # checked after scaling: a huge finite angle overflows to inf
-    if not -math.inf < cdeg < math.inf:
+    if not -_INF < cdeg < _INF:
         return unknown
     return round(cdeg) % 36000
 
@@ -80,7 +82,7 @@ def wrap_cdeg(rad: float, unknown: int = UINT16_MAX) -> int:
 def wrap_deg(rad: float, unknown: int = 0) -> int:
     """An angle in radians as whole degrees 0..359 (north 0); ``unknown`` when not finite."""
     deg = rad * RAD_TO_DEG
-    if not -math.inf < deg < math.inf:
+    if not -_INF < deg < _INF:
         return unknown
     return round(deg) % 360
 
@@ -89,7 +91,7 @@ def cdeg_north_36000(rad: float) -> int:
     """An angle as centidegrees 1..36000, north being 36000, for fields where 0 means "none"
     (GPS_RAW_INT.yaw); 0 when not finite."""
     cdeg = rad * RAD_TO_CDEG
-    if not -math.inf < cdeg < math.inf:
+    if not -_INF < cdeg < _INF:
         return 0
     return round(cdeg) % 36000 or 36000
 
