@@ -1,0 +1,86 @@
+"""One device state for every reader: HEARTBEAT, the metrics and the MQTT status agree.
+
+The real daemon on a real pty, a real mosquitto broker, pymavlink as the ground station and a
+real HTTP scrape. A ground station that changes DEV_SILENT_TMO changes "silent" for all of them.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+import urllib.request
+from typing import Any
+
+import pytest
+from helpers import Streamer, until_flowing, wait_for
+from mqtt_broker import Broker, Subscriber, free_port, mosquitto_binary
+from prometheus_client.parser import text_string_to_metric_families
+from pymavlink.dialects.v20 import common as mav
+
+DEVICE_ID = "unit1"
+STATUS = f"navbridge/{DEVICE_ID}/status"
+REAL32 = mav.MAV_PARAM_TYPE_REAL32
+
+
+async def test_a_silent_timeout_set_by_a_ground_station_holds_for_heartbeat_metrics_and_mqtt(
+    start_daemon, device, gcs, tmp_path
+) -> None:
+    binary = mosquitto_binary()
+    if binary is None:
+        pytest.skip("mosquitto is not installed (apt-get install mosquitto): no broker to test")
+    broker = Broker(binary, tmp_path)
+    broker.start()
+    try:
+        conn, udp_port = gcs
+        port = free_port()
+        config = tmp_path / "navbridge.toml"
+        config.write_text(f'[mqtt]\ndevice_id = "{DEVICE_ID}"\n')  # device.silent_timeout 1 s
+        daemon = start_daemon(
+            "run", "--config", str(config), "--serial", device.path,
+            "--out", f"udp:127.0.0.1:{udp_port}",
+            "--mqtt", broker.url, "--metrics", f"127.0.0.1:{port}",
+        )  # fmt: skip
+        await asyncio.to_thread(until_flowing, conn, device, 20.0)
+        async with Subscriber(broker.port, STATUS) as watcher:
+            with Streamer(device, rate=50.0):
+                conn.mav.param_set_send(1, 1, b"DEV_SILENT_TMO", 10.0, REAL32)
+                got = await asyncio.to_thread(
+                    wait_for, conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == "DEV_SILENT_TMO"
+                )
+                assert got.param_value == pytest.approx(10.0)
+            # No frame from here; 2 s is more than the file's 1 s, less than the 10 s now set.
+            stopped = time.monotonic()
+            await asyncio.sleep(2.0)
+            mark = watcher.mark()
+            status = await watcher.wait_for(
+                STATUS,
+                lambda r: r.json()["online"] and r.json()["device"]["last_frame_age"] >= 2.0,
+                since=mark,
+            )
+        _drain_queued(conn)  # a HEARTBEAT from before may be waiting
+        heartbeat = await asyncio.to_thread(wait_for, conn, "HEARTBEAT", 5.0)
+        silent_gauge = await asyncio.to_thread(_scrape, port, "navbridge_device_silent")
+        assert time.monotonic() - stopped < 10.0  # still within the timeout the GCS set
+        device_status = status.json()["device"]
+        assert heartbeat.system_status == mav.MAV_STATE_ACTIVE
+        assert silent_gauge == 0.0
+        assert device_status["silent"] is False
+        assert device_status["connected"] is True
+        assert "Traceback" not in daemon.log
+    finally:
+        broker.stop()
+
+
+def _drain_queued(conn: Any) -> None:
+    while conn.recv_match(blocking=False) is not None:
+        pass
+
+
+def _scrape(port: int, name: str) -> float:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/metrics", timeout=5) as response:
+        text = response.read().decode()
+    for family in text_string_to_metric_families(text):
+        for sample in family.samples:
+            if sample.name == name:
+                return sample.value
+    raise AssertionError(f"no {name} in the scrape")
