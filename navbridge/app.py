@@ -25,6 +25,7 @@ import signal
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import TYPE_CHECKING, TypeVar
 
 from navbridge.adapters.notify import Notifier
@@ -32,19 +33,29 @@ from navbridge.adapters.serial import SerialLink
 from navbridge.adapters.signing_files import SigningService
 from navbridge.adapters.udp import Address, UdpEndpoint
 from navbridge.config import Config
+from navbridge.core.output import Output, Part
+from navbridge.core.state import (
+    DecoderCounts,
+    EndpointState,
+    LinkState,
+    MavlinkCounts,
+    Observer,
+    Snapshot,
+    StateTracker,
+)
 from navbridge.health import Health
 from navbridge.mavlink.authority import Authority
 from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.endpoint_limits import EndpointCaps, endpoint_caps
-from navbridge.mavlink.magcal import MagCalMachine, MagCalOutput
+from navbridge.mavlink.magcal import MagCalMachine
 from navbridge.mavlink.packer import Packer, datagrams
 from navbridge.mavlink.params import bridge_params
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
 from navbridge.mavlink.signing import SignedParser
 from navbridge.mavlink.streams import StreamControl
 from navbridge.mavlink.translate import Translator
-from navbridge.nav.baud import BaudHunter, WrongBaudDetector
+from navbridge.nav.baud import BaudHunter, LineNote, WrongBaudDetector
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalStatus, NavFrame
@@ -164,13 +175,20 @@ class Bridge:
         self.sinks: list[Callable[[bytes, MAVLinkMessage], None]] = []
         # Extra consumers of the serial bytes as they arrive (the capture recorder).
         self.serial_taps: list[Callable[[bytes], None]] = []
+        # Those told of the core's events (core/state.py), each of which reads the snapshot.
+        self.health = Health(self)
+        self.observers: list[Observer] = [self.health]
         # MQTT when configured (navbridge/mqtt/): fed from on_serial_data, run in run().
         self.mqtt: MqttService | None = None
         if config.mqtt.url:
             from navbridge.mqtt.service import MqttService
 
-            self.mqtt = MqttService(self)
-        self.health = Health(self)
+            self.mqtt = MqttService(
+                config.mqtt, self, self.calibrate, clock=clock, wall_clock=wall_clock
+            )
+            self.observers.append(self.mqtt)
+        # The sans-I/O parts with periodic work, as the scheduler ticks them.
+        self.parts: list[Part] = [self.translator, self.magcal, self.line]
         # The scheduler's sleep (run()): the future it awaits, its timer and that timer's deadline.
         self._waiter: asyncio.Future[None] | None = None
         self._timer: asyncio.TimerHandle | None = None
@@ -200,7 +218,7 @@ class Bridge:
                 if mqtt is not None:  # after MAVLink: MQTT never delays it
                     self.send(pending)
                     pending = []
-                    mqtt.on_frame(frame, now, unix_now)
+                    mqtt.on_frame(frame, now, unix_now, self.translator.position_valid)
             elif isinstance(frame, MagCalStatus):
                 if pending:
                     self.send(pending)
@@ -249,54 +267,103 @@ class Bridge:
         self.pack_errors += 1
         log.error("cannot pack %s: %s", msg.get_type(), exc)
 
-    def apply_magcal(self, out: MagCalOutput) -> None:
-        """Send a calibration output: its messages to every endpoint, its 0xCC to the device."""
+    def calibrate(self, command: int, params: list[float], source: str) -> int:
+        """A MAG_CAL command from elsewhere than MAVLink (MQTT): its MAV_RESULT, its output
+        applied."""
+        result, out = self.magcal.command(command, params, self.clock(), source)
         self._apply(out)
         self._reschedule()  # a calibration started or ended: its polls are due, or no longer
+        return result
 
-    def _apply(self, out: MagCalOutput) -> None:
-        # The device first: a report that says "autosaved" follows the 0x03 that saved it.
+    def _apply(self, out: Output) -> bool:
+        """Every part's output, one way: the device first (a report that says "autosaved"
+        follows the 0x03 that saved it), then the observers (the journal is never behind the
+        ground stations), then the messages. Whether every 0xCC was written."""
+        written = True
         for action in out.device:
-            self.serial.write(encode_magcal_command(action))
-        self._log_magcal()
+            written = self.serial.write(encode_magcal_command(action)) and written
+        for event in out.events:
+            if isinstance(event, LineNote):
+                level = logging.WARNING if event.warning else logging.INFO
+                log.log(level, "%s: %s", self.serial.port, event.message)
+                continue
+            for observer in self.observers:
+                observer.on_event(event)
         self.send(out.messages)
-
-    def _log_magcal(self) -> None:
-        # On the event, before the ground stations hear of it: the journal is never behind.
-        change = self.health.magcal_change()
-        if change is not None:
-            log.log(*change)
+        return written
 
     def tick(self) -> None:
         """The periodic work due now; any moment will do (each part sends nothing early)."""
         now = self.clock()
-        self.send(
-            self.translator.tick(now, self.wall_clock(), self.serial.connected, self.decoder.stats)
-        )
-        self._apply(self.magcal.tick(now))
-        self._watch_line(now)
+        unix_now = self.wall_clock()
+        connected = self.serial.connected
+        stats = self.decoder.stats
+        for part in self.parts:
+            self._apply(part.tick(now, unix_now, connected, stats))
+        self._set_baud()
         if self.signing is not None:
-            self.signing.tick(now, self.wall_clock())
+            self.signing.tick(now, unix_now, connected, stats)
 
     def next_due(self, now: float) -> float | None:
         """When :meth:`tick` next has something to do: the earliest of its parts' deadlines,
         as of their latest tick; None when none has any (nothing until an event)."""
         due = math.inf
-        for part in (
-            self.translator.next_due(now),
-            self.magcal.next_deadline(),
-            self.line.next_due(now, self.decoder.stats, self.serial.connected),
-            None if self.signing is None else self.signing.next_due(),
-        ):
-            if part is not None and part < due:
-                due = part
+        parts: list[Part] = self.parts
+        if self.signing is not None:
+            parts = [*parts, self.signing]
+        for part in parts:
+            when = part.next_due(now)
+            if when is not None and when < due:
+                due = when
         return None if due == math.inf else due
 
-    def _watch_line(self, now: float) -> None:
-        note = self.line.tick(now, self.decoder.stats, self.serial.connected)
-        if note is not None:
-            level = logging.WARNING if note.warning else logging.INFO
-            log.log(level, "%s: %s", self.serial.port, note.message)
+    def snapshot(self) -> Snapshot:
+        """The state as of now (core/state.py): what every observer reads."""
+        st = self.decoder.stats
+        cs = self.commands.stats
+        inbound = self.inbound
+        return Snapshot(
+            now=self.clock(),
+            link=LinkState(self.serial.port, self.serial.baud, self.serial.connected),
+            device=self.translator.state(),
+            decoder=DecoderCounts(
+                bytes_received=st.bytes_received,
+                bytes_skipped=st.bytes_skipped,
+                frames_decoded=st.frames_decoded,
+                frames=MappingProxyType(dict(st.frames)),
+                frames_dropped=st.frames_dropped,
+                bad_checksum=st.bad_checksum,
+                bad_length=st.bad_length,
+                unknown_id=st.unknown_id,
+                odd_length=st.odd_length,
+            ),
+            mavlink=MavlinkCounts(
+                sent=MappingProxyType(dict(self.messages_out)),
+                pack_errors=self.pack_errors,
+                datagrams_in=inbound.datagrams,
+                messages_in=inbound.messages,
+                bad_in=inbound.bad,
+                commands=cs.commands,
+                unsupported=cs.unsupported,
+                not_for_us=cs.not_for_us,
+                denied=cs.denied,
+                requests_dropped=self.requests.stats.dropped,
+            ),
+            endpoints=tuple(
+                EndpointState(
+                    str(ep.endpoint),
+                    ep.datagrams_out,
+                    ep.send_errors,
+                    len(ep.peers()),
+                    ep.peers_dropped,
+                )
+                for ep in self.endpoints
+            ),
+            calibration=self.magcal.snapshot(),
+            mqtt=None if self.mqtt is None else self.mqtt.counts(),
+        )
+
+    def _set_baud(self) -> None:
         # A replayed capture (tools/replay.py) stands in for the port and has no rate to set.
         set_baud = getattr(self.serial, "set_baud", None)
         if self.line.baud != self.serial.baud and set_baud is not None:
@@ -347,12 +414,8 @@ class Bridge:
             # A rate (REQUEST_DATA_STREAM too, which has no answer), a timeout or a calibration
             # may have changed: the deadlines with them.
             self._reschedule()
-            self._log_magcal()
-            if answer is None:
-                continue
-            for action in answer.device:
-                self.serial.write(encode_magcal_command(action))
-            self.send(answer.messages)
+            if answer is not None:
+                self._apply(answer)
 
     # -- running ------------------------------------------------------------------------------
 
@@ -424,10 +487,10 @@ class Bridge:
 
     def status_text(self) -> str:
         """The live state in a few words, for systemd's STATUS= and the periodic summary."""
-        return self.health.status_text()
+        return self.health.status_text(self.snapshot())
 
     def summary_line(self) -> str:
-        return self.health.summary_line(self.clock())
+        return self.health.summary_line(self.snapshot())
 
     async def _watchdog(self, notifier: Notifier, interval: float) -> None:
         """WATCHDOG=1 every ``interval`` (half of WatchdogSec), on a drift-free schedule.
@@ -489,9 +552,7 @@ class Bridge:
         out = self.magcal.stop()
         if not out.device:
             return False
-        written = all(self.serial.write(encode_magcal_command(a)) for a in out.device)
-        self._log_magcal()
-        self.send(out.messages)
+        written = self._apply(out)
         if not written:
             log.warning(
                 "%s: not open: the compass calibration under way cannot be cancelled",
@@ -507,11 +568,13 @@ class _Housekeeping:
     def __init__(self, bridge: Bridge, notifier: Notifier, now: float) -> None:
         self.bridge = bridge
         self.notifier = notifier
-        self.last_status = bridge.status_text()
+        snapshot = bridge.snapshot()
+        self.last_status = bridge.health.status_text(snapshot)
         self.last_summary = now
         self.due = now + HEALTH_INTERVAL
-        bridge.health.start(now)
-        bridge.health.changes()  # the state to compare with; startup is logged elsewhere
+        bridge.health.start(snapshot)
+        self.tracker = StateTracker()
+        self.tracker.update(snapshot)  # the state to compare with; startup is logged elsewhere
 
     def run(self, now: float) -> None:
         if now < self.due - HEALTH_EARLY:
@@ -519,15 +582,15 @@ class _Housekeeping:
         # From now, not from the slot: it follows the wake-ups it rides on.
         self.due = now + HEALTH_INTERVAL
         bridge = self.bridge
-        for level, line in bridge.health.changes():
-            log.log(level, "%s", line)
-        status = bridge.status_text()
+        snapshot = bridge.snapshot()
+        bridge._apply(Output(events=self.tracker.update(snapshot)))
+        status = bridge.health.status_text(snapshot)
         if status != self.last_status:
             self.notifier.status(status)
             self.last_status = status
         summary_interval = bridge.config.summary_interval
         if summary_interval and now - self.last_summary >= summary_interval:
-            log.info("%s", bridge.summary_line())
+            log.info("%s", bridge.health.summary_line(snapshot))
             self.last_summary = now
 
 
@@ -578,7 +641,7 @@ async def open_metrics(bridge: Bridge) -> MetricsServer | None:
     # Imported here: prometheus_client is loaded only by those who asked for metrics.
     from navbridge.adapters.metrics import MetricsServer, registry_for
 
-    server = MetricsServer(listen, registry_for(bridge))
+    server = MetricsServer(listen, registry_for(bridge))  # the snapshot, not the bridge
     try:
         await server.open()
     except OSError as exc:

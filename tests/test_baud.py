@@ -7,6 +7,8 @@ hunter sees are the ones the daemon's decoder produces.
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 from helpers import nav_bytes
 from uart import misread
@@ -20,6 +22,13 @@ from navbridge.nav.baud import (
     WrongBaudDetector,
 )
 from navbridge.nav.decoder import FrameDecoder
+
+
+def look(part: Any, now: float, stats: Any, connected: bool) -> Any:
+    """A line watcher's tick (core/output.py's shape): its note, or None."""
+    out = part.tick(now, 0.0, connected, stats)
+    return out.events[0] if out.events else None
+
 
 FRAME = nav_bytes()
 
@@ -49,7 +58,7 @@ def run(hunter: BaudHunter, line: Line, seconds: float) -> list[str]:
     end = line.now + seconds
     while line.now < end:
         line.step(hunter.baud)
-        note = hunter.tick(line.now, line.decoder.stats, line.connected)
+        note = look(hunter, line.now, line.decoder.stats, line.connected)
         if note is not None:
             notes.append(note.message)
     return notes
@@ -87,7 +96,7 @@ def test_a_silent_line_is_not_hunted() -> None:
     hunter = BaudHunter()
     stats = FrameDecoder().stats
     for i in range(200):
-        assert hunter.tick(i * 0.1, stats, True) is None
+        assert look(hunter, i * 0.1, stats, True) is None
     assert hunter.baud == FACTORY_BAUD and hunter.switches == 0
 
 
@@ -140,7 +149,7 @@ def test_the_detector_says_it_once_and_suggests_auto() -> None:
     notes = []
     for _ in range(400):  # 20 s of garbage
         line.step(115200)
-        note = detector.tick(line.now, line.decoder.stats, True)
+        note = look(detector, line.now, line.decoder.stats, True)
         if note is not None:
             notes.append(note)
     assert len(notes) == 1
@@ -158,7 +167,7 @@ def test_the_detector_rearms_after_frames_and_reconnects() -> None:
         end = line.now + seconds
         while line.now < end:
             line.step(115200)
-            count += detector.tick(line.now, line.decoder.stats, connected) is not None
+            count += look(detector, line.now, line.decoder.stats, connected) is not None
         return count
 
     assert run_for(5) == 1
@@ -175,7 +184,7 @@ def test_the_detector_is_quiet_with_good_frames_or_none() -> None:
     line = Line(115200)
     for _ in range(200):
         line.step(115200)
-        assert detector.tick(line.now, line.decoder.stats, True) is None
+        assert look(detector, line.now, line.decoder.stats, True) is None
     idle = FrameDecoder().stats
     for i in range(200):
-        assert detector.tick(i * 0.1, idle, True) is None
+        assert look(detector, i * 0.1, idle, True) is None

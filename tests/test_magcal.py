@@ -17,8 +17,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from navbridge.config import MagcalConfig
+from navbridge.core.output import Output
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
-from navbridge.mavlink.magcal import TRANSITIONS, MagCalMachine, MagCalOutput, State
+from navbridge.mavlink.magcal import TRANSITIONS, MagCalMachine, State
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_status
 from navbridge.nav.frames import CompassCalState, MagCalAction, MagCalStatus
@@ -108,7 +109,7 @@ class Bench:
         self.messages: list[Any] = []
         self.device: list[MagCalAction] = []
 
-    def _take(self, out: MagCalOutput) -> MagCalOutput:
+    def _take(self, out: Output) -> Output:
         self.messages += received(out.messages)
         self.device += out.device
         return out
@@ -120,14 +121,14 @@ class Bench:
         self._take(out)
         return result, out
 
-    def status(self, status: MagCalStatus, at: float | None = None) -> MagCalOutput:
+    def status(self, status: MagCalStatus, at: float | None = None) -> Output:
         if at is not None:
             self.now = at
         return self._take(self.m.on_status(status, self.now))
 
-    def tick(self, at: float) -> MagCalOutput:
+    def tick(self, at: float) -> Output:
         self.now = at
-        return self._take(self.m.tick(at))
+        return self._take(self.m.tick(at, 0.0, True, None))
 
     def run(
         self, seconds: float, device: Callable[[float], MagCalStatus | None] | None = None
@@ -191,7 +192,7 @@ def test_start_with_delay_sends_start_exactly_at_the_delay() -> None:
     assert result == ACCEPTED
     assert out.device == []
     assert b.state == "waiting"
-    assert b.m.next_deadline() == pytest.approx(13.0)
+    assert b.m.next_due(b.now) == pytest.approx(13.0)
     assert b.texts() == [(mavlink.MAV_SEVERITY_INFO, "Compass calibration starts in 3 s")]
     b.clear()
 
@@ -204,7 +205,7 @@ def test_start_with_delay_sends_start_exactly_at_the_delay() -> None:
     assert b.state == "running"
     assert b.texts() == [(mavlink.MAV_SEVERITY_INFO, "Compass calibration started")]
     # The first poll is one period after the 0x01.
-    assert b.m.next_deadline() == pytest.approx(13.2)
+    assert b.m.next_due(b.now) == pytest.approx(13.2)
     assert b.tick(13.1).device == []
     assert b.tick(13.2).device == [Q]
 
@@ -238,20 +239,20 @@ def test_a_late_tick_sends_one_poll_not_a_burst() -> None:
     b = Bench()
     b.cmd(START, 0, 0, 0, 0, at=0.0)
     assert b.tick(1.0).device == [Q]  # five were due; one goes out
-    assert b.m.next_deadline() == pytest.approx(1.2)
+    assert b.m.next_due(b.now) == pytest.approx(1.2)
     assert b.tick(1.1).device == []
     assert b.tick(1.2).device == [Q]
 
 
-def test_next_deadline() -> None:
+def test_next_due() -> None:
     b = Bench()
-    assert b.m.next_deadline() is None
+    assert b.m.next_due(b.now) is None
     b.cmd(START, 0, 0, 0, 2, at=5.0)
-    assert b.m.next_deadline() == pytest.approx(7.0)
+    assert b.m.next_due(b.now) == pytest.approx(7.0)
     b.tick(7.0)
-    assert b.m.next_deadline() == pytest.approx(7.2)
+    assert b.m.next_due(b.now) == pytest.approx(7.2)
     b.cmd(CANCEL)
-    assert b.m.next_deadline() is None
+    assert b.m.next_due(b.now) is None
 
 
 # -- progress and reports --------------------------------------------------------------------
@@ -299,7 +300,7 @@ def test_report_exactly_once_and_polls_stop() -> None:
     # The device gives no fit or offsets: not invented.
     assert math.isnan(r.fitness) and math.isnan(r.ofs_x) and math.isnan(r.diag_z)
     assert b.state == "success"
-    assert b.m.next_deadline() is None
+    assert b.m.next_due(b.now) is None
     assert (mavlink.MAV_SEVERITY_NOTICE, "Compass 0 calibration succeeded") in b.texts()
     b.clear()
     # Further frames (the device repeating its result) change nothing; no more polls.
@@ -350,7 +351,7 @@ def test_failure_without_retry_reports_failed() -> None:
     assert A not in b.device
     assert (mavlink.MAV_SEVERITY_WARNING, "Compass 0 calibration failed") in b.texts()
     assert b.state == "failed"
-    assert b.m.next_deadline() is None
+    assert b.m.next_due(b.now) is None
 
 
 @pytest.mark.parametrize("status", [6, 7, 10])
@@ -447,7 +448,7 @@ def test_retry_restarts_without_a_failed_report() -> None:
     # The next answer may still be the old failure: it must not trigger another retry.
     assert b.status(single(FAILED, 40), at=0.6).device == []
     # Polls go on, anchored at the new 0x01.
-    assert b.m.next_deadline() == pytest.approx(0.6)
+    assert b.m.next_due(b.now) == pytest.approx(0.6)
     b.status(single(STEP_ONE, 5, attempt=2), at=0.8)
     b.status(single(SUCCESS, 100, attempt=2), at=1.0)
     (r,) = b.reports()
@@ -467,7 +468,7 @@ def test_cancel_mid_way() -> None:
     assert (result, out.device) == (ACCEPTED, [C])
     assert b.state == "cancelled"
     assert b.texts() == [(mavlink.MAV_SEVERITY_NOTICE, "Compass calibration cancelled")]
-    assert b.m.next_deadline() is None
+    assert b.m.next_due(b.now) is None
     b.clear()
     # No more polls, and late answers are ignored.
     assert b.run(10.0, lambda t: single(SUCCESS, 100)) == 0
@@ -518,7 +519,7 @@ def test_silent_device_fails_after_the_timeout() -> None:
     ]
     assert b.texts() == [(mavlink.MAV_SEVERITY_ERROR, "Compass calibration failed: device silent")]
     assert b.state == "failed"
-    assert b.m.next_deadline() is None
+    assert b.m.next_due(b.now) is None
     b.clear()
     assert b.run(10.0) == 0
     assert b.cmd(ACCEPT, 0)[0] == DENIED
@@ -527,7 +528,7 @@ def test_silent_device_fails_after_the_timeout() -> None:
 def test_device_silent_from_the_start() -> None:
     b = Bench(timeout=2.0)
     b.cmd(START, 0, 0, 0, 1, at=0.0)
-    assert b.m.next_deadline() == pytest.approx(1.0)
+    assert b.m.next_due(b.now) == pytest.approx(1.0)
     b.run(2.95)  # the 0x01 at 1.0; nothing heard by 2.95
     assert b.state == "running"
     b.run(0.05)
@@ -861,7 +862,7 @@ def test_no_sequence_breaks_it(steps: list[tuple[Any, ...]]) -> None:
             out = m.on_status(step[1], now)
         else:
             now += step[1]
-            out = m.tick(now)
+            out = m.tick(now, 0.0, True, None)
         for msg in received(out.messages):
             if msg.get_type() == "MAG_CAL_REPORT":
                 reports[msg.compass_id] = reports.get(msg.compass_id, 0) + 1
@@ -871,5 +872,5 @@ def test_no_sequence_breaks_it(steps: list[tuple[Any, ...]]) -> None:
         assert all(n == 1 for n in reports.values())
         assert accepts <= 1
         json.dumps(m.summary, allow_nan=False)
-        deadline = m.next_deadline()
+        deadline = m.next_due(now)
         assert deadline is None or math.isfinite(deadline)

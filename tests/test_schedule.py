@@ -78,7 +78,9 @@ def run_at_deadlines(
             return out, ticks
         now = wake
         ticks += 1
-        out += [(now, m) for m in over_the_wire(t.tick(now, UNIX, connected(now), stats()))]
+        out += [
+            (now, m) for m in over_the_wire(t.tick(now, UNIX, connected(now), stats()).messages)
+        ]
         due = t.next_due(now)
         assert due is None or due > now, "a deadline in the past would spin"
 
@@ -126,18 +128,18 @@ def test_a_short_burst_after_a_silence_is_reported_on_time() -> None:
     assert t.next_due(BOOT + 0.5) == pytest.approx(BOOT + 1.0)  # the look
     t.on_frame(wire(nav()), BOOT + 0.7, UNIX)
     assert t.next_due(BOOT + 0.7) == pytest.approx(BOOT + 1.0)  # unchanged: nobody woken
-    assert texts(over_the_wire(t.tick(BOOT + 1.0, UNIX, True, stats()))) == []
+    assert texts(over_the_wire(t.tick(BOOT + 1.0, UNIX, True, stats()).messages)) == []
     assert t.next_due(BOOT + 1.0) == pytest.approx(BOOT + 1.2)  # 0.5 s after the frame
-    msgs = over_the_wire(t.tick(BOOT + 1.2, UNIX, True, stats()))
+    msgs = over_the_wire(t.tick(BOOT + 1.2, UNIX, True, stats()).messages)
     assert texts(msgs) == ["NAV: no data from device for 0.5 s"]
 
 
 def test_a_tick_that_comes_early_for_something_else_sends_no_periodic_message() -> None:
     t = translator()
-    assert of_type(over_the_wire(t.tick(BOOT, UNIX, True, stats())), "HEARTBEAT")
+    assert of_type(over_the_wire(t.tick(BOOT, UNIX, True, stats()).messages), "HEARTBEAT")
     for early in (BOOT + 0.3, BOOT + 0.6, BOOT + 0.99):
-        assert over_the_wire(t.tick(early, UNIX, True, stats())) == []
-    assert of_type(over_the_wire(t.tick(BOOT + 1.0, UNIX, True, stats())), "HEARTBEAT")
+        assert over_the_wire(t.tick(early, UNIX, True, stats()).messages) == []
+    assert of_type(over_the_wire(t.tick(BOOT + 1.0, UNIX, True, stats()).messages), "HEARTBEAT")
     assert t.next_due(BOOT + 1.0) == pytest.approx(BOOT + 2.0)
 
 
@@ -147,7 +149,7 @@ def test_a_new_rate_is_due_at_once() -> None:
     assert t.next_due(BOOT + 0.2) == pytest.approx(BOOT + 1.0)
     t.set_rate("heartbeat", 4.0)
     assert t.next_due(BOOT + 0.2) == BOOT + 0.2
-    msgs = over_the_wire(t.tick(BOOT + 0.2, UNIX, True, stats()))
+    msgs = over_the_wire(t.tick(BOOT + 0.2, UNIX, True, stats()).messages)
     assert [m.get_type() for m in msgs] == ["HEARTBEAT"]
     assert t.next_due(BOOT + 0.2) == pytest.approx(BOOT + 0.45)
 
@@ -180,7 +182,7 @@ def test_the_heartbeat_is_due_when_nothing_else_is() -> None:
     t = translator(heartbeat=0.2, sys_status=0.0, system_time=0.0)
     t.tick(BOOT, UNIX, False, stats())
     assert t.next_due(BOOT) == pytest.approx(BOOT + 5.0)
-    msgs = over_the_wire(t.tick(BOOT + 5.0, UNIX, False, stats()))
+    msgs = over_the_wire(t.tick(BOOT + 5.0, UNIX, False, stats()).messages)
     assert of_type(msgs, "HEARTBEAT")
 
 
@@ -190,15 +192,16 @@ def test_the_heartbeat_is_due_when_nothing_else_is() -> None:
 def test_the_wrong_baud_detector_looks_every_watch_interval_and_at_its_window() -> None:
     detector = WrongBaudDetector(115200)
     idle = FrameDecoder().stats
-    assert detector.next_due(0.0, idle, False) is None
-    assert detector.next_due(0.0, idle, True) == 0.0
-    detector.tick(0.0, idle, True)
-    assert detector.next_due(0.0, idle, True) == WATCH_INTERVAL
-    detector.tick(2.5, idle, True)
-    assert detector.next_due(2.5, idle, True) == WRONG_BAUD_WINDOW  # the window ends first
-    detector.tick(3.0, idle, True)
+    assert detector.next_due(0.0) == 0.0  # never looked: at once
+    detector.tick(0.0, 0.0, False, idle)
+    assert detector.next_due(0.0) is None  # the port's opening is the next event
+    detector.tick(0.0, 0.0, True, idle)
+    assert detector.next_due(0.0) == WATCH_INTERVAL
+    detector.tick(2.5, 0.0, True, idle)
+    assert detector.next_due(2.5) == WRONG_BAUD_WINDOW  # the window ends first
+    detector.tick(3.0, 0.0, True, idle)
     # Past the window without the bytes for a report: looks go on, never a deadline behind.
-    assert detector.next_due(3.0, idle, True) == 3.0 + WATCH_INTERVAL
+    assert detector.next_due(3.0) == 3.0 + WATCH_INTERVAL
 
 
 def test_the_wrong_baud_warning_comes_at_its_deadlines() -> None:
@@ -209,9 +212,9 @@ def test_the_wrong_baud_warning_comes_at_its_deadlines() -> None:
     while line.now < 20.0:
         line.step(115200, 0.01)
         if due is not None and line.now >= due:
-            note = detector.tick(line.now, line.decoder.stats, True)
-            notes += [] if note is None else [(line.now, note)]
-            due = detector.next_due(line.now, line.decoder.stats, True)
+            out = detector.tick(line.now, 0.0, True, line.decoder.stats)
+            notes += [(line.now, note) for note in out.events]
+            due = detector.next_due(line.now)
     assert len(notes) == 1
     assert notes[0][0] <= WRONG_BAUD_WINDOW + WATCH_INTERVAL
 
@@ -219,11 +222,12 @@ def test_the_wrong_baud_warning_comes_at_its_deadlines() -> None:
 def test_a_hunt_looks_fast_only_while_there_are_bytes_to_judge() -> None:
     hunter = BaudHunter()
     decoder = FrameDecoder()
-    assert hunter.next_due(0.0, decoder.stats, False) is None
-    hunter.tick(0.0, decoder.stats, True)
-    assert hunter.next_due(0.0, decoder.stats, True) == WATCH_INTERVAL  # a silent line
+    hunter.tick(0.0, 0.0, False, decoder.stats)
+    assert hunter.next_due(0.0) is None
+    hunter.tick(0.0, 0.0, True, decoder.stats)
+    assert hunter.next_due(0.0) == WATCH_INTERVAL  # a silent line
     decoder.feed(b"\x55" * 40)
-    assert hunter.next_due(0.0, decoder.stats, True) == HUNT_INTERVAL
+    assert hunter.next_due(0.0) == HUNT_INTERVAL
 
 
 def test_a_hunt_at_its_deadlines_finds_the_rate_and_then_looks_slowly() -> None:
@@ -235,8 +239,8 @@ def test_a_hunt_at_its_deadlines_finds_the_rate_and_then_looks_slowly() -> None:
         line.step(hunter.baud, 0.01)
         if due is not None and line.now >= due:
             ticks += 1
-            hunter.tick(line.now, line.decoder.stats, True)
-            due = hunter.next_due(line.now, line.decoder.stats, True)
+            hunter.tick(line.now, 0.0, True, line.decoder.stats)
+            due = hunter.next_due(line.now)
     assert hunter.locked and hunter.baud == 460800
     assert line.now < 10.0
     assert due == pytest.approx(line.now + WATCH_INTERVAL)
@@ -270,8 +274,8 @@ def test_the_bridge_deadline_is_the_earliest_of_its_parts() -> None:
     bridge.tick()
     assert bridge.next_due(BOOT) == pytest.approx(BOOT + 1.0)
     # MAV_CMD_DO_START_MAG_CAL, every compass, no delay: the polls are due from now on.
-    _, out = bridge.magcal.command(42424, [0.0] * 7, BOOT + 0.1)
-    bridge.apply_magcal(out)  # not asleep: nothing to re-arm
+    now[0] = BOOT + 0.1
+    bridge.calibrate(42424, [0.0] * 7, "mavlink")  # not asleep: nothing to re-arm
     poll = BOOT + 0.1 + 1.0 / bridge.magcal.poll_rate
     assert bridge.next_due(BOOT + 0.1) == pytest.approx(poll)
 

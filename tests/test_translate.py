@@ -136,7 +136,7 @@ def stats(decoded: int = 0, dropped: int = 0) -> DecoderStats:
 
 
 def tick(t: Translator, now: float, connected: bool = True, s: DecoderStats | None = None) -> list:
-    return over_the_wire(t.tick(now, UNIX, connected, s or stats()))
+    return over_the_wire(t.tick(now, UNIX, connected, s or stats()).messages)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -237,7 +237,7 @@ def test_relative_alt_zero_until_home() -> None:
     later = feed(t, nav(gps_status=1, alt=135.5), now=BOOT + 3)
     assert one(later, "GLOBAL_POSITION_INT").relative_alt == 25500
     assert one(later, "ALTITUDE").altitude_relative == pytest.approx(25.5)
-    assert t.summary["home_alt"] == pytest.approx(110.0)
+    assert t.state().home_alt == pytest.approx(110.0)
 
 
 def test_home_position_is_sent_once_when_home_is_set() -> None:
@@ -361,7 +361,7 @@ def test_gps_time_across_the_2019_rollover(
     raw = one(feed(t, frame, now=BOOT + 0.5, unix=host.timestamp()), "GPS_RAW_INT")
     assert raw.time_usec == round(expected.timestamp() * 1e6)
     system_time = one(
-        over_the_wire(t.tick(BOOT + 1.5, host.timestamp(), True, stats())), "SYSTEM_TIME"
+        over_the_wire(t.tick(BOOT + 1.5, host.timestamp(), True, stats()).messages), "SYSTEM_TIME"
     )
     assert system_time.time_unix_usec == raw.time_usec + 1_000_000
 
@@ -457,8 +457,8 @@ def test_each_fix_type(fix: int) -> None:
     assert (raw.lon != 0) is has_position
     health = one(tick(t, BOOT + 1.05), "SYS_STATUS").onboard_control_sensors_health
     assert bool(health & GPS) is (fix >= 3)
-    assert (t.summary["home_alt"] is not None) is (fix >= 3)
-    assert t.summary["fix_type"] == fix
+    assert (t.state().home_alt is not None) is (fix >= 3)
+    assert t.state().fix_type == fix
 
 
 @pytest.mark.parametrize("status", [7, 8, 100, 255])
@@ -631,7 +631,7 @@ def test_tick_messages_at_1hz() -> None:
     for i in range(100):  # ten seconds of ~100 ms ticks, frames flowing
         now = BOOT + 0.1 + i / 10 + (0.013 if i % 3 else 0.0)
         t.on_frame(wire(nav()), now - 0.01, UNIX)
-        for m in t.tick(now, UNIX, True, stats()):
+        for m in t.tick(now, UNIX, True, stats()).messages:
             counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
     assert counts == {"HEARTBEAT": 10, "SYS_STATUS": 10, "SYSTEM_TIME": 10}
 
@@ -644,7 +644,7 @@ def test_vehicle_heartbeat() -> None:
     cfg = MavlinkConfig(vehicle_type="QUADROTOR", system_id=7)
     t = Translator(cfg, DeviceConfig(), BOOT)
     assert t.identity == Identity(7, 1, M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, "vehicle")
-    msgs = over_the_wire(t.tick(BOOT + 0.1, UNIX, True, stats()), 7, 1)
+    msgs = over_the_wire(t.tick(BOOT + 0.1, UNIX, True, stats()).messages, 7, 1)
     hb = one(msgs, "HEARTBEAT")
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (7, 1)
     assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC)
@@ -660,7 +660,7 @@ def test_component_heartbeat(component_id: int | None, expected_id: int, mav_typ
     t = Translator(cfg, DeviceConfig(), BOOT)
     ident = t.identity
     assert (ident.system_id, ident.component_id) == (3, expected_id)
-    msgs = over_the_wire(t.tick(BOOT + 0.1, UNIX, True, stats()), 3, ident.component_id)
+    msgs = over_the_wire(t.tick(BOOT + 0.1, UNIX, True, stats()).messages, 3, ident.component_id)
     hb = one(msgs, "HEARTBEAT")
     assert hb.get_srcComponent() == expected_id
     assert (hb.type, hb.autopilot) == (mav_type, M.MAV_AUTOPILOT_INVALID)
@@ -876,7 +876,7 @@ def test_device_silent_and_back() -> None:
     out = _run(t, [nav()] * 5)  # frames until BOOT + 0.5
     for i in range(30):  # three seconds of ticks, no frames
         out += tick(t, BOOT + 0.6 + i / 10)
-    assert t.summary["silent"]
+    assert t.state().silent
     out += _run(t, [nav()] * 5, start=BOOT + 4.0)
     assert texts(out) == ["NAV: no data from device for 1 s", "NAV: receiving device data"]
     severities = [m.severity for m in of_type(out, "STATUSTEXT")]
@@ -941,30 +941,30 @@ def test_statustext_helper() -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# summary
+# state
 
 
-def test_summary() -> None:
+def test_state() -> None:
     t = translator()
-    assert t.summary["last_frame_age"] is None
-    assert t.summary["silent"]
-    assert t.summary["fix_type"] is None
+    assert t.state().last_frame_at is None
+    assert t.state().silent
+    assert t.state().fix_type is None
     for i in range(100):  # two seconds at 50 Hz
         t.on_frame(wire(nav(satellite_num=11)), BOOT + i / 50, UNIX)
     t.tick(BOOT + 2.0, UNIX, True, stats())
-    s = t.summary
-    assert s["frame_rate_hz"] == pytest.approx(50, rel=0.05)
-    assert s["last_frame_age"] == pytest.approx(0.02)
-    assert (s["connected"], s["silent"], s["fix_type"], s["satellites"]) == (True, False, 3, 11)
-    assert s["ahrs"] == "normal"
-    assert s["position_valid"]
-    assert s["gps_time_known"]
+    s = t.state()
+    assert s.frame_rate_hz == pytest.approx(50, rel=0.05)
+    assert s.last_frame_age(BOOT + 2.0) == pytest.approx(0.02)
+    assert (s.silent, s.fix_type, s.satellites) == (False, 3, 11)
+    assert s.ahrs == "normal"
+    assert s.position_valid
+    assert s.gps_time_known
     for i in range(30):
         t.tick(BOOT + 2.1 + i / 10, UNIX, True, stats())
-    s = t.summary
-    assert s["silent"]
-    assert s["frame_rate_hz"] == 0
-    assert s["last_frame_age"] == pytest.approx(3.0 + 0.02)
+    s = t.state()
+    assert s.silent
+    assert s.frame_rate_hz == 0
+    assert s.last_frame_age(BOOT + 5.0) == pytest.approx(3.0 + 0.02)
 
 
 def test_the_frame_rate_is_that_of_the_frames_wherever_the_window_falls() -> None:
@@ -982,7 +982,7 @@ def test_the_frame_rate_is_that_of_the_frames_wherever_the_window_falls() -> Non
         else:
             t.tick(now, UNIX, True, stats())
             if now >= BOOT + 1.2:
-                rates.append(t.summary["frame_rate_hz"])
+                rates.append(t.state().frame_rate_hz)
     assert {f"{r:.0f} Hz" for r in rates} == {"10 Hz"}
     assert rates == pytest.approx([10.0] * len(rates), abs=0.1)
 
@@ -1017,11 +1017,15 @@ def test_any_payload_translates_and_packs(
         (frame,) = decoder.feed(encode_frame(NAV_FRAME_ID, payload))
         assert isinstance(frame, NavFrame)
         now = BOOT + i * 0.7
-        msgs = t.on_frame(frame, now, unix) + t.tick(now + 0.05, unix, i != 1, decoder.stats)
+        msgs = (
+            t.on_frame(frame, now, unix) + t.tick(now + 0.05, unix, i != 1, decoder.stats).messages
+        )
         parsed = over_the_wire(msgs, ident.system_id, ident.component_id)
         assert len(parsed) == len(msgs)
-    over_the_wire(t.tick(BOOT + 10, unix, True, decoder.stats), ident.system_id, ident.component_id)
-    assert isinstance(t.summary, dict)
+    over_the_wire(
+        t.tick(BOOT + 10, unix, True, decoder.stats).messages, ident.system_id, ident.component_id
+    )
+    assert t.state().frames == 3
 
 
 _any_float = st.floats(allow_nan=True, allow_infinity=True)
@@ -1047,7 +1051,7 @@ def test_any_hand_built_frame_packs(floats: dict[str, float], ints: dict[str, in
     # Values no wire frame can carry (beyond FLT_MAX, say) still pack.
     t = translator(dual_antenna=True, **_all_rates())
     frame = nav(**floats, **ints)
-    msgs = t.on_frame(frame, BOOT + 1, UNIX) + t.tick(BOOT + 1.1, UNIX, True, stats())
+    msgs = t.on_frame(frame, BOOT + 1, UNIX) + t.tick(BOOT + 1.1, UNIX, True, stats()).messages
     assert len(over_the_wire(msgs)) == len(msgs)
 
 

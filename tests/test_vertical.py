@@ -156,7 +156,7 @@ def test_vertical_base_reports_the_second_attitude_everywhere_and_ahrs2_the_prim
     (ahrs2,) = msgs["AHRS2"]
     assert euler(ahrs2) == pytest.approx(PRIMARY, abs=1e-6)
     assert "STATUSTEXT" not in msgs
-    assert t.summary["attitude_base"] == "vertical"
+    assert t.state().attitude_base == "vertical"
 
 
 def test_vertical_base_turns_the_body_rates_onto_its_own_axes() -> None:
@@ -187,7 +187,7 @@ def test_vertical_base_falls_back_to_primary_and_says_so_once_per_change() -> No
         (mavlink.MAV_SEVERITY_WARNING, "NAV: no vertical attitude; ATTITUDE is primary")
     ]
     assert "AHRS2" not in msgs
-    assert t.summary["attitude_base"] == "primary"
+    assert t.state().attitude_base == "primary"
     # Said once, not per frame.
     assert "STATUSTEXT" not in feed(t, NAV_LENGTH_DEFAULT, now=BOOT + 1.1)
     # 134-byte frames again: the vertical base, announced.

@@ -1,12 +1,13 @@
 """Prometheus metrics at ``http://HOST:PORT/metrics``, opt-in (``[metrics] listen``, ``--metrics``).
 
-Nothing is counted for this on the hot path: :class:`BridgeCollector` reads, at scrape time, the
-counters the bridge keeps anyway (DecoderStats, messages out by type, InboundStats, the UDP
-endpoints, the MQTT outbox, the translator's and the calibration's summaries).
+Nothing is counted for this on the hot path: :class:`BridgeCollector` reads, at scrape time, one
+snapshot of the state (core/state.py: the counters the daemon keeps anyway, the device's state
+as the translator decided it, the calibration's, the UDP endpoints', MQTT's), the same snapshot
+MAVLink, MQTT and STATUS= read.
 
 The HTTP server is a small asyncio one on the bridge's own event loop, not prometheus_client's
-threaded server: a scrape then reads those counters between two callbacks, never half-way through
-one (a thread would race the loop, and the translator's summary is not read-only), and a wedged
+threaded server: a scrape then takes its snapshot between two callbacks, never half-way through
+one (a thread would race the loop), and a wedged
 loop shows as a failed scrape as well as a watchdog restart.
 """
 
@@ -17,7 +18,6 @@ import contextlib
 import logging
 import math
 from collections.abc import Iterator
-from typing import TYPE_CHECKING
 
 from prometheus_client.core import (
     CollectorRegistry,
@@ -33,11 +33,9 @@ from prometheus_client.registry import Collector
 
 from navbridge import __version__
 from navbridge.config import parse_listen
+from navbridge.core.state import Snapshot, StateSource
 from navbridge.mavlink.magcal import State as MagCalState
 from navbridge.nav.frames import MAGCAL_COMMAND_ID, MAGCAL_STATUS_ID, NAV_FRAME_ID
-
-if TYPE_CHECKING:
-    from navbridge.app import Bridge
 
 log = logging.getLogger("navbridge.metrics")
 
@@ -52,32 +50,32 @@ _HEAD_TIMEOUT = 5.0
 
 
 class BridgeCollector(Collector):
-    """Every navbridge_* metric, read from the bridge when Prometheus scrapes."""
+    """Every navbridge_* metric, from one state snapshot per scrape."""
 
-    def __init__(self, bridge: Bridge) -> None:
-        self.bridge = bridge
+    def __init__(self, source: StateSource) -> None:
+        self.source = source
 
     def collect(self) -> Iterator[Metric]:
-        bridge = self.bridge
+        snapshot = self.source.snapshot()
         yield InfoMetricFamily("navbridge_build", "navbridge version", {"version": __version__})
-        yield from self._serial(bridge)
-        yield from self._device(bridge)
-        yield from self._mavlink(bridge)
-        if bridge.mqtt is not None:
-            yield from self._mqtt(bridge)
+        yield from self._serial(snapshot)
+        yield from self._device(snapshot)
+        yield from self._mavlink(snapshot)
+        if snapshot.mqtt is not None:
+            yield from self._mqtt(snapshot)
         state = StateSetMetricFamily(
             "navbridge_magcal_state", "Compass calibration state (1 for the current one)"
         )
-        current = bridge.magcal.state
-        state.add_metric([], {s.value: s is current for s in MagCalState})
+        current = snapshot.calibration.state
+        state.add_metric([], {s.value: s.value == current for s in MagCalState})
         yield state
 
-    def _serial(self, bridge: Bridge) -> Iterator[Metric]:
-        st = bridge.decoder.stats
+    def _serial(self, snapshot: Snapshot) -> Iterator[Metric]:
+        st = snapshot.decoder
         yield _gauge(
             "navbridge_serial_connected",
             "1 while the serial port is open",
-            float(bridge.serial.connected),
+            float(snapshot.link.connected),
         )
         yield CounterMetricFamily(
             "navbridge_serial_bytes_received", "Bytes read from the device", value=st.bytes_received
@@ -107,23 +105,21 @@ class BridgeCollector(Collector):
             value=st.odd_length,
         )
 
-    def _device(self, bridge: Bridge) -> Iterator[Metric]:
-        s = bridge.translator.summary
-        age = s["last_frame_age"]
+    def _device(self, snapshot: Snapshot) -> Iterator[Metric]:
+        s = snapshot.device
+        age = snapshot.last_frame_age
         yield _gauge(
             "navbridge_device_silent",
-            "1 while no frame came for device.silent_timeout (or none ever)",
-            float(s["silent"]),
+            "1 while no frame came for the silent timeout in force (or none ever)",
+            float(s.silent),
         )
         yield _gauge(
             "navbridge_device_last_frame_age_seconds",
             "Seconds since the last NAV frame (NaN before the first)",
             math.nan if age is None else age,
         )
-        yield _gauge(
-            "navbridge_device_frame_rate_hz", "NAV frames per second", s["frame_rate_hz"] or 0.0
-        )
-        fix, sats = s["fix_type"], s["satellites"]
+        yield _gauge("navbridge_device_frame_rate_hz", "NAV frames per second", s.frame_rate_hz)
+        fix, sats = s.fix_type, s.satellites
         yield _gauge(
             "navbridge_gps_fix_type",
             "MAVLink GPS_FIX_TYPE (3 = 3D fix; NaN before the first frame)",
@@ -135,46 +131,45 @@ class BridgeCollector(Collector):
             math.nan if sats is None else sats,
         )
 
-    def _mavlink(self, bridge: Bridge) -> Iterator[Metric]:
+    def _mavlink(self, snapshot: Snapshot) -> Iterator[Metric]:
+        m = snapshot.mavlink
         out = CounterMetricFamily(
             "navbridge_mavlink_messages_sent",
             "MAVLink messages sent (once to every endpoint), by type",
             labels=["type"],
         )
-        for name, count in sorted(bridge.messages_out.items()):
+        for name, count in sorted(m.sent.items()):
             out.add_metric([name], count)
         yield out
-        inbound = bridge.inbound
         yield CounterMetricFamily(
             "navbridge_mavlink_datagrams_received",
             "UDP datagrams received",
-            value=inbound.datagrams,
+            value=m.datagrams_in,
         )
         yield CounterMetricFamily(
             "navbridge_mavlink_messages_received",
             "MAVLink messages received and parsed",
-            value=inbound.messages,
+            value=m.messages_in,
         )
         yield CounterMetricFamily(
             "navbridge_mavlink_bad",
             "Unparsable MAVLink input (bad bytes, CRCs, undecodable messages)",
-            value=inbound.bad,
+            value=m.bad_in,
         )
         commands = CounterMetricFamily(
             "navbridge_mavlink_commands",
             "COMMAND_LONG/INT received: handled, unsupported (both ACKed), or for another",
             labels=["result"],
         )
-        cs = bridge.commands.stats
-        commands.add_metric(["handled"], cs.commands - cs.unsupported)
-        commands.add_metric(["unsupported"], cs.unsupported)
-        commands.add_metric(["not_for_us"], cs.not_for_us)
-        commands.add_metric(["denied"], cs.denied)
+        commands.add_metric(["handled"], m.commands - m.unsupported)
+        commands.add_metric(["unsupported"], m.unsupported)
+        commands.add_metric(["not_for_us"], m.not_for_us)
+        commands.add_metric(["denied"], m.denied)
         yield commands
         yield CounterMetricFamily(
             "navbridge_mavlink_requests_dropped",
             "Requests over the per-source or overall rate limit: not answered, never sent on",
-            value=bridge.requests.stats.dropped,
+            value=m.requests_dropped,
         )
         sent = CounterMetricFamily(
             "navbridge_udp_datagrams_sent", "Datagrams sent, by endpoint", labels=["endpoint"]
@@ -192,34 +187,34 @@ class BridgeCollector(Collector):
             "udpin peers dropped for a new one, mavlink.max_peers being reached, by endpoint",
             labels=["endpoint"],
         )
-        for ep in bridge.endpoints:
-            label = [str(ep.endpoint)]
+        for ep in snapshot.endpoints:
+            label = [ep.name]
             sent.add_metric(label, ep.datagrams_out)
             errors.add_metric(label, ep.send_errors)
-            peers.add_metric(label, len(ep.peers()))
+            peers.add_metric(label, ep.peers)
             peers_dropped.add_metric(label, ep.peers_dropped)
         yield from (sent, errors, peers, peers_dropped)
 
-    def _mqtt(self, bridge: Bridge) -> Iterator[Metric]:
-        assert bridge.mqtt is not None
-        link = bridge.mqtt.link
-        yield _gauge("navbridge_mqtt_connected", "1 while the broker is connected", link.connected)
+    def _mqtt(self, snapshot: Snapshot) -> Iterator[Metric]:
+        mq = snapshot.mqtt
+        assert mq is not None
+        yield _gauge("navbridge_mqtt_connected", "1 while the broker is connected", mq.connected)
         yield CounterMetricFamily(
-            "navbridge_mqtt_published", "MQTT messages published", value=link.stats.published
+            "navbridge_mqtt_published", "MQTT messages published", value=mq.published
         )
         yield CounterMetricFamily(
             "navbridge_mqtt_dropped",
             "MQTT messages dropped, oldest first, while the broker was slow or away",
-            value=link.outbox.dropped,
+            value=mq.dropped,
         )
-        yield _gauge("navbridge_mqtt_queued", "MQTT messages waiting", len(link.outbox))
+        yield _gauge("navbridge_mqtt_queued", "MQTT messages waiting", mq.queued)
         yield CounterMetricFamily(
-            "navbridge_mqtt_connects", "Connections made to the broker", value=link.stats.connects
+            "navbridge_mqtt_connects", "Connections made to the broker", value=mq.connects
         )
         yield CounterMetricFamily(
             "navbridge_mqtt_commands_refused",
             "Messages on cmd/magcal over the commands' rate limit: dropped unread",
-            value=bridge.mqtt.command_limit.stats.dropped,
+            value=mq.commands_refused,
         )
 
 
@@ -227,10 +222,10 @@ def _gauge(name: str, doc: str, value: float) -> GaugeMetricFamily:
     return GaugeMetricFamily(name, doc, value=float(value))
 
 
-def registry_for(bridge: Bridge) -> CollectorRegistry:
-    """The bridge's metrics and the process's (CPU, memory, open files, start time)."""
+def registry_for(source: StateSource) -> CollectorRegistry:
+    """The daemon's metrics and the process's (CPU, memory, open files, start time)."""
     registry = CollectorRegistry(auto_describe=False)
-    registry.register(BridgeCollector(bridge))
+    registry.register(BridgeCollector(source))
     ProcessCollector(registry=registry)
     return registry
 

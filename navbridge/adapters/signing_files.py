@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 
 from navbridge.config import ConfigError, MavlinkConfig
+from navbridge.core.output import Output
 from navbridge.mavlink.signing import (
     SAVE_INTERVAL,
     SigningKeyError,
@@ -89,13 +90,15 @@ class SigningService:
         self._next_save = now + SAVE_INTERVAL
         self._failing = False
 
-    def tick(self, now: float, unix_now: float) -> None:
+    def tick(self, now: float, unix_now: float, connected: bool, stats: object) -> Output:
+        """The part shape (core/output.py); only the times are of use here."""
         self.state.advance(unix_now)
         if now >= self._next_save:
             self._next_save = now + SAVE_INTERVAL
             self.save()
+        return Output()
 
-    def next_due(self) -> float:
+    def next_due(self, now: float) -> float | None:
         """When :meth:`tick` next has to save (it also advances the timestamp whenever called)."""
         return self._next_save
 

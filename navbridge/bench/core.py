@@ -86,7 +86,7 @@ def sent_messages(stream: FrameStream, count: int) -> list[list[MAVLinkMessage]]
         now = k / stream.rate
         out = translator.on_frame(stream.nav_frame(k), now, UNIX_START + now)
         if now >= tick_at:
-            out += translator.tick(now, UNIX_START + now, True, stats)
+            out += translator.tick(now, UNIX_START + now, True, stats).messages
             tick_at = next_tick(translator, now)
         per_frame.append(out)
     return per_frame

@@ -26,8 +26,10 @@ autopilot's answer, and a mission download our MISSION_COUNT 0.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
+from navbridge.core.output import Output
+from navbridge.core.state import CalibrationChanged, CalibrationCommand
 from navbridge.mavlink import ftp as _ftp
 from navbridge.mavlink import streams as _streams
 from navbridge.mavlink.authority import COMMAND_MESSAGES, Authority
@@ -35,7 +37,6 @@ from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.magcal import MagCalMachine
 from navbridge.mavlink.params import ParamSet
 from navbridge.mavlink.streams import StreamControl
-from navbridge.nav.frames import MagCalAction
 
 _COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG
 _COMMAND_INT = mavlink.MAVLINK_MSG_ID_COMMAND_INT
@@ -59,14 +60,6 @@ _TARGETED = frozenset(
         _FILE_TRANSFER_PROTOCOL,
     )
 )
-
-
-@dataclass(slots=True)
-class Answer:
-    """What one incoming message produced."""
-
-    messages: list[MAVLinkMessage] = field(default_factory=list)
-    device: list[MagCalAction] = field(default_factory=list)
 
 
 @dataclass(slots=True)
@@ -110,7 +103,7 @@ class CommandHandler:
 
     def handle(
         self, msg: MAVLinkMessage, now: float, unix_now: float = 0.0, host: str | None = None
-    ) -> Answer | None:
+    ) -> Output | None:
         """The answer to ``msg`` (from ``host``), or None when it asks nothing of us."""
         msg_id = msg.get_msgId()
         if msg_id in (_COMMAND_LONG, _COMMAND_INT):
@@ -118,7 +111,7 @@ class CommandHandler:
         if msg_id == _TIMESYNC:
             if msg.tc1 != 0:
                 return None  # an answer to somebody's request, not a request
-            return Answer([mavlink.MAVLink_timesync_message(round(now * 1e9), msg.ts1)])
+            return Output([mavlink.MAVLink_timesync_message(round(now * 1e9), msg.ts1)])
         if msg_id not in _TARGETED:
             return None
         if not self._is_ours(
@@ -130,15 +123,15 @@ class CommandHandler:
         if refused:
             self.stats.denied += 1
         if msg_id == _PARAM_REQUEST_LIST:
-            return Answer(self.params.request_list())
+            return Output(self.params.request_list())
         if msg_id == _PARAM_REQUEST_READ:
-            return Answer(self.params.request_read(msg.param_id, msg.param_index))
+            return Output(self.params.request_read(msg.param_id, msg.param_index))
         if msg_id == _PARAM_SET:
             if refused:
-                return Answer(self.params.request_read(msg.param_id, -1))
-            return Answer(self.params.set(msg.param_id, msg.param_value, msg.param_type))
+                return Output(self.params.request_read(msg.param_id, -1))
+            return Output(self.params.set(msg.param_id, msg.param_value, msg.param_type))
         if msg_id == _MISSION_REQUEST_LIST:
-            return Answer(
+            return Output(
                 [
                     mavlink.MAVLink_mission_count_message(
                         msg.get_srcSystem(),
@@ -154,7 +147,7 @@ class CommandHandler:
             if reply is None:
                 return None
             self.stats.ftp += 1
-            return Answer([reply])
+            return Output([reply])
         if msg_id == _REQUEST_DATA_STREAM:
             if not refused and self.streams is not None:
                 self.streams.request_data_stream(
@@ -167,7 +160,7 @@ class CommandHandler:
 
     def _command(
         self, msg: MAVLinkMessage, now: float, unix_now: float, host: str | None
-    ) -> Answer | None:
+    ) -> Output | None:
         if not self._is_ours(msg.target_system, msg.target_component):
             self.stats.not_for_us += 1
             return None
@@ -194,14 +187,16 @@ class CommandHandler:
                 float(msg.y),
                 msg.z,
             )
-        answer = Answer()
+        answer = Output()
         if self.authority.refusal(msg, host) is not None:
             self.stats.denied += 1
             result = mavlink.MAV_RESULT_DENIED
+            if command in MagCalMachine.HANDLED:  # refused, but a calibration command all the same
+                cmd = CalibrationCommand(command, result, "mavlink")
+                answer.events.append(CalibrationChanged(self.magcal.state.value, cmd))
         elif command in MagCalMachine.HANDLED:
             result, out = self.magcal.command(command, params, now)
-            answer.messages.extend(out.messages)
-            answer.device.extend(out.device)
+            answer.extend(out)
         elif command in _streams.HANDLED and self.streams is not None:
             result, messages = self.streams.command(command, params, now, unix_now)
             answer.messages.extend(messages)

@@ -3,13 +3,13 @@
 A sans-I/O state machine in the manner of h11: it is handed commands, 0xA1 frames and the time,
 and returns the MAVLink messages to send to the ground stations and the 0xCC actions to send to
 the device. It never reads a clock; the daemon calls :meth:`MagCalMachine.tick` at
-:meth:`MagCalMachine.next_deadline` (and whenever it wakes for something else) for the delayed
+:meth:`MagCalMachine.next_due` (and whenever it wakes for something else) for the delayed
 start, the polls and the timeout. ::
 
     machine = MagCalMachine(config.magcal)
     result, out = machine.command(MAV_CMD_DO_START_MAG_CAL, params, now)   # -> COMMAND_ACK
     out = machine.on_status(status, now)                                   # each 0xA1 frame
-    out = machine.tick(now)                                                # periodically
+    out = machine.tick(now, unix_now, connected, stats)                    # periodically
 
 The states and what moves between them are the table ``TRANSITIONS`` below; the answer to an
 ACCEPT is the decision list in :meth:`MagCalMachine._accept`.
@@ -121,6 +121,8 @@ from enum import Enum
 from typing import Any
 
 from navbridge.config import MagcalConfig
+from navbridge.core.output import Output
+from navbridge.core.state import CalibrationChanged, CalibrationCommand, CalibrationState
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.nav.frames import CompassCalState, MagCalAction, MagCalStatus
 
@@ -206,16 +208,6 @@ TRANSITIONS: dict[tuple[State, Event], State] = {
     (State.SUCCESS, Event.CANCEL): State.CANCELLED,
     (State.FAILED, Event.CANCEL): State.CANCELLED,
 }
-
-
-@dataclass
-class MagCalOutput:
-    """What one call produced."""
-
-    messages: list[MAVLinkMessage] = field(default_factory=list)
-    """MAG_CAL_PROGRESS, MAG_CAL_REPORT and STATUSTEXT for the ground stations, in order."""
-    device: list[MagCalAction] = field(default_factory=list)
-    """0xCC actions for the device, in order."""
 
 
 @dataclass
@@ -322,24 +314,41 @@ class MagCalMachine:
     # -- inputs ------------------------------------------------------------------------------
 
     def command(
-        self, command: int, params: Sequence[float], now: float
-    ) -> tuple[int, MagCalOutput]:
-        """Handle a MAG_CAL command (p1..p7); its MAV_RESULT and what it produced."""
+        self, command: int, params: Sequence[float], now: float, source: str = "mavlink"
+    ) -> tuple[int, Output]:
+        """Handle a MAG_CAL command (p1..p7) from ``source``; its MAV_RESULT and what it
+        produced, a CalibrationChanged carrying the command and its result among it."""
         p = [float(x) for x in params[:7]]
         p += [0.0] * (7 - len(p))
-        out = MagCalOutput()
+        out = Output()
         if command == START:
-            return self._start(p, now, out), out
-        if command == ACCEPT:
-            return self._accept(p, out), out
-        if command == CANCEL:
-            return self._cancel(out), out
-        return UNSUPPORTED, out
+            result = self._start(p, now, out)
+        elif command == ACCEPT:
+            result = self._accept(p, out)
+        elif command == CANCEL:
+            result = self._cancel(out)
+        else:
+            return UNSUPPORTED, out
+        out.events.append(
+            CalibrationChanged(self._state.value, CalibrationCommand(command, result, source))
+        )
+        return result, out
 
-    def on_status(self, status: MagCalStatus, now: float) -> MagCalOutput:
+    def on_status(self, status: MagCalStatus, now: float) -> Output:
         """A 0xA1 frame from the device."""
+        before = self._state
+        out = self._on_status(status, now)
+        return self._changed(before, out)
+
+    def _changed(self, before: State, out: Output) -> Output:
+        # What a ground station hears of the calibration is what its observers hear of.
+        if out.messages or self._state is not before:
+            out.events.append(CalibrationChanged(self._state.value))
+        return out
+
+    def _on_status(self, status: MagCalStatus, now: float) -> Output:
         self._device, self._device_at = status, now
-        out = MagCalOutput()
+        out = Output()
         cal = self._cal
         if self._state is not State.RUNNING or cal is None:
             return out
@@ -367,9 +376,14 @@ class MagCalMachine:
         self._end_attempt(cal, now, out)
         return out
 
-    def tick(self, now: float) -> MagCalOutput:
-        """The delayed 0x01, the polls and the timeout that are due at ``now``."""
-        out = MagCalOutput()
+    def tick(self, now: float, unix_now: float, connected: bool, stats: object) -> Output:
+        """The delayed 0x01, the polls and the timeout that are due at ``now`` (the other
+        inputs are core/output.py's shape, of no use here)."""
+        before = self._state
+        return self._changed(before, self._tick(now))
+
+    def _tick(self, now: float) -> Output:
+        out = Output()
         cal = self._cal
         if cal is None:
             return out
@@ -388,7 +402,7 @@ class MagCalMachine:
                     cal.poll_index += 1
         return out
 
-    def next_deadline(self) -> float | None:
+    def next_due(self, now: float) -> float | None:
         """When :meth:`tick` next has something to do; None when nothing is under way."""
         cal = self._cal
         if cal is None:
@@ -401,7 +415,7 @@ class MagCalMachine:
 
     # -- commands ----------------------------------------------------------------------------
 
-    def _start(self, p: list[float], now: float, out: MagCalOutput) -> int:
+    def _start(self, p: list[float], now: float, out: Output) -> int:
         mask = _mask(p[0])
         if mask is None:
             return DENIED
@@ -419,7 +433,7 @@ class MagCalMachine:
             self._fire(Event.START_NOW)
         return ACCEPTED
 
-    def _accept(self, p: list[float], out: MagCalOutput) -> int:
+    def _accept(self, p: list[float], out: Output) -> int:
         cal = self._cal
         requested = _mask(p[0])
         if cal is None or self._state in (State.IDLE, State.CANCELLED) or requested is None:
@@ -440,7 +454,7 @@ class MagCalMachine:
             return ACCEPTED
         return DENIED
 
-    def _cancel(self, out: MagCalOutput) -> int:
+    def _cancel(self, out: Output) -> int:
         # Sent whatever the state: harmless when idle, and it stops a calibration the device
         # may be running without the bridge knowing (one from before a bridge restart).
         out.device.append(MagCalAction.CANCEL)
@@ -449,19 +463,20 @@ class MagCalMachine:
             out.messages.append(_text(_NOTICE, "Compass calibration cancelled"))
         return ACCEPTED
 
-    def stop(self) -> MagCalOutput:
+    def stop(self) -> Output:
         """The bridge is stopping: a calibration waiting or running is cancelled (0x02), since
         no one would be left to poll it, see its result or accept it. Nothing otherwise."""
-        out = MagCalOutput()
+        out = Output()
         if self._state in (State.WAITING, State.RUNNING):
             out.device.append(MagCalAction.CANCEL)
             self._fire(Event.CANCEL)
             out.messages.append(_text(_NOTICE, "Compass calibration cancelled: bridge stops"))
+            out.events.append(CalibrationChanged(self._state.value))
         return out
 
     # -- steps -------------------------------------------------------------------------------
 
-    def _send_start(self, cal: _Calibration, now: float, out: MagCalOutput) -> None:
+    def _send_start(self, cal: _Calibration, now: float, out: Output) -> None:
         cal.attempt += 1
         cal.started_at = now
         cal.start_sent_at = now
@@ -473,7 +488,7 @@ class MagCalMachine:
         if cal.attempt == 1:
             out.messages.append(_text(_INFO, "Compass calibration started"))
 
-    def _end_attempt(self, cal: _Calibration, now: float, out: MagCalOutput) -> None:
+    def _end_attempt(self, cal: _Calibration, now: float, out: Output) -> None:
         """Close the attempt once every compass in the mask has a final status."""
         compasses = cal.in_mask()
         if any(c.result is None for c in compasses):
@@ -505,7 +520,7 @@ class MagCalMachine:
             out.messages.append(_text(_INFO, "Compass calibrated: ACCEPT to save"))
             self._fire(Event.ALL_SUCCEEDED)
 
-    def _time_out(self, cal: _Calibration, now: float, out: MagCalOutput) -> None:
+    def _time_out(self, cal: _Calibration, now: float, out: Output) -> None:
         out.device.append(MagCalAction.CANCEL)
         for comp in cal.in_mask():
             if comp.report is None:
@@ -515,7 +530,7 @@ class MagCalMachine:
         out.messages.append(_text(_ERROR, "Compass calibration failed: device silent"))
         self._fire(Event.TIMEOUT)
 
-    def _save(self, cal: _Calibration, out: MagCalOutput, announce: bool = True) -> None:
+    def _save(self, cal: _Calibration, out: Output, announce: bool = True) -> None:
         # The device has one accept for all compasses: it saves every successful one.
         out.device.append(MagCalAction.ACCEPT)
         for comp in cal.in_mask():
@@ -525,7 +540,7 @@ class MagCalMachine:
             out.messages.append(_text(_INFO, "Compass calibration saved"))
 
     def _report(
-        self, cal: _Calibration, comp: _Compass, cal_status: int, now: float, out: MagCalOutput
+        self, cal: _Calibration, comp: _Compass, cal_status: int, now: float, out: Output
     ) -> None:
         autosaved = int(comp.saved)
         out.messages.append(_report(comp.index, cal.mask, cal_status, autosaved))
@@ -544,6 +559,9 @@ class MagCalMachine:
         assert cal.started_at is not None
         # Multiplied from the anchor rather than summed, so the rate does not drift.
         return cal.started_at + cal.poll_index * self._period
+
+    def snapshot(self) -> CalibrationState:
+        return CalibrationState(self._state.value, self.summary)
 
     @property
     def summary(self) -> dict[str, Any]:

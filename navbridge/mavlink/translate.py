@@ -98,8 +98,8 @@ silence is not announced separately; after the port reopens the device has
 daemon's first tick comes before the port opens) is awaited, not lost: its opening is the first
 news.
 
-``summary`` describes the latest state for status displays; its ages are relative to the latest
-``now`` given to ``on_frame`` or ``tick``, since the translator never reads a clock.
+``state()`` is the device's state (core/state.py) that every reader of it shares: MAVLink's
+silence and MQTT's, the metrics' frame rate and STATUS='s are the same values.
 """
 
 from __future__ import annotations
@@ -110,6 +110,8 @@ from operator import attrgetter
 from typing import Any
 
 from navbridge.config import HEARTBEAT_MIN_HZ, DeviceConfig, MavlinkConfig
+from navbridge.core.output import Output
+from navbridge.core.state import DeviceState
 from navbridge.mavlink.dialect import MAVLinkMessage, constructor
 from navbridge.mavlink.dialect import mavlink as _ml
 from navbridge.mavlink.gps_input import gps_input_message
@@ -227,7 +229,7 @@ def _every_frame_above_max(hz: float) -> float:
     return math.inf if hz > MAX_RATE_HZ else hz
 
 
-# The frame rate of ``summary``: the frames after the one that opened a window of at least
+# The frame rate of ``state()``: the frames after the one that opened a window of at least
 # RATE_WINDOW, over the time from that frame to the one that closes it. Counting the frames
 # between two moments instead counts N or N ± 1 by where the moments fall among the frames (a
 # 10 Hz stream read 9 or 11 Hz). With no frame for RATE_IDLE (ticks tell) the rate is 0.
@@ -852,9 +854,7 @@ class Translator:
     # -----------------------------------------------------------------------------------------
     # Periodic
 
-    def tick(
-        self, now: float, unix_now: float, connected: bool, stats: DecoderStats
-    ) -> list[MAVLinkMessage]:
+    def tick(self, now: float, unix_now: float, connected: bool, stats: DecoderStats) -> Output:
         """The periodic messages due at ``now``, and STATUSTEXTs for link changes.
 
         Any moment will do: a tick that comes for something else (a calibration poll, a change
@@ -891,7 +891,7 @@ class Translator:
             out.append(_SystemTime(self._unix_usec(now), self._boot_ms(now)))
         if len(out) > sent:
             self._periodic_floor = now + PERIODIC_MIN_INTERVAL
-        return out
+        return Output(out)
 
     def _slot(self, limiter: RateLimiter, now: float, floor: float) -> bool:
         """A periodic message's limiter asked only at or after its slot (see ``tick``)."""
@@ -1061,29 +1061,32 @@ class Translator:
             self._window_start, self._window_frames = now, 0
 
     @property
-    def summary(self) -> dict[str, Any]:
-        """The last known state, for status displays; ages are relative to the latest ``now``
-        given to ``on_frame`` or ``tick``."""
+    def position_valid(self) -> bool:
+        """Whether lat/lon are a position now (the module docstring's rule): MQTT's too."""
+        return self._position_valid
+
+    def state(self) -> DeviceState:
+        """The last known state of the device (core/state.py), for every reader."""
         self._resolve_pending_time()
         frame = self._frame
-        last = self._last_frame_at
         ahrs: str | None = None
         if frame is not None:
             ahrs = AhrsState(_ahrs_class(frame.state)).name.lower()
-        return {
-            "connected": self._connected,
-            "silent": self._silent or frame is None,  # a device never heard is silent too
-            "frames": self._frames_seen,
-            "fix_type": self._fix if frame is not None else None,
-            "satellites": frame.satellite_num if frame is not None else None,
-            "frame_rate_hz": self._frame_rate,
-            "last_frame_age": None if last is None else max(self._now - last, 0.0),
-            "ahrs": ahrs,
-            "position_valid": self._position_valid,
-            "home_alt": self._home_alt,
-            "gps_time_known": self._time_anchor is not None,
-            "attitude_base": self._base_in_use() if frame is not None else None,
-        }
+        return DeviceState(
+            silent=self._silent or frame is None,  # a device never heard is silent too
+            silent_timeout=self._silent_timeout,
+            frames=self._frames_seen,
+            last_frame_at=self._last_frame_at,
+            frame_rate_hz=self._frame_rate,
+            fix_type=self._fix if frame is not None else None,
+            satellites=frame.satellite_num if frame is not None else None,
+            ahrs=ahrs,
+            position_valid=self._position_valid,
+            home_alt=self._home_alt,
+            gps_time_known=self._time_anchor is not None,
+            attitude_base=self._base_in_use() if frame is not None else None,
+            attitude_wanted=self.attitude_base,
+        )
 
     def _base_in_use(self) -> str:
         """The base ATTITUDE reported for the latest frame: the one asked for, or the primary

@@ -1,10 +1,12 @@
-"""MQTT wired to the bridge: frames in (decimated), status and calibration out, commands in.
+"""MQTT, an observer of the core: frames in (decimated), status and calibration out, commands in.
 
-The bridge calls :meth:`MqttService.on_frame` for every NavFrame after the MAVLink work is done;
-when the frame is not due (decimation to ``mqtt.rate``) that is one comparison. Calibration
-snapshots are made when the bridge sends a calibration message (MAG_CAL_PROGRESS, MAG_CAL_REPORT,
-a STATUSTEXT, a MAG_CAL COMMAND_ACK), whichever side started the calibration, coalesced to one
-per event-loop turn, and only published when something other than the time changed.
+The daemon calls :meth:`MqttService.on_frame` for every NavFrame after the MAVLink work is done,
+with the translator's verdict on the position; when the frame is not due (decimation to
+``mqtt.rate``) that is one comparison. The status is made from the device's state snapshot
+(core/state.py), the same one MAVLink, the metrics and STATUS= read. A calibration snapshot is
+made on each CalibrationChanged event of the MagCalMachine, whichever side started the
+calibration, coalesced to one per event-loop turn, and only published when something other than
+the time changed.
 
 Commands on cmd/magcal pass the same kind of token bucket as MAVLink's requests
 (mavlink/request_limit.py), one of their own: each costs a 0xCC frame on the serial line and a
@@ -19,10 +21,12 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from navbridge.adapters.log_summary import LogSummary
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.core.state import CalibrationChanged, MqttCounts, StateSource
 from navbridge.mavlink.gpstime import nav_gps_time
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.request_limit import RequestLimiter
@@ -33,6 +37,7 @@ from navbridge.mqtt.payloads import (
     fix_name,
     frame_length,
     magcal_payload,
+    mav_result_name,
     nav_payload,
     offline_payload,
     status_payload,
@@ -41,18 +46,13 @@ from navbridge.mqtt.payloads import (
 from navbridge.nav.frames import NAV_FRAME_ID, NavFrame
 
 if TYPE_CHECKING:
-    from navbridge.app import Bridge
+    from navbridge.config import MqttConfig
 
 log = logging.getLogger("navbridge.mqtt")
 
-_MAGCAL_MESSAGES = frozenset(
-    (
-        mavlink.MAVLINK_MSG_ID_MAG_CAL_PROGRESS,
-        mavlink.MAVLINK_MSG_ID_MAG_CAL_REPORT,
-        mavlink.MAVLINK_MSG_ID_STATUSTEXT,
-    )
-)
-_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+# A MAG_CAL command from outside MAVLink (command, params, source) -> MAV_RESULT, its output
+# applied by the daemon.
+Calibrate = Callable[[int, list[float], str], int]
 _ACTION_OF = {command: action for action, command in COMMAND_IDS.items()}
 _SHOWN_PAYLOAD = 60  # characters of a rejected command shown in the log
 # A dashboard's start, cancel and accept, a script's retries: a handful at a time. MQTT does not
@@ -63,20 +63,27 @@ _TOPIC = "cmd/magcal"
 
 
 class MqttService:
-    def __init__(self, bridge: Bridge) -> None:
+    def __init__(
+        self,
+        config: MqttConfig,
+        source: StateSource,
+        calibrate: Calibrate,
+        clock: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
         from navbridge.adapters.mqtt import MqttLink
 
-        self.bridge = bridge
-        config = bridge.config.mqtt
+        self.source = source
+        self._calibrate = calibrate
+        self.clock = clock
+        self.wall_clock = wall_clock
         self.device_id = config.effective_device_id
         self.versions = versions()
         # mqtt.rate 0 means every frame; RateLimiter spells that inf.
         self._limiter = RateLimiter(config.rate or math.inf)
-        self._started = bridge.clock()
-        self._last_frame_at: float | None = None
+        self._started = clock()
+        # The latest frame, for what the status shows of it (its length, fix and AHRS names).
         self._last_frame: NavFrame | None = None
-        self._rate_mark: tuple[float, int] | None = None  # (time, nav frames) at last status
-        self._frame_rate: float | None = None
         self._last_command: dict[str, Any] | None = None
         self._magcal_scheduled = False
         self._magcal_published: dict[str, Any] | None = None
@@ -97,20 +104,16 @@ class MqttService:
             offline=offline_payload(self.device_id, self.versions),
             on_command=self.on_command,
         )
-        bridge.sinks.append(self._on_message)
 
     # -- device -> broker ---------------------------------------------------------------------
 
-    def on_frame(self, frame: NavFrame, now: float, unix_now: float) -> None:
-        self._last_frame_at = now
+    def on_frame(self, frame: NavFrame, now: float, unix_now: float, valid: bool) -> None:
+        """A frame; ``valid``: whether its lat/lon are a position, as the translator ruled (so
+        MQTT and MAVLink agree; the GPS clock fields are trusted from the same moment)."""
         self._last_frame = frame
         if not self._limiter.ready(now):
             return
         try:
-            summary = self.bridge.translator.summary
-            # The translator's rule, so MQTT and MAVLink agree on when lat/lon are a position;
-            # the GPS clock fields are trusted from the same moment.
-            valid = bool(summary.get("position_valid", frame.gps_status >= 2))
             gps_time = None
             if valid:
                 gps_time = nav_gps_time(frame, unix_now)
@@ -121,27 +124,21 @@ class MqttService:
         self.link.offer_nav(payload)
 
     def status(self) -> dict[str, Any]:
-        bridge = self.bridge
-        now = bridge.clock()
-        stats = bridge.decoder.stats
-        nav_frames = stats.frames.get(NAV_FRAME_ID, 0)
-        mark = self._rate_mark
-        if mark is not None and now > mark[0]:
-            self._frame_rate = (nav_frames - mark[1]) / (now - mark[0])
-        self._rate_mark = (now, nav_frames)
-        age = None if self._last_frame_at is None else max(now - self._last_frame_at, 0.0)
+        snapshot = self.source.snapshot()
+        stats = snapshot.decoder
+        device = snapshot.device
         frame = self._last_frame
         link = self.link
         return status_payload(
             device_id=self.device_id,
             versions=self.versions,
-            unix_now=bridge.wall_clock(),
-            uptime=now - self._started,
+            unix_now=self.wall_clock(),
+            uptime=snapshot.now - self._started,
             device={
-                "connected": bridge.serial.connected,
-                "silent": age is None or age > bridge.config.device.silent_timeout,
-                "last_frame_age": age,
-                "frame_rate_hz": self._frame_rate,
+                "connected": snapshot.link.connected,
+                "silent": device.silent,
+                "last_frame_age": snapshot.last_frame_age,
+                "frame_rate_hz": device.frame_rate_hz,
                 "frame_length": None if frame is None else frame_length(frame),
                 "gps_fix": None if frame is None else fix_name(frame.gps_status),
                 "satellites": None if frame is None else frame.satellite_num,
@@ -151,7 +148,7 @@ class MqttService:
                 "bytes_received": stats.bytes_received,
                 "bytes_skipped": stats.bytes_skipped,
                 "frames_decoded": stats.frames_decoded,
-                "nav_frames": nav_frames,
+                "nav_frames": stats.frames.get(NAV_FRAME_ID, 0),
                 "frames_dropped": stats.frames_dropped,
                 "bad_checksum": stats.bad_checksum,
                 "bad_length": stats.bad_length,
@@ -167,12 +164,23 @@ class MqttService:
             },
         )
 
+    def counts(self) -> MqttCounts:
+        """This side's counters, for the state snapshot (the metrics read them there)."""
+        link = self.link
+        return MqttCounts(
+            connected=link.connected,
+            published=link.stats.published,
+            dropped=link.outbox.dropped,
+            queued=len(link.outbox),
+            connects=link.stats.connects,
+            commands_refused=self.command_limit.stats.dropped,
+        )
+
     # -- calibration --------------------------------------------------------------------------
 
     def on_command(self, payload: bytes, retained: bool) -> None:
         """A message on cmd/magcal: drive the same MagCalMachine as MAVLink does."""
-        bridge = self.bridge
-        if not self.command_limit.allow(_TOPIC, bridge.clock()):
+        if not self.command_limit.allow(_TOPIC, self.clock()):
             self._refusals.event(
                 "mqtt: refused a command on cmd/magcal: more than %g in a row or %g per second;"
                 " the refusals are counted, one line every %.0f s while they last",
@@ -192,23 +200,21 @@ class MqttService:
         except CommandError as exc:
             log.warning("mqtt: ignored cmd/magcal %r: %s", shown, exc)
             return
-        result, out = bridge.magcal.command(request.command, request.params, bridge.clock())
-        bridge.apply_magcal(out)
-        self._last_command = command_result(request.action, result, "mqtt", bridge.wall_clock())
-        log.info("mqtt: magcal %s: %s", request.action, self._last_command["result"])
-        self._schedule_magcal()
+        # The command's CalibrationChanged (on_event) records it for the magcal payload.
+        result = self._calibrate(request.command, list(request.params), "mqtt")
+        log.info("mqtt: magcal %s: %s", request.action, mav_result_name(result))
 
-    def _on_message(self, buf: bytes, msg: MAVLinkMessage) -> None:
-        """Every message the bridge sends: notice the calibration's."""
-        msg_id = msg.get_msgId()
-        if msg_id in _MAGCAL_MESSAGES:
-            self._schedule_magcal()
-        elif msg_id == _COMMAND_ACK and msg.command in _ACTION_OF:
-            # Only a ground station's command is ACKed (MQTT commands answer on magcal).
+    def on_event(self, event: object) -> None:
+        """The core's events: the calibration's are published (coalesced); the rest are in
+        the next status."""
+        if not isinstance(event, CalibrationChanged):
+            return
+        cmd = event.command
+        if cmd is not None and cmd.command in _ACTION_OF:
             self._last_command = command_result(
-                _ACTION_OF[msg.command], msg.result, "mavlink", self.bridge.wall_clock()
+                _ACTION_OF[cmd.command], cmd.result, cmd.source, self.wall_clock()
             )
-            self._schedule_magcal()
+        self._schedule_magcal()
 
     def _schedule_magcal(self) -> None:
         # One snapshot per event-loop turn, however many messages one 0xA1 caused.
@@ -224,7 +230,7 @@ class MqttService:
         self._magcal_scheduled = False
         try:
             payload = magcal_payload(
-                self.bridge.magcal.summary, self.bridge.wall_clock(), self._last_command
+                self.source.snapshot().calibration.detail, self.wall_clock(), self._last_command
             )
         except Exception as exc:
             log.debug("mqtt: magcal payload failed: %s", exc, exc_info=True)

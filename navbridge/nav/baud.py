@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from navbridge.core.output import Output
 from navbridge.nav.decoder import DecoderStats
 from navbridge.nav.framing import MAX_FRAME_LENGTH
 
@@ -82,7 +83,31 @@ def _next_look(looked_at: float, window_end: float | None) -> float:
     return due
 
 
-class WrongBaudDetector:
+class _LineWatch:
+    """The part shape (core/output.py) of both watchers: the link's inputs are kept from the
+    latest tick, for next_due."""
+
+    _stats: DecoderStats | None = None
+    _connected = False
+
+    def tick(self, now: float, unix_now: float, connected: bool, stats: DecoderStats) -> Output:
+        self._stats, self._connected = stats, connected
+        note = self._look(now, stats, connected)
+        return Output(events=[note]) if note is not None else Output()
+
+    def next_due(self, now: float) -> float | None:
+        if self._stats is None:
+            return now  # never looked: at once
+        return self._due(now, self._stats, self._connected)
+
+    def _look(self, now: float, stats: DecoderStats, connected: bool) -> LineNote | None:
+        raise NotImplementedError
+
+    def _due(self, now: float, stats: DecoderStats, connected: bool) -> float | None:
+        raise NotImplementedError
+
+
+class WrongBaudDetector(_LineWatch):
     """For a fixed rate (``baud``, never changed): one note when bytes arrive but no frame
     decodes; see the module docstring."""
 
@@ -99,7 +124,7 @@ class WrongBaudDetector:
         self._reported = False
         self._looked_at = 0.0
 
-    def next_due(self, now: float, stats: DecoderStats, connected: bool) -> float | None:
+    def _due(self, now: float, stats: DecoderStats, connected: bool) -> float | None:
         """When :meth:`tick` wants to look next: None while disconnected (the port opening is
         the next event), ``now`` before its first look, then within WATCH_INTERVAL, and at the
         end of the window if that comes sooner (after it, bytes may still be too few: looks)."""
@@ -110,7 +135,7 @@ class WrongBaudDetector:
             return now
         return _next_look(self._looked_at, None if self._reported else since.start + self.window)
 
-    def tick(self, now: float, stats: DecoderStats, connected: bool) -> LineNote | None:
+    def _look(self, now: float, stats: DecoderStats, connected: bool) -> LineNote | None:
         self._looked_at = now
         if not connected:
             self._since = None
@@ -137,7 +162,7 @@ class WrongBaudDetector:
         )
 
 
-class BaudHunter:
+class BaudHunter(_LineWatch):
     """For ``serial.baud = "auto"``: the rate to use now (``baud``), changed by :meth:`tick`."""
 
     def __init__(
@@ -165,7 +190,7 @@ class BaudHunter:
     def _next(self) -> int:
         return self.rates[(self.rates.index(self.baud) + 1) % len(self.rates)]
 
-    def next_due(self, now: float, stats: DecoderStats, connected: bool) -> float | None:
+    def _due(self, now: float, stats: DecoderStats, connected: bool) -> float | None:
         """When :meth:`tick` wants to look next: None while disconnected, ``now`` before its
         first look; locked, as WrongBaudDetector; hunting, every HUNT_INTERVAL while there are
         bytes to judge, and within WATCH_INTERVAL while none arrive (a silent unit: nothing to
@@ -181,7 +206,7 @@ class BaudHunter:
         nbytes, _ = window.counts(stats)
         return self._looked_at + (HUNT_INTERVAL if nbytes else WATCH_INTERVAL)
 
-    def tick(self, now: float, stats: DecoderStats, connected: bool) -> LineNote | None:
+    def _look(self, now: float, stats: DecoderStats, connected: bool) -> LineNote | None:
         self._looked_at = now
         if not connected:
             if self._window is not None and self.good is not None:

@@ -1,0 +1,45 @@
+"""The one shape of every sans-I/O part: inputs and ``now`` in, an :class:`Output` out.
+
+Every part has ``tick(now, unix_now, connected, stats) -> Output`` for what the passage of time
+brings (a part ignores the inputs it has no use for) and ``next_due(now) -> float | None`` for
+when it next has something to do (None: nothing until an event). The daemon applies an Output
+in one place: the device's commands first, then the messages, then the events to observers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    from navbridge.mavlink.dialect import MAVLinkMessage
+    from navbridge.nav.decoder import DecoderStats
+    from navbridge.nav.frames import MagCalAction
+
+
+@dataclass(slots=True)
+class Output:
+    """What one call produced, each list in order."""
+
+    messages: list[MAVLinkMessage] = field(default_factory=list)
+    """MAVLink for every endpoint."""
+    device: list[MagCalAction] = field(default_factory=list)
+    """0xCC actions for the device."""
+    events: list[Any] = field(default_factory=list)
+    """For the observers: the events of core/state.py, the line watch's notes."""
+
+    def __bool__(self) -> bool:
+        return bool(self.messages or self.device or self.events)
+
+    def extend(self, other: Output) -> None:
+        self.messages.extend(other.messages)
+        self.device.extend(other.device)
+        self.events.extend(other.events)
+
+
+class Part(Protocol):
+    """A sans-I/O part as the daemon's scheduler sees it."""
+
+    def tick(self, now: float, unix_now: float, connected: bool, stats: DecoderStats) -> Output: ...
+
+    def next_due(self, now: float) -> float | None: ...
