@@ -12,6 +12,11 @@ no fixed tick: each sans-I/O part says when it next has something to do, and the
 sleeps until the earliest of those deadlines. What can bring a deadline forward wakes it: the
 serial port opening or closing, a command or parameter from a ground station, an MQTT command.
 An idle daemon wakes about once a second (the heartbeat), with the rest riding on that wake.
+
+Every part returns one Output (core/output.py), applied in one place (``Bridge._apply``). The
+observers (health: the journal and STATUS=; MQTT; the metrics) are given the Bridge only as a
+StateSource: they read its snapshot (core/state.py) and are told the core's events, and reach
+into nothing else.
 """
 
 from __future__ import annotations

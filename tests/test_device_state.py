@@ -84,3 +84,34 @@ def _scrape(port: int, name: str) -> float:
             if sample.name == name:
                 return sample.value
     raise AssertionError(f"no {name} in the scrape")
+
+
+def test_the_snapshot_and_its_events_follow_the_timeout_in_force() -> None:
+    """In process: the Bridge's snapshot, and the events StateTracker draws from it."""
+    from helpers import nav_bytes
+
+    from navbridge.app import Bridge
+    from navbridge.config import Config
+    from navbridge.core.state import SILENT, STREAMING, ActivityChanged, StateTracker
+
+    now = [100.0]
+    bridge = Bridge(Config(), clock=lambda: now[0], wall_clock=lambda: 1.7e9 + now[0])
+    bridge.serial.connected = True  # never run: no port
+    tracker = StateTracker()
+    bridge.tick()
+    tracker.update(bridge.snapshot())
+    bridge.on_serial_data(nav_bytes())
+    bridge.tick()
+    opened = [e for e in tracker.update(bridge.snapshot()) if isinstance(e, ActivityChanged)]
+    assert [(e.before, e.after) for e in opened] == [("open", STREAMING)]
+    bridge.translator.silent_timeout = 10.0  # as DEV_SILENT_TMO sets it
+    now[0] += 2.0
+    bridge.tick()
+    snapshot = bridge.snapshot()
+    assert snapshot.activity == STREAMING and not snapshot.device.silent
+    assert snapshot.last_frame_age == 2.0 and snapshot.device.silent_timeout == 10.0
+    assert tracker.update(snapshot) == []
+    now[0] += 8.0
+    bridge.tick()
+    (event,) = tracker.update(bridge.snapshot())
+    assert isinstance(event, ActivityChanged) and (event.before, event.after) == (STREAMING, SILENT)

@@ -243,9 +243,14 @@ class Versions(_Payload):
 
 class DeviceStatus(_Payload):
     connected: bool = Field(description="the serial port is open")
-    silent: bool = Field(description="no frame for device.silent_timeout seconds (or none yet)")
+    silent: bool = Field(
+        description="no frame for the silent timeout in force (device.silent_timeout, or"
+        " DEV_SILENT_TMO as a ground station set it) (or none yet), as in HEARTBEAT"
+    )
     last_frame_age: float | None = Field(description="seconds since the last frame [s]")
-    frame_rate_hz: float | None = Field(description="0xD1 frames per second since last status")
+    frame_rate_hz: float | None = Field(
+        description="0xD1 frames per second over the latest second of frames (0 when none)"
+    )
     frame_length: int | None = Field(description="N of the last 0xD1 frame (116, 122 or 134)")
     gps_fix: FixName | None
     satellites: int | None
