@@ -192,8 +192,11 @@ class Bridge:
                 config.mqtt, self, self.calibrate, clock=clock, wall_clock=wall_clock
             )
             self.observers.append(self.mqtt)
-        # The sans-I/O parts with periodic work, as the scheduler ticks them.
+        # The parts with periodic work, as the scheduler ticks them (signing's saves its
+        # timestamp: not sans-I/O, but the same shape).
         self.parts: list[Part] = [self.translator, self.magcal, self.line]
+        if self.signing is not None:
+            self.parts.append(self.signing)
         # The scheduler's sleep (run()): the future it awaits, its timer and that timer's deadline.
         self._waiter: asyncio.Future[None] | None = None
         self._timer: asyncio.TimerHandle | None = None
@@ -306,17 +309,12 @@ class Bridge:
         for part in self.parts:
             self._apply(part.tick(now, unix_now, connected, stats))
         self._set_baud()
-        if self.signing is not None:
-            self.signing.tick(now, unix_now, connected, stats)
 
     def next_due(self, now: float) -> float | None:
         """When :meth:`tick` next has something to do: the earliest of its parts' deadlines,
         as of their latest tick; None when none has any (nothing until an event)."""
         due = math.inf
-        parts: list[Part] = self.parts
-        if self.signing is not None:
-            parts = [*parts, self.signing]
-        for part in parts:
+        for part in self.parts:
             when = part.next_due(now)
             if when is not None and when < due:
                 due = when
