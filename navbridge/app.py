@@ -51,17 +51,15 @@ from navbridge.nav.frames import MagCalStatus, NavFrame
 
 if TYPE_CHECKING:
     from navbridge.adapters.metrics import MetricsServer
+    from navbridge.capture.recording import Recording
+    from navbridge.capture.replay import ReplaySource
     from navbridge.mqtt.service import MqttService
     from navbridge.sim.serve import SimulatorOptions
-    from navbridge.tools.attach import RunTools
 
 log = logging.getLogger("navbridge")
 
 T = TypeVar("T")
 
-# The pace at which a replay (tools/replay.py) ticks the bridge on the capture's clock, which
-# the scheduler's real-time sleeps cannot follow at other speeds.
-TICK_INTERVAL = 0.05
 # How often the state is looked at: STATUS= when it changed, a log line per change of state.
 HEALTH_INTERVAL = 1.0
 # ... or up to this much sooner, so that it rides on a wake-up that comes for other work (the
@@ -94,7 +92,12 @@ class Bridge:
         config: Config,
         clock: Callable[[], float] = time.monotonic,
         wall_clock: Callable[[], float] = time.time,
+        source: ReplaySource | None = None,
     ) -> None:
+        """``source``: a replayed capture as the bytes from the device, in the serial port's
+        place (capture/replay.py); the Bridge then runs on the capture's clocks."""
+        if source is not None:
+            clock, wall_clock = source.clock, source.wall_clock
         self.config = config
         self.clock = clock
         self.wall_clock = wall_clock
@@ -136,13 +139,19 @@ class Bridge:
             if config.serial.baud == "auto"
             else WrongBaudDetector(config.serial.start_baud)
         )
-        self.serial = SerialLink(
-            config.serial.port,
-            self.line.baud,
-            on_data=self.on_serial_data,
-            on_connected=self._on_connected,
-            reconnect_interval=config.serial.reconnect_interval,
-        )
+        self.serial: SerialLink | ReplaySource
+        if source is None:
+            self.serial = SerialLink(
+                config.serial.port,
+                self.line.baud,
+                on_data=self.on_serial_data,
+                on_connected=self._on_connected,
+                reconnect_interval=config.serial.reconnect_interval,
+            )
+        else:
+            source.on_data = self.on_serial_data
+            source.on_tick = self.tick  # on the capture's time line, which the scheduler's
+            self.serial = source  # real-time sleeps do not follow
         self.endpoints = [
             UdpEndpoint(ep, self.on_datagram, clock, mav.peer_timeout, mav.max_peers)
             for ep in mav.parsed_endpoints()
@@ -297,7 +306,7 @@ class Bridge:
         if note is not None:
             level = logging.WARNING if note.warning else logging.INFO
             log.log(level, "%s: %s", self.serial.port, note.message)
-        # A replayed capture (tools/replay.py) stands in for the port and has no rate to set.
+        # A replayed capture (capture/replay.py) stands in for the port and has no rate to set.
         set_baud = getattr(self.serial, "set_baud", None)
         if self.line.baud != self.serial.baud and set_baud is not None:
             set_baud(self.line.baud)
@@ -589,15 +598,18 @@ async def open_metrics(bridge: Bridge) -> MetricsServer | None:
 
 
 async def run_daemon(
-    config: Config, simulate: SimulatorOptions | None = None, tools: RunTools | None = None
+    config: Config,
+    simulate: SimulatorOptions | None = None,
+    recording: Recording | None = None,
+    replay: ReplaySource | None = None,
 ) -> int:
     """The whole daemon until SIGTERM/SIGINT; returns the exit status: 0, or 128 + the
     signal when a second one cut the stop short. SIGHUP reloads (:func:`_reload`).
 
     ``simulate``: options for a built-in simulated device (navbridge.sim.serve), which then
-    takes the place of the serial port, on a real pseudo-terminal. ``tools``: a recorder, a
-    tlog or a replayed capture as the serial source (navbridge.tools.attach); a replay stops
-    the daemon when the capture ends.
+    takes the place of the serial port, on a real pseudo-terminal. ``recording``: the capture
+    and tlog to write (navbridge.capture.recording). ``replay``: a capture as the serial source
+    (navbridge.capture.replay), which stops the daemon when it ends.
     """
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
@@ -621,7 +633,7 @@ async def run_daemon(
             log.info("SIGHUP: stopping: nothing is reloaded")
             return  # the files are being closed, none are to be opened
         notifier.notify("RELOADING=1")
-        _reload(tools)
+        _reload(recording)
         notifier.ready(bridge.status_text())
 
     notifier = Notifier()
@@ -638,7 +650,11 @@ async def run_daemon(
         )
         log.info("simulated NAV device on %s", port)
 
-    bridge = tools.bridge(config, stop) if tools is not None else Bridge(config)
+    if replay is not None:
+        replay.on_end = stop.set
+    bridge = Bridge(config, source=replay)
+    if recording is not None:
+        recording.attach(bridge)
     _on_signal(loop, signal.SIGHUP, on_hangup)
     metrics: MetricsServer | None = None
     try:
@@ -674,8 +690,8 @@ async def run_daemon(
         if metrics is not None:
             metrics.close()
         bridge.close()
-        if tools is not None:
-            tools.close()
+        if recording is not None:
+            recording.close()
         notifier.close()
         if sim_task is not None:
             sim_task.cancel()
@@ -704,9 +720,9 @@ def _on_signal(
     signal.signal(sig, handler)
 
 
-def _reload(tools: RunTools | None) -> None:
+def _reload(recording: Recording | None) -> None:
     """SIGHUP (``systemctl reload``): what can change without a stop, which is the recording
     files; the configuration is read at start only."""
-    reopened = tools.reopen() if tools is not None else False
+    reopened = recording.reopen() if recording is not None else False
     what = "new recording files" if reopened else "nothing to reload (no [record])"
     log.info("SIGHUP: %s; a changed configuration needs a restart", what)

@@ -34,7 +34,7 @@ from pydantic import (
     model_validator,
 )
 
-from navbridge.tools.rotation import DEFAULT_MAX_BYTES, check_size, parse_size
+from navbridge.capture.rotation import DEFAULT_MAX_BYTES, check_size, parse_size
 
 EX_CONFIG = 78
 

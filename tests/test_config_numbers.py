@@ -18,7 +18,7 @@ import pytest
 from helpers import REPO
 from pydantic import BaseModel
 
-from navbridge.cli import FLAG_KEYS
+from navbridge.cli.run import FLAG_KEYS
 from navbridge.config import MAX_RATE_HZ, Config, ConfigError, load_config
 from navbridge.mavlink.translate import MAX_RATE_HZ as TRANSLATOR_MAX_RATE_HZ
 

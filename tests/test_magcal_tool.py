@@ -8,11 +8,11 @@ import pytest
 from rich.console import Console
 
 from navbridge.cli import build_parser
+from navbridge.clients.link import check_endpoint, result_name
+from navbridge.clients.magcal import Watch
+from navbridge.clients.magcal_options import DEFAULT_CONNECT, MagcalOptions
+from navbridge.clients.magcal_view import PlainView, make_view, status_name
 from navbridge.mavlink.dialect import mavlink
-from navbridge.tools.link import check_endpoint, result_name
-from navbridge.tools.magcal import DEFAULT_CONNECT, MagcalOptions
-from navbridge.tools.magcal_client import Watch
-from navbridge.tools.magcal_view import PlainView, make_view, status_name
 
 
 def options(*argv: str) -> MagcalOptions:

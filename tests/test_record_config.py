@@ -32,9 +32,10 @@ from helpers import (
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from navbridge.cli import _config_for_run, build_parser
+from navbridge.capture.navcap import parse
+from navbridge.cli import build_parser
+from navbridge.cli.run import _config_for_run
 from navbridge.config import load_config
-from navbridge.tools.capture import parse
 
 EX_CANTCREAT = 73
 EX_CONFIG = 78

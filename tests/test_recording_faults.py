@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 from helpers import drain, nav_bytes, until_flowing
 
-from navbridge.tools.record import Recorder
-from navbridge.tools.tlog import TlogWriter
+from navbridge.capture.recorder import Recorder
+from navbridge.capture.tlog import TlogWriter
 
 LIMIT = 16 * 1024  # bytes any file of the daemon may have; its own log stays far below
 

@@ -15,10 +15,10 @@ import time
 import pytest
 from helpers import REPO, Daemon, Streamer, until_flowing, wait_for
 
+from navbridge.capture.navcap import HEADER_SIZE
+from navbridge.clients.magcal_options import EXIT_CANCELLED
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalAction
-from navbridge.tools.capture import HEADER_SIZE
-from navbridge.tools.magcal import EXIT_CANCELLED
 
 START, CANCEL = 42424, 42426  # MAV_CMD_DO_{START,CANCEL}_MAG_CAL
 START_FRAME = encode_magcal_command(MagCalAction.START)

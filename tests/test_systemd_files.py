@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from navbridge.cli import DEFAULT_CONFIG
+from navbridge.cli.run import DEFAULT_CONFIG
 from navbridge.config import EX_CONFIG
 
 REPO = Path(__file__).resolve().parent.parent

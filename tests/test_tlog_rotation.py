@@ -16,7 +16,7 @@ from helpers import drain, nav_bytes, read_tlog, tlog_parts, tlog_records, until
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
-from navbridge.tools.tlog import TlogWriter
+from navbridge.capture.tlog import TlogWriter
 
 ROLLS = [round(0.01 * i, 4) for i in range(40)]
 

@@ -16,17 +16,17 @@ from pathlib import Path
 
 import pytest
 
-from navbridge.cli import main
-from navbridge.nav.frames import NAV_LAYOUT
-from navbridge.tools.capture import (
+from navbridge.capture.navcap import (
     HEADER_SIZE,
     CaptureError,
     pack_header,
     pack_records,
     parse,
 )
-from navbridge.tools.record import Recorder
-from navbridge.tools.rotation import numbered, parse_size
+from navbridge.capture.recorder import Recorder
+from navbridge.capture.rotation import numbered, parse_size
+from navbridge.cli import main
+from navbridge.nav.frames import NAV_LAYOUT
 
 DATA = Path(__file__).resolve().parent / "data"
 DEVICE_CAPTURES = sorted(p.stem for p in DATA.glob("*.bin") if not p.stem.startswith("host-"))
@@ -300,8 +300,8 @@ def test_decode_throughput_benchmark(tmp_path) -> None:
     import time
 
     from navbridge.nav.decoder import FrameDecoder
-    from navbridge.tools.decode import decode
-    from navbridge.tools.framearray import locate, nav_table
+    from navbridge.offline.decode import decode
+    from navbridge.offline.framearray import locate, nav_table
 
     data = ((DATA / "clean-122.bin").read_bytes() + (DATA / "faults.bin").read_bytes()) * 100
     mb = len(data) / 1e6

@@ -12,8 +12,8 @@ import pexpect
 import pytest
 from helpers import REPO
 
+from navbridge.clients.monitor_state import RATE_WINDOW, MonitorState
 from navbridge.mavlink.dialect import mavlink
-from navbridge.tools.monitor_state import RATE_WINDOW, MonitorState
 
 
 def free_udp_port() -> int:

@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from navbridge.capture.navcap import pack_header, pack_records
 from navbridge.cli import main
 from navbridge.nav.frames import FIX_NAMES
 from navbridge.sim.device import SimulatedDevice
 from navbridge.sim.faults import parse_faults
-from navbridge.tools.capture import pack_header, pack_records
 
 DATA = Path(__file__).resolve().parent / "data"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -69,7 +69,7 @@ def test_plot_of_a_raw_dump(tmp_path) -> None:
 
 
 def test_plot_of_a_capture_draws_its_decoded_values(tmp_path) -> None:
-    from navbridge.tools.plot import load, render
+    from navbridge.offline.plot import load, render
 
     path = tmp_path / "flight.navcap"
     path.write_bytes(capture_of("gps-loss"))
@@ -95,7 +95,7 @@ def flight_page(tmp_path_factory):
     """The page of a simulated flight, drawn: (figure, renderer)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    from navbridge.tools.plot import load, render
+    from navbridge.offline.plot import load, render
 
     path = tmp_path_factory.mktemp("plot") / "flight.navcap"
     path.write_bytes(simulated_flight())
@@ -111,7 +111,7 @@ def holding(fig, label: str):
 
 
 def test_satellites_are_ticked_in_whole_numbers(flight_page, tmp_path) -> None:
-    from navbridge.tools.plot import load, render
+    from navbridge.offline.plot import load, render
 
     fig, _ = flight_page
     ticks = holding(fig, "satellites").get_yticks()
@@ -211,7 +211,7 @@ def test_plot_of_a_tlog_from_the_daemon(start_daemon, tmp_path) -> None:
     out = tmp_path / "report.png"
     assert main(["plot", str(tlog), "-o", str(out)]) == 0
     assert_a_readable_page(out)
-    from navbridge.tools.plot import load
+    from navbridge.offline.plot import load
 
     series = load(tlog)
     assert series.source == "tlog"

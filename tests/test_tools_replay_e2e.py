@@ -20,7 +20,7 @@ from helpers import REPO, drain, nav_bytes, read_tlog, until_flowing
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from navbridge.tools.capture import HEADER_SIZE, parse
+from navbridge.capture.navcap import HEADER_SIZE, parse
 
 DATA = Path(__file__).resolve().parent / "data"
 COMPARED = ("ATTITUDE", "GLOBAL_POSITION_INT")
@@ -160,8 +160,8 @@ def test_a_10_hz_capture_is_logged_at_10_hz_at_any_speed(start_daemon, tmp_path)
     # even seconds and early on odd ones. The bridge runs on the capture's clock, so the device's
     # rate is 10 Hz at 10x too (as "last 10 s: 100 frames" beside it says); a rate counted
     # between two moments read 9 or 11 Hz here.
+    from navbridge.capture.navcap import pack_header, pack_records
     from navbridge.sim.device import SimulatedDevice
-    from navbridge.tools.capture import pack_header, pack_records
 
     device = SimulatedDevice(rate_hz=10)
     early_late = {0: 1000, 10: -1000}  # µs, by k % 20
@@ -211,15 +211,15 @@ def test_bad_run_tool_flags_are_one_line(tmp_path, args, status, words) -> None:
 
 
 async def test_the_replay_link_runs_the_bridge_on_the_captures_time_line() -> None:
-    from navbridge.tools.capture import pack_header, pack_records
-    from navbridge.tools.replay import ReplayLink
+    from navbridge.capture.navcap import pack_header, pack_records
+    from navbridge.capture.replay import ReplaySource
 
     start_us = 1_500_000_000_000_000
     offsets = [0, 120_000, 130_000, 1_000_000]  # µs; a long quiet gap before the last chunk
     data = pack_header(start_us) + b"".join(
         pack_records(t, b"x%d" % i) for i, t in enumerate(offsets)
     )
-    link = ReplayLink(parse(data), "c.navcap", speed=None, tick_interval=0.05)
+    link = ReplaySource(parse(data), "c.navcap", speed=None, tick_interval=0.05)
     seen: list[tuple[str, float, float]] = []
     link.on_data = lambda chunk: seen.append(("data", link.clock(), link.wall_clock()))
     link.on_tick = lambda: seen.append(("tick", link.clock(), link.wall_clock()))

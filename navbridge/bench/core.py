@@ -238,10 +238,10 @@ def bulk_decoding(stream: FrameStream, count: int, repeat: int) -> tuple[Any, An
         import numpy  # noqa: F401
     except ImportError:
         return None, None, None, "numpy is not installed (pip install 'navbridge[tools]')"
-    from navbridge.tools.capture import pack_header, pack_records
-    from navbridge.tools.decode import decode, timed_chunks
-    from navbridge.tools.framearray import locate, nav_table
-    from navbridge.tools.inputs import read_capture
+    from navbridge.capture.navcap import pack_header, pack_records
+    from navbridge.offline.decode import decode, timed_chunks
+    from navbridge.offline.framearray import locate, nav_table
+    from navbridge.offline.inputs import read_capture
 
     frames = stream.frames(0, count)
     body = b"".join(pack_records(round(k * 1e6 / stream.rate), f) for k, f in enumerate(frames))

@@ -1,4 +1,4 @@
-"""Recording serial bytes into capture files (``capture.py``), with size-based rotation.
+"""Recording serial bytes into capture files (``navcap.py``), with size-based rotation.
 
 :class:`Recorder` is what ``navbridge run --record FILE`` hangs on the bridge's serial input and
 what ``navbridge record`` runs on a port of its own. It never overwrites a file: it writes to the
@@ -15,20 +15,15 @@ bridge it hangs on goes on bridging.
 
 from __future__ import annotations
 
-import argparse
-import asyncio
 import contextlib
 import logging
-import os
-import signal
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
 
-from navbridge.tools.capture import HEADER_SIZE, pack_header, pack_records
-from navbridge.tools.rotation import DEFAULT_MAX_BYTES, add_rotation_argument, open_new
+from navbridge.capture.navcap import HEADER_SIZE, pack_header, pack_records
+from navbridge.capture.rotation import DEFAULT_MAX_BYTES, open_new
 
 log = logging.getLogger("navbridge.record")
 
@@ -107,64 +102,3 @@ class Recorder:
         if file is not None:
             with contextlib.suppress(OSError):  # unbuffered: nothing is left to lose
                 file.close()
-
-
-# -- navbridge record ---------------------------------------------------------------------------
-
-DESCRIPTION = """\
-Record a NAV device's serial output into a capture file (timestamps kept, for replay and decode).
-Runs until Ctrl-C or SIGTERM. The port must not be open in a running daemon: to record what a
-daemon reads, use `navbridge run --record FILE` instead."""
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--serial", required=True, metavar="PORT_OR_URL", help="device or URL")
-    parser.add_argument("--baud", type=int, default=115200, metavar="N", help="default 115200")
-    parser.add_argument("-o", "--output", required=True, type=Path, metavar="FILE")
-    add_rotation_argument(parser, "--max-size")
-    parser.add_argument(
-        "--duration", type=float, metavar="S", help="stop after S seconds (default: never)"
-    )
-
-
-async def record(
-    port: str, baud: int, recorder: Recorder, duration: float | None, stop: asyncio.Event
-) -> None:
-    from navbridge.adapters.serial import SerialLink
-
-    link = SerialLink(port, baud, on_data=recorder.write)
-    task = asyncio.create_task(link.run())
-    try:
-        if duration is None:
-            await stop.wait()
-        else:
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), duration)
-    finally:
-        task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await task
-
-
-def main(args: argparse.Namespace) -> int:
-    logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
-    try:
-        recorder = Recorder(args.output, args.max_size, args.baud)
-    except OSError as exc:
-        print(f"navbridge record: {args.output}: {exc.strerror or exc}", file=sys.stderr)
-        return 73  # EX_CANTCREAT
-
-    async def run() -> None:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            loop.add_signal_handler(sig, stop.set)
-        await record(args.serial, args.baud, recorder, args.duration, stop)
-
-    try:
-        asyncio.run(run())
-    finally:
-        recorder.close()
-    files = ", ".join(os.fspath(p) for p in recorder.files)
-    print(f"recorded {recorder.bytes_recorded} bytes to {files}", file=sys.stderr)
-    return 0

@@ -1,21 +1,23 @@
-"""A capture as the daemon's serial source: ``navbridge run --replay FILE [--speed X|--max-speed]``.
+"""A capture as the daemon's byte source: ``navbridge run --replay FILE [--speed X|--max-speed]``.
 
-:class:`ReplayLink` has the interface the Bridge uses of :class:`SerialLink` (``run()``,
-``write()``, ``connected``, ``port``, ``baud`` and the counters), so the Bridge takes it in the
-serial link's place. It feeds each recorded chunk at its recorded time, ``speed`` times as fast,
-or as fast as the event loop allows (``speed=None``).
+:class:`ReplaySource` is handed to the Bridge at construction in the serial link's place
+(``Bridge(config, source=...)``): it has what the Bridge uses of :class:`SerialLink` (``run()``,
+``write()``, ``drain()``, ``connected``, ``port``, ``baud`` and the counters). It feeds each
+recorded chunk to ``on_data`` at its recorded time, ``speed`` times as fast, or as fast as the
+event loop allows (``speed=None``).
 
-Time: the replay also keeps the *capture's* clocks, and the Bridge is built on them
-(:meth:`ReplayLink.clock`, :meth:`ReplayLink.wall_clock`). The translator's rate limiters, the
-device's silences, ``time_boot_ms`` and the GPS week resolved against the host's date then see
-what the live daemon saw, at any speed: a replay sends the same messages with the same values,
-and a tlog written from it carries the times of the recording. The link calls ``on_tick`` (the
-Bridge's periodic work) every ``tick_interval`` of capture time between chunks, since at a high
-speed the Bridge's own ticker would see whole seconds of capture pass between two ticks.
+Time: the replay also keeps the *capture's* clocks, and the Bridge runs on them
+(:meth:`ReplaySource.clock`, :meth:`ReplaySource.wall_clock`). The translator's rate limiters,
+the device's silences, ``time_boot_ms`` and the GPS week resolved against the host's date then
+see what the live daemon saw, at any speed: a replay sends the same messages with the same
+values, and a tlog written from it carries the times of the recording. The source calls
+``on_tick`` (the Bridge's periodic work) every ``tick_interval`` of capture time between chunks,
+since at a high speed the Bridge's own scheduler would see whole seconds of capture pass between
+two ticks.
 
 A raw byte dump has no times: it is fed at the baud rate (10 bits a byte), in small chunks.
 Commands the Bridge writes to the device go nowhere and are counted in ``writes_dropped``.
-When the capture ends the link calls ``on_end`` (the daemon stops) and ``run()`` returns.
+When the capture ends the source calls ``on_end`` (the daemon stops) and ``run()`` returns.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import logging
 import time
 from collections.abc import Callable, Iterator
 
-from navbridge.tools.capture import Capture
+from navbridge.capture.navcap import Capture
 
 log = logging.getLogger("navbridge.replay")
 
@@ -33,9 +35,12 @@ RAW_CHUNK = 64  # bytes per chunk of a raw dump: about what a UART's FIFO hands 
 BITS_PER_BYTE = 10  # 8N1: start bit, 8 data bits, stop bit
 DEFAULT_BAUD = 115200
 _YIELD_EVERY = 64  # events between yields to the event loop at full speed
+# The pace at which a replay ticks the Bridge on the capture's clock, which the scheduler's
+# real-time sleeps cannot follow at other speeds.
+TICK_INTERVAL = 0.05
 
 
-class ReplayLink:
+class ReplaySource:
     """See the module docstring."""
 
     def __init__(
@@ -44,7 +49,7 @@ class ReplayLink:
         port: str,
         speed: float | None = 1.0,
         baud: int = DEFAULT_BAUD,
-        tick_interval: float = 0.05,
+        tick_interval: float = TICK_INTERVAL,
         real_clock: Callable[[], float] = time.monotonic,
         real_wall_clock: Callable[[], float] = time.time,
     ) -> None:
@@ -91,6 +96,10 @@ class ReplayLink:
         """The recorded device does not listen: the bytes are counted and dropped."""
         self.writes_dropped += 1
         return False
+
+    async def drain(self, timeout: float) -> bool:
+        """Nothing written is ever waiting (:meth:`write` drops it)."""
+        return True
 
     def chunks(self) -> Iterator[tuple[int, bytes]]:
         """(µs since the start, bytes) for every chunk; a raw dump paced at the baud rate."""

@@ -8,13 +8,12 @@ name. A size is given as on the command line (``--record-max-size``, ``--tlog-ma
 
 from __future__ import annotations
 
-import argparse
 import re
 from fractions import Fraction
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from navbridge.tools.capture import HEADER_SIZE
+from navbridge.capture.navcap import HEADER_SIZE
 
 DEFAULT_MAX_BYTES = 64 * 1024 * 1024  # about 15 h of 122-byte frames at 10 Hz
 # The smallest rotation size: a capture header and a kilobyte of records. A tlog record is at
@@ -67,29 +66,3 @@ def open_new(path: Path, n: int, **kwargs: Any) -> tuple[BinaryIO, Path, int]:
         except FileExistsError:
             continue
         return file, candidate, n
-
-
-def add_rotation_argument(
-    parser: argparse.ArgumentParser,
-    flag: str,
-    default: int | None = DEFAULT_MAX_BYTES,
-    default_help: str = "64M",
-    what: str = "capture file",
-) -> None:
-    """The rotation flag. ``navbridge run`` passes ``default=None``: its default is the
-    configuration's [record] key, which the flag overrides only when given."""
-    parser.add_argument(
-        flag,
-        type=lambda text: _size_arg(text, f"a {what}"),
-        default=default,
-        metavar="SIZE",
-        help=f"start a new {what} (FILE.1, FILE.2, ...) when one reaches SIZE, "
-        f"e.g. 500k, 64M, 1G; 0 = never (default {default_help})",
-    )
-
-
-def _size_arg(text: str, what: str) -> int:
-    try:
-        return parse_size(text, what)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None

@@ -25,7 +25,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from navbridge.tools.rotation import DEFAULT_MAX_BYTES, open_new
+from navbridge.capture.rotation import DEFAULT_MAX_BYTES, open_new
 
 log = logging.getLogger("navbridge.tlog")
 

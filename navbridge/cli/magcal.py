@@ -5,29 +5,30 @@ the serial port, which the daemon owns. By default it listens on ``udpin:127.0.0
 ``navbridge run --out udp:127.0.0.1:14550`` (the demo, and QGroundControl's port) sends; a daemon
 with a ``udpin:HOST:PORT`` endpoint is reached with ``--connect udpout:HOST:PORT``.
 
-This module is the command's interface (options, exit statuses, argparse) and imports nothing
-heavy, so that ``navbridge --help`` stays quick; the client is navbridge.tools.magcal_client.
+This module is the command's interface (flags, help, exit statuses) and imports nothing heavy,
+so that ``navbridge --help`` stays quick; the client is navbridge.clients.magcal.
 """
 
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
 
-DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
-DEFAULT_START_TIMEOUT = 300.0  # s: a real calibration takes a minute or two of waving
-DEFAULT_STATUS_TIMEOUT = 5.0
-
-EXIT_OK = 0
-EXIT_FAILED = 1  # a compass failed (or the device went silent)
-EXIT_CANCELLED = 2  # another ground station cancelled the calibration
-EXIT_TIMEOUT = 3  # no result within --timeout (the calibration is cancelled)
-EXIT_REJECTED = 4  # the daemon answered the command with something other than ACCEPTED
-EXIT_UNREACHABLE = 69  # no HEARTBEAT, no COMMAND_ACK, or the daemon went quiet (EX_UNAVAILABLE)
-EXIT_CONFIG = 78  # a bad option (EX_CONFIG, as every navbridge command)
-EXIT_INTERRUPTED = 130  # Ctrl-C (after a CANCEL, if a calibration was started)
-
-ACTIONS = ("start", "cancel", "accept", "status")
+from navbridge.cli.common import Command
+from navbridge.clients.magcal_options import (
+    ACTIONS,
+    DEFAULT_CONNECT,
+    DEFAULT_START_TIMEOUT,
+    DEFAULT_STATUS_TIMEOUT,
+    EXIT_CANCELLED,
+    EXIT_CONFIG,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_REJECTED,
+    EXIT_TIMEOUT,
+    EXIT_UNREACHABLE,
+    MagcalOptions,
+)
 
 DESCRIPTION = f"""\
 Compass calibration of a running navbridge daemon, over MAVLink (never the serial port).
@@ -55,35 +56,6 @@ exit status:
   {EXIT_CONFIG}   a bad option
   {EXIT_INTERRUPTED}  interrupted (start: after sending CANCEL)
 """
-
-
-@dataclass(slots=True)
-class MagcalOptions:
-    """The options of ``navbridge magcal``, one field per flag."""
-
-    action: str
-    connect: str = DEFAULT_CONNECT
-    mask: int = 0  # 0: every compass the device calibrates
-    autosave: bool = True
-    retry: bool = False
-    delay: float = 0.0
-    timeout: float | None = None  # None: the action's default
-    system: int | None = None  # the daemon's ids; None: from its first HEARTBEAT
-    component: int | None = None
-
-    @classmethod
-    def from_args(cls, args: argparse.Namespace) -> MagcalOptions:
-        return cls(
-            action=args.action,
-            connect=args.connect,
-            mask=args.mask,
-            autosave=not args.no_autosave,
-            retry=args.retry,
-            delay=args.delay,
-            timeout=args.timeout,
-            system=args.system,
-            component=args.component,
-        )
 
 
 def compass_mask(text: str) -> int:
@@ -153,7 +125,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def main(args: argparse.Namespace) -> int:
-    from navbridge.tools.magcal_client import run
+def run(args: argparse.Namespace) -> int:
+    from navbridge.clients import magcal
 
-    return run(MagcalOptions.from_args(args))
+    return magcal.run(MagcalOptions.from_args(args))
+
+
+COMMAND = Command(
+    name="magcal",
+    help="compass calibration of a running daemon (start, cancel, accept, status)",
+    description=DESCRIPTION,
+    epilog=EXIT_HELP,
+    add_arguments=add_arguments,
+    run=run,
+)

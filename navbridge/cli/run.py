@@ -1,48 +1,29 @@
-"""The ``navbridge`` command: subcommands -> configuration -> the daemon or a tool.
+"""``navbridge run``: the configuration and the flags -> the daemon (app.run_daemon).
 
-Exit statuses follow sysexits.h, so systemd can tell a bad configuration (78, EX_CONFIG: do not
-restart) from a crash. No traceback reaches a user: unexpected errors print one line (the whole
-traceback with --log-level debug) and exit 70 (EX_SOFTWARE).
+The flags ``--record``, ``--tlog``, ``--record-max-size`` and ``--tlog-max-size`` override the
+configuration's [record] section; ``--replay FILE`` makes a capture the serial source.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import logging
 import signal
 import sys
-from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any
 
-from navbridge import __version__
-from navbridge.config import (
-    EX_CONFIG,
-    MAX_BAUD,
-    MIN_BAUD,
-    Config,
-    ConfigError,
-    blame,
-    config_origin,
-    load_config,
-)
-from navbridge.tools.commands import (
-    TOOL_NAMES,
-    ToolError,
-    add_run_arguments,
-    add_tool_commands,
-    run_tool,
-    run_tools,
-)
-from navbridge.tools.inputs import EX_CANTCREAT, EX_DATAERR, EX_NOINPUT
+from navbridge.cli.common import EX_OK, EX_SOFTWARE, Command, add_rotation_argument, setup_logging
+from navbridge.config import EX_CONFIG, Config, ConfigError, blame, config_origin, load_config
+from navbridge.offline.inputs import EX_CANTCREAT, EX_DATAERR, EX_NOINPUT, ToolError, read_capture
 
-EX_OK = 0
-EX_SOFTWARE = 70
+if TYPE_CHECKING:
+    from navbridge.capture.recording import Recording
+    from navbridge.capture.replay import ReplaySource
 
 DEFAULT_CONFIG = Path("/etc/navbridge/navbridge.toml")
 
-RUN_EXIT_HELP = f"""\
+EXIT_HELP = f"""\
 exit status:
   {EX_OK}    stopped by SIGTERM or SIGINT (Ctrl-C), or at the end of a --replay
   {EX_DATAERR}   the --replay file is not a capture
@@ -52,35 +33,9 @@ exit status:
   {EX_CONFIG}   a bad configuration or flag, or an endpoint or metrics port that cannot be opened:
        one line naming the key; systemd does not restart it
 """
-CHECK_EXIT_HELP = f"""\
-exit status:
-  {EX_OK}    valid (a serial port path that is not there now is said: the daemon waits for it)
-  {EX_CONFIG}   not valid: one line naming the key, or the file that cannot be read
-"""
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse that reports a bad flag in one line with EX_CONFIG, like a bad file."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(EX_CONFIG, f"{self.prog}: {message} (see --help)\n")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog="navbridge",
-        description="Bridge a NAV30/NAV40/NAV50 GPS/INS unit to MAVLink 2 over UDP.",
-    )
-    parser.add_argument("--version", action="version", version=f"navbridge {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-
-    run = sub.add_parser(
-        "run",
-        help="run the bridge",
-        description="Run the bridge.",
-        epilog=RUN_EXIT_HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+def add_arguments(run: argparse.ArgumentParser) -> None:
     run.add_argument(
         "--config",
         type=Path,
@@ -141,73 +96,42 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FAULT",
         help="a fault of the simulated device, as simulate --fault (e.g. magcal-fail=50)",
     )
-    add_run_arguments(run)
+    _add_recording_arguments(run)
 
-    check = sub.add_parser(
-        "check-config",
-        help="validate a configuration file",
-        description="Validate FILE as navbridge run would at start, without opening anything.",
-        epilog=CHECK_EXIT_HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    check.add_argument("file", type=Path, metavar="FILE", help="the TOML configuration to check")
 
-    sim = sub.add_parser(
-        "simulate",
-        help="run a stand-alone simulated NAV device",
-        description="A simulated NAV device on a pseudo-terminal or a TCP port.",
+def _add_recording_arguments(run: argparse.ArgumentParser) -> None:
+    group = run.add_argument_group("recording and replay (see docs/tools.md)")
+    group.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE",
+        help="also write the serial bytes, time-stamped, to a capture FILE (never overwritten; "
+        "default record.capture)",
     )
-    where = sim.add_mutually_exclusive_group()
-    where.add_argument("--pty", action="store_true", help="on a new pseudo-terminal (default)")
-    where.add_argument("--tcp", metavar="HOST:PORT", help="as a TCP server (socket://HOST:PORT)")
-    sim.add_argument(
-        "--rate", type=float, default=10.0, metavar="HZ", help="frames/s, 1-200 (default 10)"
+    add_rotation_argument(group, "--record-max-size", None, "record.capture_max_size, else 64M")
+    group.add_argument(
+        "--tlog",
+        type=Path,
+        metavar="FILE",
+        help="also write every MAVLink message sent to a telemetry log FILE (.tlog; default "
+        "record.tlog)",
     )
-    sim.add_argument(
-        "--baud",
-        type=_baud,
-        default=115200,
-        metavar="N",
-        help="the pty's baud rate, as set on a unit (default 115200); a pty is not slowed by "
-        "it, but a rate too low for --rate is warned about",
+    add_rotation_argument(
+        group, "--tlog-max-size", None, "record.tlog_max_size, else 64M", "telemetry log"
     )
-    sim.add_argument(
-        "--length",
-        type=int,
-        default=122,
-        choices=[116, 122, 134],
-        help="frame length in bytes: 116 (firmware before 2019), 122 (default), 134 (with the "
-        "vertical-mode attitude)",
+    group.add_argument(
+        "--replay",
+        type=Path,
+        metavar="FILE",
+        help="use a capture (or raw dump) as the serial source; stop at its end",
     )
-    sim.add_argument(
-        "--model",
-        default="NAV50",
-        choices=["NAV30", "NAV40", "NAV50"],
-        help="the unit model (default NAV50)",
+    pace = group.add_mutually_exclusive_group()
+    pace.add_argument(
+        "--speed", type=_speed, metavar="X", help="replay X times as fast (default 1)"
     )
-    sim.add_argument(
-        "--fault",
-        action="append",
-        default=[],
-        metavar="FAULT",
-        help="inject a fault, e.g. noise=0.05, checksum=0.01, gps-loss=20:30, "
-        "sensor=gyro, magcal-fail=60; repeatable",
+    pace.add_argument(
+        "--max-speed", action="store_true", help="replay as fast as possible, times kept"
     )
-    sim.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
-    sim.add_argument("--link", type=Path, metavar="PATH", help="a symlink to the pty, kept at PATH")
-
-    from navbridge.tools.magcal import DESCRIPTION, EXIT_HELP, add_arguments
-
-    magcal = sub.add_parser(
-        "magcal",
-        help="compass calibration of a running daemon (start, cancel, accept, status)",
-        description=DESCRIPTION,
-        epilog=EXIT_HELP,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    add_arguments(magcal)
-    add_tool_commands(sub)
-    return parser
 
 
 def _cal_duration(text: str) -> float:
@@ -218,11 +142,14 @@ def _cal_duration(text: str) -> float:
     return value
 
 
-def _baud(text: str) -> int:
-    # The range of serial.baud, for the simulator's flag.
-    if not text.isdigit() or len(text) > 7 or not MIN_BAUD <= int(text) <= MAX_BAUD:
-        raise argparse.ArgumentTypeError(f"{text}: not a baud rate ({MIN_BAUD} to {MAX_BAUD})")
-    return int(text)
+def _speed(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"{text}: must be a number more than 0, e.g. 0.5 or 10")
+    return value
 
 
 # The flags of `run` that set a configuration key: (the argparse attribute, the key, the flag).
@@ -283,18 +210,7 @@ def check_at_start(config: Config) -> None:
         read_key(config.mavlink)
 
 
-def setup_logging(level: str) -> None:
-    # journald adds the time stamp and the unit; one line per event, nothing per frame.
-    from navbridge.adapters.journal import JournalFormatter, is_journal
-
-    fmt = "%(levelname)s %(name)s: %(message)s"
-    handler = logging.StreamHandler(sys.stderr)
-    journal = is_journal(sys.stderr)
-    handler.setFormatter(JournalFormatter(fmt) if journal else logging.Formatter(fmt))
-    logging.basicConfig(level=getattr(logging, level.upper()), handlers=[handler])
-
-
-def _cmd_run(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     # SIGHUP reloads once the daemon runs (app.run_daemon); until then it must not kill it.
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
     config = _config_for_run(args)
@@ -305,10 +221,40 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise blame(str(exc), origin, _flags(args)) from None
 
 
+def _replay(args: argparse.Namespace, config: Config) -> ReplaySource | None:
+    """The capture to replay as the serial source, read (and checked) now, so that a bad file
+    fails before anything opens; None without --replay."""
+    if args.replay is None:
+        if args.speed is not None or args.max_speed:
+            raise ToolError("--speed and --max-speed need --replay FILE", EX_CONFIG)
+        return None
+    if args.simulate or args.serial is not None:
+        other = "--simulate" if args.simulate else "--serial"
+        raise ToolError(f"--replay FILE is the serial source: drop {other}", EX_CONFIG)
+    from navbridge.capture.replay import ReplaySource
+
+    capture = read_capture(args.replay)
+    speed = None if args.max_speed else (args.speed or 1.0)
+    return ReplaySource(capture, str(args.replay), speed, config.serial.start_baud)
+
+
+def _recording(config: Config) -> Recording | None:
+    """The capture and tlog the configuration's [record] (which the flags have overridden)
+    asks for; None when neither."""
+    record = config.record
+    if record.capture is None and record.tlog is None:
+        return None
+    from navbridge.capture.recording import Recording
+
+    return Recording(record.capture, record.capture_max_size, record.tlog, record.tlog_max_size)
+
+
 def _run(args: argparse.Namespace, config: Config) -> int:
     check_at_start(config)  # before the simulator, the endpoints or anything else opens
-    tools = run_tools(args, config)  # the capture to replay is read (and checked) here
+    replay = _replay(args, config)
+    recording = _recording(config)
     from navbridge.app import StartupError, run_daemon
+    from navbridge.capture.recording import CannotRecord
 
     setup_logging(config.log_level)
     simulate = None
@@ -333,10 +279,12 @@ def _run(args: argparse.Namespace, config: Config) -> int:
             print(f"navbridge: --sim-rate: {exc}", file=sys.stderr)
             return EX_CONFIG
     try:
-        return asyncio.run(run_daemon(config, simulate, tools))
+        return asyncio.run(run_daemon(config, simulate, recording, replay))
     except StartupError as exc:
         print(f"navbridge: {exc}", file=sys.stderr)
         return EX_CONFIG
+    except CannotRecord as exc:
+        raise ToolError(str(exc), EX_CANTCREAT) from None
     finally:
         # The daemon has stopped (or never started): a late signal, such as a second Ctrl-C,
         # must not turn the exit status into death by that signal.
@@ -344,80 +292,11 @@ def _run(args: argparse.Namespace, config: Config) -> int:
             signal.signal(sig, signal.SIG_IGN)
 
 
-def _cmd_check_config(args: argparse.Namespace) -> int:
-    config = load_config(args.file)
-    try:
-        check_at_start(config)
-    except ConfigError as exc:
-        raise blame(str(exc), str(args.file)) from None
-    port = config.serial.port
-    endpoints = ", ".join(config.mavlink.endpoints) or "none"
-    print(f"{args.file}: valid ({port} at {config.serial.baud} baud -> {endpoints})")
-    if "://" not in port and not Path(port).exists():
-        # Still valid: the daemon waits for a missing port (an adapter not plugged in yet).
-        print(f"{args.file}: serial.port: {port} is not there now; navbridge run waits for it")
-    return EX_OK
-
-
-def _cmd_magcal(args: argparse.Namespace) -> int:
-    from navbridge.tools.magcal import main as magcal_main
-
-    return magcal_main(args)
-
-
-def _cmd_simulate(args: argparse.Namespace) -> int:
-    from navbridge.sim.serve import SimulatorOptions, run_simulator
-
-    options = SimulatorOptions(
-        pty=not args.tcp,
-        tcp=args.tcp,
-        rate=args.rate,
-        baud=args.baud,
-        length=args.length,
-        model=args.model,
-        faults=args.fault,
-        seed=args.seed if args.seed is not None else 0,
-        link=args.link,
-    )
-    try:
-        options.device(0.0)  # every option checked before anything opens
-        if options.tcp:
-            options.tcp_address()
-    except ValueError as exc:
-        print(f"navbridge simulate: {exc}", file=sys.stderr)
-        return EX_CONFIG
-    setup_logging("info")
-    return asyncio.run(run_simulator(options))
-
-
-COMMANDS = {
-    "run": _cmd_run,
-    "check-config": _cmd_check_config,
-    "simulate": _cmd_simulate,
-    "magcal": _cmd_magcal,
-    **dict.fromkeys(TOOL_NAMES, run_tool),
-}
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return EX_OK
-    debug = getattr(args, "log_level", None) == "debug"
-    try:
-        return COMMANDS[args.command](args)
-    except ConfigError as exc:
-        print(f"navbridge: config error: {exc}", file=sys.stderr)
-        return EX_CONFIG
-    except ToolError as exc:  # a tool's input, output or missing extra, in one line
-        print(f"navbridge {args.command}: {exc}", file=sys.stderr)
-        return exc.status
-    except KeyboardInterrupt:
-        return 130
-    except Exception as exc:
-        if debug:
-            raise
-        print(f"navbridge: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return EX_SOFTWARE
+COMMAND = Command(
+    name="run",
+    help="run the bridge",
+    description="Run the bridge.",
+    epilog=EXIT_HELP,
+    add_arguments=add_arguments,
+    run=run,
+)

@@ -21,9 +21,8 @@ from dataclasses import dataclass, field
 
 from rich.console import Console
 
-from navbridge.mavlink.dialect import mavlink
-from navbridge.tools.link import DaemonLink, LinkError, Message, result_name
-from navbridge.tools.magcal import (
+from navbridge.clients.link import DaemonLink, LinkError, Message, result_name
+from navbridge.clients.magcal_options import (
     ACTIONS,
     DEFAULT_START_TIMEOUT,
     DEFAULT_STATUS_TIMEOUT,
@@ -37,7 +36,8 @@ from navbridge.tools.magcal import (
     EXIT_UNREACHABLE,
     MagcalOptions,
 )
-from navbridge.tools.magcal_view import View, make_view, status_name
+from navbridge.clients.magcal_view import View, make_view, status_name
+from navbridge.mavlink.dialect import mavlink
 
 HEARTBEAT_TIMEOUT = 5.0  # s to find the daemon, which sends a HEARTBEAT every second
 LOST_AFTER = 5.0  # s without a message from the daemon during a calibration: it is gone

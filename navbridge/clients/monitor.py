@@ -11,7 +11,6 @@ This module holds the command and the drawing (rich); the state is ``monitor_sta
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -23,31 +22,6 @@ DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
 REFRESH_HZ = 4.0
 EX_UNAVAILABLE = 69
 EX_CONFIG = 78
-
-DESCRIPTION = f"""\
-A live terminal view of a running navbridge daemon over MAVLink: attitude, position, fix, sensor
-health and decoder errors, message rates, compass calibration, STATUSTEXTs. Ctrl-C quits.
-
-The default --connect {DEFAULT_CONNECT} listens like a ground station, where
-`navbridge run --out udp:127.0.0.1:14550` sends (stop QGroundControl first, or give the daemon a
-second --out). For a daemon endpoint udpin:HOST:PORT use --connect udpout:HOST:PORT."""
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--connect",
-        default=DEFAULT_CONNECT,
-        metavar="ENDPOINT",
-        help=f"pymavlink network endpoint to reach the daemon (default {DEFAULT_CONNECT})",
-    )
-    parser.add_argument("--system", type=int, metavar="N", help="the daemon's system id")
-    parser.add_argument("--component", type=int, metavar="N", help="the daemon's component id")
-    parser.add_argument(
-        "--duration",
-        type=float,
-        metavar="S",
-        help=f"quit after S seconds (exit {EX_UNAVAILABLE} if no daemon was heard)",
-    )
 
 
 @dataclass(slots=True)
@@ -137,7 +111,7 @@ def render(state: Any, now: float, link_text: str) -> Any:
         ]
     rates = [(kind, f"{hz:.1f} Hz") for kind, hz in state.rates(now).items()]
     calibration = []
-    from navbridge.tools.monitor_state import enum_name
+    from navbridge.clients.monitor_state import enum_name
 
     for cid, c in sorted(state.compasses.items()):
         text = f"{enum_name('MAG_CAL_STATUS', c.status, 'MAG_CAL_')} {c.pct} %"
@@ -188,8 +162,8 @@ def run(
     from rich.console import Console
     from rich.live import Live
 
-    from navbridge.tools.link import DaemonLink, LinkError
-    from navbridge.tools.monitor_state import MonitorState
+    from navbridge.clients.link import DaemonLink, LinkError
+    from navbridge.clients.monitor_state import MonitorState
 
     console = console or Console(highlight=False)
     try:
@@ -237,8 +211,3 @@ def run(
         print(f"navbridge monitor: no navbridge daemon heard on {options.connect}", file=sys.stderr)
         return EX_UNAVAILABLE
     return 0
-
-
-def main(args: argparse.Namespace) -> int:
-    options = MonitorOptions(args.connect, args.system, args.component, args.duration)
-    return run(options)

@@ -1,4 +1,4 @@
-"""``navbridge decode FILE... [--format csv|jsonl] [-o OUT]``: a capture or raw dump as rows.
+"""The rows of ``navbridge decode`` (cli/decode.py): a capture or raw dump as CSV or JSONL.
 
 CSV: one row per 0xD1 navigation frame, the columns the declared field names in layout order
 (``NAV_LAYOUT``), values in the declared SI units (angles in rad, latitude/longitude in deg,
@@ -17,36 +17,17 @@ At the end, the figures of the run and the decoder's counters of what was droppe
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
-import sys
-import time
 from collections.abc import Iterator
-from pathlib import Path
 from typing import IO, Any
 
+from navbridge.capture.navcap import Capture
 from navbridge.nav.decoder import FROM_DEVICE
 from navbridge.nav.frames import COMPASS_LAYOUT, MAGCAL_STATUS_ID, NAV_FRAME_ID, NAV_LAYOUT
-from navbridge.tools.capture import Capture
-from navbridge.tools.extras import require
-from navbridge.tools.inputs import EX_CANTCREAT, ToolError, no_frames, read_capture
 
 FORMATS = ("csv", "jsonl")
-
-DESCRIPTION = """\
-Decode a capture (navbridge record / run --record) or a raw byte dump of the serial line into
-one row per frame: CSV of the navigation frames (columns: the declared field names, SI units)
-or JSONL of every frame. Throughput and the decoder's drop counters go to stderr."""
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("files", nargs="+", type=Path, metavar="FILE", help="capture or raw dump")
-    parser.add_argument(
-        "--format", choices=FORMATS, help="csv or jsonl (default: from OUT's suffix, else csv)"
-    )
-    parser.add_argument("-o", "--output", type=Path, metavar="OUT", help="default: stdout")
 
 
 def timed_chunks(captures: list[Capture]) -> Iterator[tuple[int | None, bytes]]:
@@ -128,7 +109,7 @@ def summary(located: Any, captures: list[Capture], size: int, seconds: float) ->
 
 def write(located: Any, fmt: str, out: IO[str]) -> None:
     """Write the frames ``located`` in one stream to ``out`` as ``fmt``."""
-    from navbridge.tools.framearray import nav_table
+    from navbridge.offline.framearray import nav_table
 
     columns, times = nav_table(located)
     if fmt == "csv":
@@ -141,41 +122,8 @@ def write(located: Any, fmt: str, out: IO[str]) -> None:
 
 def decode(captures: list[Capture], fmt: str, out: IO[str]) -> Any:
     """Decode ``captures`` as one stream into ``out``; returns the located frames."""
-    from navbridge.tools.framearray import locate
+    from navbridge.offline.framearray import locate
 
     located = locate(timed_chunks(captures))
     write(located, fmt, out)
     return located
-
-
-def main(args: argparse.Namespace) -> int:
-    require("numpy")
-    from navbridge.tools.framearray import locate
-
-    fmt = args.format
-    if fmt is None:
-        fmt = "jsonl" if args.output and args.output.suffix in (".jsonl", ".json") else "csv"
-    started = time.perf_counter()
-    captures = [read_capture(path) for path in args.files]
-    size = sum(c.data_bytes for c in captures)
-    located = locate(timed_chunks(captures))
-    if located.stats.frames_decoded == 0:  # before OUT is opened: no empty file left behind
-        raise no_frames(", ".join(map(str, args.files)), size, "decode")
-    if args.output is None:
-        try:
-            write(located, fmt, sys.stdout)
-            sys.stdout.flush()
-        except BrokenPipeError:  # `navbridge decode FILE | head`: the reader has had enough
-            sys.stdout = None  # type: ignore[assignment]  (no second error at exit)
-            return 0
-    else:
-        try:
-            out = open(args.output, "w", newline="")  # noqa: SIM115
-        except OSError as exc:
-            raise ToolError(f"{args.output}: {exc.strerror or exc}", EX_CANTCREAT) from None
-        with out:
-            write(located, fmt, out)
-    seconds = time.perf_counter() - started
-    for line in summary(located, captures, size, seconds):
-        print(f"navbridge decode: {line}", file=sys.stderr)
-    return 0

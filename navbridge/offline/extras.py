@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-from navbridge.tools.inputs import EX_UNAVAILABLE, ToolError
+from navbridge.offline.inputs import EX_UNAVAILABLE, ToolError
 
 INSTALL_HINT = "pip install 'navbridge[tools]'"
 

@@ -13,7 +13,7 @@ Finding frames and extracting fields are separate steps:
    what ``FrameDecoder`` gives.
 
 numpy is an optional dependency (``navbridge[tools]``); import this module through
-:func:`navbridge.tools.extras.require` or after it.
+:func:`navbridge.offline.extras.require` or after it.
 """
 
 from __future__ import annotations

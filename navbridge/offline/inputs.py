@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from navbridge.tools.capture import Capture, CaptureError, parse
+from navbridge.capture.navcap import Capture, CaptureError, parse
 
 # sysexits.h, as every navbridge command
 EX_DATAERR = 65

@@ -1,4 +1,4 @@
-"""``navbridge plot FILE -o report.png``: a flight on one page, from a capture or a tlog.
+"""The page of ``navbridge plot`` (cli/plot.py): a flight on one page, from a capture or a tlog.
 
 Left, over a shared time axis: roll and pitch; yaw; speeds (INS and GPS ground speed, climb);
 altitudes (INS, GPS, barometric); satellites; fix type. Right: the ground track in metres east
@@ -9,37 +9,21 @@ follows OUT's suffix (PNG, PDF, SVG: matplotlib's). matplotlib and numpy are the
 
 from __future__ import annotations
 
-import argparse
 import datetime as dt
-import sys
 from pathlib import Path
 from typing import Any
 
 from navbridge.nav.frames import FIX_NAMES
-from navbridge.tools.extras import require
-from navbridge.tools.inputs import EX_CANTCREAT, EX_DATAERR, ToolError, read_bytes
-
-DESCRIPTION = """\
-Plot a capture, a raw dump or a tlog on one page: attitude, speeds, altitudes (INS, GPS, baro),
-satellites and fix type over time, and the ground track in metres. The format follows OUT's
-suffix. A file with no NAV data is an error (exit 65), as for decode."""
+from navbridge.offline.inputs import EX_DATAERR, ToolError, read_bytes
 
 FIGURE_SIZE = (16.0, 10.0)  # inches: a landscape page that reads on a laptop screen
 DPI = 100
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("file", type=Path, metavar="FILE", help="capture, raw dump or .tlog")
-    parser.add_argument(
-        "-o", "--output", type=Path, required=True, metavar="OUT", help="e.g. report.png"
-    )
-    parser.add_argument("--title", help="the page's title (default: the file's name)")
-
-
 def load(path: Path) -> Any:
     """The series to plot from ``path``, whatever it holds."""
-    from navbridge.tools import plotdata
-    from navbridge.tools.capture import CaptureError, parse
+    from navbridge.capture.navcap import CaptureError, parse
+    from navbridge.offline import plotdata
 
     data = read_bytes(path)
     if plotdata.is_tlog(data):
@@ -143,7 +127,7 @@ def render(series: Any, title: str) -> Any:
 def _yaw(ax: Any, series: Any) -> None:
     from matplotlib.ticker import MultipleLocator
 
-    from navbridge.tools.plotdata import break_wraps
+    from navbridge.offline.plotdata import break_wraps
 
     _title(ax, "yaw")
     got = series.get("yaw")
@@ -195,7 +179,7 @@ def _fix(ax: Any, series: Any) -> None:
 def _track(ax: Any, series: Any) -> None:
     import numpy as np
 
-    from navbridge.tools.plotdata import local_metres
+    from navbridge.offline.plotdata import local_metres
 
     _title(ax, "ground track")
     lat, lon = series.get("lat"), series.get("lon")
@@ -216,19 +200,3 @@ def _track(ax: Any, series: Any) -> None:
     ax.set_ylabel("north of the first fix (m)")
     _legend(ax, ax.get_lines()[1:])
     ax.grid(True, alpha=0.3)
-
-
-def main(args: argparse.Namespace) -> int:
-    require("numpy")
-    require("matplotlib")
-    series = load(args.file)
-    fig = render(series, args.title or args.file.name)
-    try:
-        fig.savefig(args.output)
-    except OSError as exc:
-        raise ToolError(f"{args.output}: {exc.strerror or exc}", EX_CANTCREAT) from None
-    except ValueError as exc:  # an unknown format suffix
-        raise ToolError(f"{args.output}: {exc}", EX_CANTCREAT) from None
-    width, height = (round(v * DPI) for v in FIGURE_SIZE)
-    print(f"navbridge plot: wrote {args.output} ({width}x{height} px)", file=sys.stderr)
-    return 0

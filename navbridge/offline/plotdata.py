@@ -24,12 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
+from navbridge.capture.navcap import Capture
 from navbridge.nav.frames import NAV_FRAME_ID
+from navbridge.offline.decode import timed_chunks
+from navbridge.offline.framearray import locate, nav_table
+from navbridge.offline.inputs import no_frames
 from navbridge.sim.vehicle import radii_of_curvature
-from navbridge.tools.capture import Capture
-from navbridge.tools.decode import timed_chunks
-from navbridge.tools.framearray import locate, nav_table
-from navbridge.tools.inputs import no_frames
 
 # A tlog starts with a big-endian UNIX time in µs (here: 1990 to 2100), then a MAVLink frame.
 _TLOG_TIME_RANGE = (631_152_000_000_000, 4_102_444_800_000_000)
