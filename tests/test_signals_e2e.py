@@ -31,7 +31,7 @@ assert encode_magcal_command(MagCalAction.CANCEL) == CANCEL_FRAME
 def config(tmp_path):
     # A device that never answers a poll does not end the calibration before the test acts.
     path = tmp_path / "navbridge.toml"
-    path.write_text("[magcal]\ntimeout = 600\n")
+    path.write_text("[magcal]\ntimeout = 60\n")  # the most it may be
     return path
 
 

@@ -237,3 +237,26 @@ async def test_the_replay_link_runs_the_bridge_on_the_captures_time_line() -> No
     order = [kind for kind, _, _ in seen]
     assert order[:4] == ["tick", "data", "tick", "tick"]
     assert link.write(b"\xeb\x90") is False and link.writes_dropped == 1
+
+
+async def test_a_bridge_handed_a_replay_reads_it_and_runs_on_its_clocks() -> None:
+    """The replay is the Bridge's byte source from construction, not a link swapped in after."""
+    from navbridge.app import Bridge
+    from navbridge.capture.navcap import pack_header, pack_records
+    from navbridge.capture.replay import ReplaySource
+    from navbridge.config import Config
+
+    start_us = 1_500_000_000_000_000
+    offsets = [0, 200_000, 400_000]  # µs: 5 Hz, slower than every default rate
+    data = pack_header(start_us) + b"".join(
+        pack_records(t, nav_bytes(counter=i)) for i, t in enumerate(offsets)
+    )
+    replay = ReplaySource(parse(data), "c.navcap", speed=None)
+    bridge = Bridge(Config(), source=replay)
+    assert bridge.serial is replay
+    sent: list[tuple[str, float]] = []
+    bridge.sinks.append(lambda _buf, msg: sent.append((msg.get_type(), bridge.wall_clock())))
+    await replay.run()
+    assert bridge.decoder.stats.frames_decoded == 3
+    times = [round(t * 1e6) for name, t in sent if name == "ATTITUDE"]
+    assert times == [start_us + t for t in offsets]  # sent at the capture's times

@@ -1,4 +1,4 @@
-"""``navbridge monitor [--connect ENDPOINT]``: a live terminal view of a running daemon.
+"""The live terminal view of ``navbridge monitor`` (cli/monitor.py) of a running daemon.
 
 The monitor is a ground station like ``navbridge magcal`` (the same ``link.DaemonLink``): it
 listens where the daemon sends (default ``udpin:127.0.0.1:14550``, the demo's and
@@ -6,7 +6,7 @@ QGroundControl's port) and shows attitude, position, fix, health and decoder err
 each message, compass calibration and the latest STATUSTEXTs, redrawn four times a second.
 On something other than a terminal it prints one line a second instead. Ctrl-C ends it.
 
-This module holds the command and the drawing (rich); the state is ``monitor_state``.
+This module holds the loop and the drawing (rich); the state is ``monitor_state``.
 """
 
 from __future__ import annotations
