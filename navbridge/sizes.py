@@ -1,5 +1,5 @@
 """Rotation sizes as the command line and [record] give them: bytes, or ``500k``, ``64M``,
-``1G``; 0 means no rotation (tools/rotation.py rotates the files)."""
+``1G``; 0 means no rotation (capture/rotation.py rotates the files)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import re
 from fractions import Fraction
 
 DEFAULT_MAX_BYTES = 64 * 1024 * 1024  # about 15 h of 122-byte frames at 10 Hz
-# The smallest rotation size: a capture header (24 bytes, tools/capture.py's HEADER_SIZE) and a
+# The smallest rotation size: a capture header (24 bytes, capture/navcap.py's HEADER_SIZE) and a
 # kilobyte of records. A tlog record is at most 8 + 280 bytes (a signed MAVLink 2 packet), so a
 # tlog file always holds several.
 MIN_BYTES = 24 + 1024

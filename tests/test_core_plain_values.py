@@ -1,5 +1,6 @@
 """The core (nav/, mavlink/, core/) is built from plain values: it imports neither the
-configuration's pydantic models nor pydantic, and the configuration imports none of tools/.
+configuration's pydantic models nor pydantic, and the configuration imports no tool (capture/,
+offline/, clients/, cli/).
 Imports are read from the source, those inside functions and under TYPE_CHECKING included."""
 
 from __future__ import annotations
@@ -11,6 +12,11 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "navbridge"
 CORE = ("nav", "mavlink", "core")
+TOOLS = tuple(f"navbridge.{part}" for part in ("capture", "offline", "clients", "cli"))
+
+
+def is_tool(name: str) -> bool:
+    return any(name == tool or name.startswith(f"{tool}.") for tool in TOOLS)
 
 
 def imports(path: Path) -> set[str]:
@@ -34,10 +40,10 @@ def test_the_core_takes_plain_values(path: Path) -> None:
         for name in imports(path)
         if name in ("navbridge.config", "navbridge.app")
         or name.split(".")[0] == "pydantic"
-        or name.startswith("navbridge.tools")
+        or is_tool(name)
     }
     assert not bad
 
 
 def test_the_configuration_imports_no_tool() -> None:
-    assert not {n for n in imports(PACKAGE / "config.py") if n.startswith("navbridge.tools")}
+    assert not {n for n in imports(PACKAGE / "config.py") if is_tool(n)}

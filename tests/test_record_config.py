@@ -32,11 +32,12 @@ from helpers import (
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from navbridge.cli import _config_for_run, build_parser
+from navbridge.capture.navcap import HEADER_SIZE, parse
+from navbridge.cli import build_parser
+from navbridge.cli.run import _config_for_run
 from navbridge.config import load_config
 from navbridge.exits import EX_CANTCREAT, EX_CONFIG
 from navbridge.sizes import MIN_BYTES
-from navbridge.tools.capture import HEADER_SIZE, parse
 
 ROLLS = [round(0.01 * i, 4) for i in range(20)]
 

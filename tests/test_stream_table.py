@@ -1,7 +1,7 @@
 """The stream table (core/streams.py) is where a stream is defined: its name, message id and
 parameter are written there and nowhere else in the bridge, and only its builder makes the
-message. The ground-station clients (tools/), the simulator and the benchmark read or count
-messages, so they are not looked at."""
+message. The tools (capture/, offline/, the ground-station clients in clients/), the simulator and
+the benchmark read or count messages, so they are not looked at."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from navbridge.config import EndpointLimit, RatesConfig
 from navbridge.core.streams import STREAMS, Stream
 
 PACKAGE = Path(__file__).resolve().parent.parent / "navbridge"
-NOT_THE_BRIDGE = {"tools", "sim", "bench"}
+NOT_THE_BRIDGE = {"capture", "offline", "clients", "sim", "bench"}
 
 
 def _tokens() -> dict[str, list[tokenize.TokenInfo]]:

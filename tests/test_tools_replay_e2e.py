@@ -20,7 +20,7 @@ from helpers import REPO, drain, nav_bytes, read_tlog, until_flowing
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from navbridge.tools.capture import HEADER_SIZE, parse
+from navbridge.capture.navcap import HEADER_SIZE, parse
 
 DATA = Path(__file__).resolve().parent / "data"
 COMPARED = ("ATTITUDE", "GLOBAL_POSITION_INT")
@@ -160,8 +160,8 @@ def test_a_10_hz_capture_is_logged_at_10_hz_at_any_speed(start_daemon, tmp_path)
     # even seconds and early on odd ones. The bridge runs on the capture's clock, so the device's
     # rate is 10 Hz at 10x too (as "last 10 s: 100 frames" beside it says); a rate counted
     # between two moments read 9 or 11 Hz here.
+    from navbridge.capture.navcap import pack_header, pack_records
     from navbridge.sim.device import SimulatedDevice
-    from navbridge.tools.capture import pack_header, pack_records
 
     device = SimulatedDevice(rate_hz=10)
     early_late = {0: 1000, 10: -1000}  # µs, by k % 20
@@ -211,15 +211,15 @@ def test_bad_run_tool_flags_are_one_line(tmp_path, args, status, words) -> None:
 
 
 async def test_the_replay_link_runs_the_bridge_on_the_captures_time_line() -> None:
-    from navbridge.tools.capture import pack_header, pack_records
-    from navbridge.tools.replay import ReplayLink
+    from navbridge.capture.navcap import pack_header, pack_records
+    from navbridge.capture.replay import ReplaySource
 
     start_us = 1_500_000_000_000_000
     offsets = [0, 120_000, 130_000, 1_000_000]  # µs; a long quiet gap before the last chunk
     data = pack_header(start_us) + b"".join(
         pack_records(t, b"x%d" % i) for i, t in enumerate(offsets)
     )
-    link = ReplayLink(parse(data), "c.navcap", speed=None, tick_interval=0.05)
+    link = ReplaySource(parse(data), "c.navcap", speed=None, tick_interval=0.05)
     seen: list[tuple[str, float, float]] = []
     link.on_data = lambda chunk: seen.append(("data", link.clock(), link.wall_clock()))
     link.on_tick = lambda: seen.append(("tick", link.clock(), link.wall_clock()))
@@ -237,3 +237,26 @@ async def test_the_replay_link_runs_the_bridge_on_the_captures_time_line() -> No
     order = [kind for kind, _, _ in seen]
     assert order[:4] == ["tick", "data", "tick", "tick"]
     assert link.write(b"\xeb\x90") is False and link.writes_dropped == 1
+
+
+async def test_a_bridge_handed_a_replay_reads_it_and_runs_on_its_clocks() -> None:
+    """The replay is the Bridge's byte source from construction, not a link swapped in after."""
+    from navbridge.app import Bridge
+    from navbridge.capture.navcap import pack_header, pack_records
+    from navbridge.capture.replay import ReplaySource
+    from navbridge.config import Config
+
+    start_us = 1_500_000_000_000_000
+    offsets = [0, 200_000, 400_000]  # µs: 5 Hz, slower than every default rate
+    data = pack_header(start_us) + b"".join(
+        pack_records(t, nav_bytes(counter=i)) for i, t in enumerate(offsets)
+    )
+    replay = ReplaySource(parse(data), "c.navcap", speed=None)
+    bridge = Bridge(Config(), source=replay)
+    assert bridge.serial is replay
+    sent: list[tuple[str, float]] = []
+    bridge.sinks.append(lambda _buf, msg: sent.append((msg.get_type(), bridge.wall_clock())))
+    await replay.run()
+    assert bridge.decoder.stats.frames_decoded == 3
+    times = [round(t * 1e6) for name, t in sent if name == "ATTITUDE"]
+    assert times == [start_us + t for t in offsets]  # sent at the capture's times

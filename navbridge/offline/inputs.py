@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from navbridge.capture.navcap import Capture, CaptureError, parse
 from navbridge.exits import EX_DATAERR, EX_NOINPUT
-from navbridge.tools.capture import Capture, CaptureError, parse
 
 
 class ToolError(Exception):

@@ -10,7 +10,7 @@ import importlib
 from types import ModuleType
 
 from navbridge.exits import EX_UNAVAILABLE
-from navbridge.tools.inputs import ToolError
+from navbridge.offline.inputs import ToolError
 
 INSTALL_HINT = "pip install 'navbridge[tools]'"
 
