@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import http.client
 import math
 import os
 import signal
@@ -19,19 +20,25 @@ import termios
 import threading
 import time
 import tty
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from prometheus_client.parser import text_string_to_metric_families
 from pymavlink import mavutil
+from uart import misread
 
 from navbridge.bench.children import die_with_parent
-from navbridge.config import Config, core_settings
+from navbridge.config import Config, DeviceConfig, MavlinkConfig, RatesConfig, core_settings
 from navbridge.core.settings import CoreSettings
+from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.translate import Translator
+from navbridge.nav.decoder import DecoderStats, FrameDecoder
 from navbridge.nav.encoder import encode_nav_frame
-from navbridge.nav.frames import NavFrame
+from navbridge.nav.frames import NAV_FRAME_ID, NAV_LENGTH_DEFAULT, NavFrame
 from navbridge.sim.samples import LEVEL_FLIGHT
 
 REPO = Path(__file__).resolve().parent.parent
@@ -309,3 +316,172 @@ def tlog_parts(path: Path) -> list[Path]:
     expected = [path] + [path.with_name(f"{path.stem}.{n}{path.suffix}") for n in range(1, 99)]
     assert parts == expected[: len(parts)], parts
     return parts
+
+
+# ---------------------------------------------------------------------------------------------
+# The command line and the Prometheus endpoint of the real process
+
+
+def navbridge(
+    *args: str, timeout: float = 30, cwd: Path = REPO
+) -> subprocess.CompletedProcess[str]:
+    """``navbridge *args`` run to its end: its exit status and what it printed. A daemon that
+    takes a bad argument for a good one runs on, and the timeout fails the test."""
+    return subprocess.run(
+        [sys.executable, "-m", "navbridge", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+    )
+
+
+def write_config(directory: Path, text: str, name: str = "navbridge.toml") -> Path:
+    """A configuration file of ``text`` in ``directory``: its path."""
+    path = directory / name
+    path.write_text(text)
+    return path
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def http_get(port: int, path: str = "/metrics", method: str = "GET") -> http.client.HTTPResponse:
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+    conn.request(method, path)
+    response = conn.getresponse()
+    response.body = response.read()  # type: ignore[attr-defined]
+    conn.close()
+    return response
+
+
+def scrape(port: int) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
+    """Every sample: (name, sorted labels) -> value."""
+    response = http_get(port)
+    assert response.status == 200
+    text = response.body.decode()  # type: ignore[attr-defined]
+    return {
+        (s.name, tuple(sorted(s.labels.items()))): s.value
+        for family in text_string_to_metric_families(text)
+        for s in family.samples
+    }
+
+
+def value(samples: dict, name: str, **labels: str) -> float:
+    return samples[(name, tuple(sorted(labels.items())))]
+
+
+def wait_for_metrics(port: int, daemon: Any, timeout: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            http_get(port)
+            return
+        except OSError:
+            assert daemon.proc.poll() is None, daemon.log
+            time.sleep(0.1)
+    raise AssertionError(f"no metrics endpoint within {timeout} s")
+
+
+# ---------------------------------------------------------------------------------------------
+# The sans-I/O core driven by hand: frames in, MAVLink parsed back as a ground station reads it
+
+BOOT = 1000.0  # the monotonic time the bridge started
+UNIX = datetime(2025, 6, 1, 12, tzinfo=UTC).timestamp()  # the host's wall clock
+EVERY = math.inf
+
+# A vehicle in Sydney (southern and eastern hemispheres), level, AHRS normal, 3D fix.
+DEFAULTS: dict[str, Any] = {f.name: 0 for f in dataclasses.fields(NavFrame)}
+DEFAULTS.update(
+    state=1,
+    lat=-33.8688123,
+    lon=151.2093456,
+    alt=58.0,
+    alt_gps=58.2,
+    alt_baro=57.5,
+    satellite_num=14,
+    hdop=0.8,
+    vdop=1.3,
+    gps_status=3,
+    gps_hh=12,
+    gps_mm=0,
+    gps_ss=0,
+    temperature=21,
+    redundancy=0b01_01_01_01,
+    GPS0_DT=0.2,
+    gps_ms=0,
+    gps_day=0,
+    gps_week=2369 % 1024,  # 2025-06-01, a Sunday
+    ahrs_state=0,
+)
+DEFAULTS.update(pitch2=None, roll2=None, yaw2=None)
+
+
+def nav(**fields: Any) -> NavFrame:
+    return NavFrame(**{**DEFAULTS, **fields})
+
+
+def wire(frame: NavFrame, length: int = NAV_LENGTH_DEFAULT) -> NavFrame:
+    """``frame`` as a device sends it and the bridge decodes it."""
+    decoded = FrameDecoder().feed(encode_nav_frame(frame, length))
+    assert len(decoded) == 1
+    out = decoded[0]
+    assert isinstance(out, NavFrame)
+    return out
+
+
+def translator(identity: str = "vehicle", dual_antenna: bool = False, **rates: float) -> Translator:
+    # EVERY (inf) is how the Translator holds "frame"; the configuration takes only the word.
+    given = {name: "frame" if hz == EVERY else hz for name, hz in rates.items()}
+    cfg = MavlinkConfig(identity=identity, rates=RatesConfig(**given))  # type: ignore[arg-type]
+    return Translator(core(cfg, DeviceConfig(dual_antenna=dual_antenna)).translator, BOOT)
+
+
+def over_the_wire(msgs: Iterable[MAVLinkMessage], system: int = 1, component: int = 1) -> list:
+    """``msgs`` packed as MAVLink 2 and parsed back, as a ground station receives them."""
+    encoder = mavlink.MAVLink(None, system, component)
+    data = b"".join(m.pack(encoder) for m in msgs)
+    parsed = mavlink.MAVLink(None).parse_buffer(data) or []
+    assert all(p.get_header().mlen and p.get_srcSystem() == system for p in parsed)
+    return parsed
+
+
+def of_type(msgs: Sequence, name: str) -> list:
+    return [m for m in msgs if m.get_type() == name]
+
+
+def texts(msgs: Sequence) -> list[str]:
+    return [m.text for m in of_type(msgs, "STATUSTEXT")]
+
+
+def stats(decoded: int = 0, dropped: int = 0) -> DecoderStats:
+    s = DecoderStats()
+    s.frames[NAV_FRAME_ID] = decoded
+    s.bad_checksum = dropped
+    return s
+
+
+class Line:
+    """A unit at ``device_baud`` sending 10 frames/s, read at whatever rate the watcher says.
+
+    A real FrameDecoder is fed real frames (the rate is right) or the garbage a UART makes of them
+    at another rate (tests/uart.py), so the counters a baud watcher sees are the daemon's."""
+
+    def __init__(self, device_baud: int, rate_hz: float = 10.0) -> None:
+        self.device_baud = device_baud
+        self.rate_hz = rate_hz
+        self.decoder = FrameDecoder()
+        self.now = 0.0
+        self.connected = True
+
+    def step(self, read_baud: int, dt: float = 0.05) -> None:
+        """``dt`` seconds of the unit's output as read at ``read_baud``."""
+        frames = round(self.rate_hz * dt) or 1
+        data = nav_bytes() * frames
+        if read_baud != self.device_baud:
+            data = misread(data, self.device_baud, read_baud)
+        self.decoder.feed(data)
+        self.now += dt

@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from helpers import BASE_FRAME, Streamer, drain, ground_station, until_flowing
+from helpers import BASE_FRAME, Streamer, drain, ground_station, until_flowing, write_config
 
 from navbridge.mavlink.dialect import mavlink
 
@@ -19,8 +19,7 @@ HDT = math.radians(90.0)  # a dual-antenna heading: east
 
 
 def config(tmp_path: Path, device: Any, body: str) -> str:
-    path = tmp_path / "navbridge.toml"
-    path.write_text(f'[serial]\nport = "{device.path}"\n\n[mavlink]\n{body}')
+    path = write_config(tmp_path, f'[serial]\nport = "{device.path}"\n\n[mavlink]\n{body}')
     return str(path)
 
 

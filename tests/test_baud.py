@@ -10,8 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
-from helpers import nav_bytes
-from uart import misread
+from helpers import Line
 
 from navbridge.nav.baud import (
     BAUD_RATES,
@@ -28,29 +27,6 @@ def look(part: Any, now: float, stats: Any, connected: bool) -> Any:
     """A line watcher's tick (core/output.py's shape): its note, or None."""
     out = part.tick(now, 0.0, connected, stats)
     return out.events[0] if out.events else None
-
-
-FRAME = nav_bytes()
-
-
-class Line:
-    """A unit at ``device_baud`` sending 10 frames/s, read at whatever rate the watcher says."""
-
-    def __init__(self, device_baud: int, rate_hz: float = 10.0) -> None:
-        self.device_baud = device_baud
-        self.rate_hz = rate_hz
-        self.decoder = FrameDecoder()
-        self.now = 0.0
-        self.connected = True
-
-    def step(self, read_baud: int, dt: float = 0.05) -> None:
-        """``dt`` seconds of the unit's output as read at ``read_baud``."""
-        frames = round(self.rate_hz * dt) or 1
-        data = FRAME * frames
-        if read_baud != self.device_baud:
-            data = misread(data, self.device_baud, read_baud)
-        self.decoder.feed(data)
-        self.now += dt
 
 
 def run(hunter: BaudHunter, line: Line, seconds: float) -> list[str]:

@@ -2,26 +2,14 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from helpers import REPO
+from helpers import REPO, navbridge, write_config
 
 from navbridge import __version__
 from navbridge.config import EVERY_FRAME, ConfigError, load_config, parse_endpoint
 from navbridge.exits import EX_CONFIG
-
-
-def navbridge(*args: str, timeout: float = 20) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "navbridge", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=REPO,
-    )
 
 
 def test_example_config_passes_check_config() -> None:
@@ -55,8 +43,7 @@ def test_version() -> None:
     ],
 )
 def test_bad_file_gets_one_line_naming_the_key(tmp_path: Path, text: str, key: str) -> None:
-    path = tmp_path / "bad.toml"
-    path.write_text(text)
+    path = write_config(tmp_path, text, "bad.toml")
     result = navbridge("check-config", str(path))
     assert result.returncode == EX_CONFIG
     lines = result.stderr.strip().splitlines()
@@ -89,16 +76,14 @@ def test_bad_flag_gets_one_line_naming_the_key(args: list[str], key: str) -> Non
 
 
 def test_flags_override_the_file(tmp_path: Path) -> None:
-    path = tmp_path / "c.toml"
-    path.write_text("[serial]\nport = '/dev/ttyS0'\nbaud = 9600\n")
+    path = write_config(tmp_path, "[serial]\nport = '/dev/ttyS0'\nbaud = 9600\n", "c.toml")
     config = load_config(path, {"serial": {"baud": "460800"}})
     assert config.serial.port == "/dev/ttyS0"
     assert config.serial.baud == 460800
 
 
 def test_a_bad_file_is_blamed_on_the_file_even_with_flags(tmp_path: Path) -> None:
-    path = tmp_path / "c.toml"
-    path.write_text("[serial]\nbaud = 'x'\n")
+    path = write_config(tmp_path, "[serial]\nbaud = 'x'\n", "c.toml")
     with pytest.raises(ConfigError, match=r"c\.toml: serial\.baud"):
         load_config(path, {"serial": {"baud": "9600"}})
 

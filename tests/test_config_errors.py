@@ -6,25 +6,14 @@ from __future__ import annotations
 
 import argparse
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from helpers import REPO, PtyDevice
+from helpers import PtyDevice, navbridge, write_config
 
 from navbridge.cli import build_parser
 from navbridge.config import ConfigError, load_config
 from navbridge.exits import EX_CONFIG
-
-
-def navbridge(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "navbridge", *args],
-        capture_output=True,
-        text=True,
-        timeout=30,  # a daemon that takes a bad URL for a good one runs on: that fails too
-        cwd=REPO,
-    )
 
 
 def one_line(result: subprocess.CompletedProcess[str]) -> str:
@@ -54,8 +43,7 @@ def one_line(result: subprocess.CompletedProcess[str]) -> str:
 def test_a_file_nested_50000_deep_is_a_config_error(
     tmp_path: Path, text: str, command: str
 ) -> None:
-    path = tmp_path / "deep.toml"
-    path.write_text(text + "\n")
+    path = write_config(tmp_path, text + "\n", "deep.toml")
     args = [command, str(path)] if command == "check-config" else ["run", "--config", str(path)]
     line = one_line(navbridge(*args))
     assert line.startswith(f"navbridge: config error: {path}: ")
@@ -83,8 +71,7 @@ def test_a_serial_url_that_can_never_open_is_a_config_error(url: str, says: str)
 
 
 def test_a_bad_serial_url_in_the_file_names_the_key(tmp_path: Path) -> None:
-    path = tmp_path / "c.toml"
-    path.write_text('[serial]\nport = "weird://x"\n')
+    path = write_config(tmp_path, '[serial]\nport = "weird://x"\n', "c.toml")
     line = one_line(navbridge("check-config", str(path)))
     assert line.startswith(f"navbridge: config error: {path}: serial.port: 'weird://x'")
 
@@ -110,8 +97,7 @@ def test_a_port_that_can_open_later_stays_valid(port: str) -> None:
 
 def test_check_config_says_the_serial_path_is_not_there_now(tmp_path: Path) -> None:
     missing = tmp_path / "ttyNAV"
-    path = tmp_path / "c.toml"
-    path.write_text(f'[serial]\nport = "{missing}"\n')
+    path = write_config(tmp_path, f'[serial]\nport = "{missing}"\n', "c.toml")
     result = navbridge("check-config", str(path))
     assert result.returncode == 0, result.stderr
     valid, note = result.stdout.strip().splitlines()
@@ -122,8 +108,7 @@ def test_check_config_says_the_serial_path_is_not_there_now(tmp_path: Path) -> N
 def test_check_config_says_nothing_more_of_a_port_that_is_there(tmp_path: Path) -> None:
     device = PtyDevice(tmp_path / "nav0")
     try:
-        path = tmp_path / "c.toml"
-        path.write_text(f'[serial]\nport = "{device.link}"\n')
+        path = write_config(tmp_path, f'[serial]\nport = "{device.link}"\n', "c.toml")
         result = navbridge("check-config", str(path))
     finally:
         device.close()
@@ -139,8 +124,7 @@ def test_check_config_says_nothing_more_of_a_port_that_is_there(tmp_path: Path) 
 def test_a_password_in_the_mqtt_url_is_blamed_on_the_file_before_anything_starts(
     tmp_path: Path,
 ) -> None:
-    path = tmp_path / "c.toml"
-    path.write_text('[mqtt]\nurl = "mqtt://user:secret@127.0.0.1"\n')
+    path = write_config(tmp_path, '[mqtt]\nurl = "mqtt://user:secret@127.0.0.1"\n', "c.toml")
     for args in (["check-config", str(path)], ["run", "--config", str(path), "--simulate"]):
         # One line: on `run`, no "simulated NAV device on /dev/pts/N" before it.
         line = one_line(navbridge(*args))
@@ -155,8 +139,7 @@ def test_a_password_in_the_mqtt_flag_is_blamed_on_the_flag() -> None:
 
 
 def _write(tmp_path: Path, text: str) -> Path:
-    path = tmp_path / "c.toml"
-    path.write_text(text)
+    path = write_config(tmp_path, text, "c.toml")
     return path
 
 
@@ -228,13 +211,7 @@ def test_every_flag_is_explained_with_its_default(name: str) -> None:
     [("run", ["0", "65", "66", "70", "73", "78"]), ("check-config", ["0", "78"])],
 )
 def test_help_lists_the_exit_statuses(name: str, statuses: list[str]) -> None:
-    result = subprocess.run(
-        [sys.executable, "-m", "navbridge", name, "--help"],
-        capture_output=True,
-        text=True,
-        timeout=30,
-        cwd=REPO,
-    )
+    result = navbridge(name, "--help")
     assert result.returncode == 0
     _, _, epilog = result.stdout.partition("exit status:\n")
     codes = [line.split()[0] for line in epilog.splitlines() if line[:4].strip().isdigit()]

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 import types
 import typing
 from collections.abc import Iterator
@@ -15,7 +13,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import pytest
-from helpers import REPO
+from helpers import navbridge, write_config
 from pydantic import BaseModel
 
 from navbridge.cli.run import FLAG_KEYS
@@ -109,10 +107,9 @@ def test_the_walk_finds_the_numeric_keys() -> None:
 
 @pytest.mark.parametrize("path", numeric_keys(), ids=dotted)
 def test_every_numeric_key_refuses_inf_nan_and_huge(tmp_path: Path, path: Path_) -> None:
-    config = tmp_path / "navbridge.toml"
     for value in BAD_VALUES:
         line = toml_line(path, value)
-        config.write_text(line + "\n")
+        config = write_config(tmp_path, line + "\n")
         with pytest.raises(ConfigError) as err:
             load_config(config)
         message = str(err.value)
@@ -136,21 +133,13 @@ def test_every_numeric_key_takes_its_default(tmp_path: Path, path: Path_) -> Non
     # The walk's TOML is right: the key's own default, written the same way, is valid.
     default = default_of(path)
     text = '"frame"' if default == math.inf else json.dumps(default)
-    config = tmp_path / "navbridge.toml"
-    config.write_text(toml_line(path, text) + "\n")
+    config = write_config(tmp_path, toml_line(path, text) + "\n")
     load_config(config)
 
 
 def test_the_example_of_the_report_is_a_config_error(tmp_path: Path) -> None:
-    config = tmp_path / "navbridge.toml"
-    config.write_text("[magcal]\ntimeout = inf\n[mavlink]\npeer_timeout = 1e400\n")
-    result = subprocess.run(
-        [sys.executable, "-m", "navbridge", "check-config", str(config)],
-        capture_output=True,
-        text=True,
-        timeout=30,
-        cwd=REPO,
-    )
+    config = write_config(tmp_path, "[magcal]\ntimeout = inf\n[mavlink]\npeer_timeout = 1e400\n")
+    result = navbridge("check-config", str(config))
     assert result.returncode == EX_CONFIG
     assert result.stderr.count("\n") == 1, result.stderr
     assert "mavlink.peer_timeout: inf is not a number more than 0 and at most 3600" in (
@@ -170,13 +159,7 @@ def test_the_numeric_flags_are_found() -> None:
 @pytest.mark.parametrize(("flag", "key"), _numeric_flags())
 def test_the_flags_that_set_a_numeric_key_refuse_inf_nan_and_huge(flag: str, key: str) -> None:
     for value in ["inf", "nan", "1e400", "9" * 30, "9" * 400]:
-        result = subprocess.run(
-            [sys.executable, "-m", "navbridge", "run", "--serial", "/dev/null-nav", flag, value],
-            capture_output=True,
-            text=True,
-            timeout=30,
-            cwd=REPO,
-        )
+        result = navbridge("run", "--serial", "/dev/null-nav", flag, value)
         assert result.returncode == EX_CONFIG, (value, result.stderr)
         assert result.stderr.count("\n") == 1, result.stderr
         assert flag in result.stderr, result.stderr

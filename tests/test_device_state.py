@@ -12,7 +12,7 @@ import urllib.request
 from typing import Any
 
 import pytest
-from helpers import Streamer, until_flowing, wait_for
+from helpers import Streamer, until_flowing, wait_for, write_config
 from mqtt_broker import Broker, Subscriber, free_port, mosquitto_binary
 from prometheus_client.parser import text_string_to_metric_families
 from pymavlink.dialects.v20 import common as mav
@@ -33,8 +33,9 @@ async def test_a_silent_timeout_set_by_a_ground_station_holds_for_heartbeat_metr
     try:
         conn, udp_port = gcs
         port = free_port()
-        config = tmp_path / "navbridge.toml"
-        config.write_text(f'[mqtt]\ndevice_id = "{DEVICE_ID}"\n')  # device.silent_timeout 1 s
+        config = write_config(
+            tmp_path, f'[mqtt]\ndevice_id = "{DEVICE_ID}"\n'
+        )  # device.silent_timeout 1 s
         daemon = start_daemon(
             "run", "--config", str(config), "--serial", device.path,
             "--out", f"udp:127.0.0.1:{udp_port}",

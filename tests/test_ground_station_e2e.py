@@ -9,14 +9,20 @@ apart); who may command is checked by the ACKs a ground station gets.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import Streamer, drain, ground_station, until_flowing, wait_for
+from helpers import (
+    Streamer,
+    drain,
+    ground_station,
+    navbridge,
+    until_flowing,
+    wait_for,
+    write_config,
+)
 
 from navbridge.mavlink.dialect import mavlink
 
@@ -30,18 +36,17 @@ ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 
 
-def write_config(tmp_path: Path, device: Any, port: int, mavlink_extra: str = "") -> Path:
-    path = tmp_path / "navbridge.toml"
-    path.write_text(
+def daemon_config(tmp_path: Path, device: Any, port: int, mavlink_extra: str = "") -> Path:
+    return write_config(
+        tmp_path,
         f'[serial]\nport = "{device.path}"\n\n'
         f'[mavlink]\nendpoints = ["udp:127.0.0.1:{port}"]\nstate_dir = "{tmp_path}"\n'
-        + mavlink_extra
+        + mavlink_extra,
     )
-    return path
 
 
 def start(start_daemon: Any, tmp_path: Path, device: Any, port: int, extra: str = "") -> Any:
-    return start_daemon("run", "--config", str(write_config(tmp_path, device, port, extra)))
+    return start_daemon("run", "--config", str(daemon_config(tmp_path, device, port, extra)))
 
 
 def gcs_heartbeat(conn: Any) -> None:
@@ -238,13 +243,8 @@ def test_a_configuration_cannot_silence_the_heartbeat(tmp_path, device):
         "[mavlink.rates]\nheartbeat = 0\n",
         '[[mavlink.endpoint_limits]]\nendpoint = "udp:127.0.0.1:14550"\nheartbeat = 0.1\n',
     ):
-        path = write_config(tmp_path, device, 14550, extra)
-        done = subprocess.run(
-            [sys.executable, "-m", "navbridge", "check-config", str(path)],
-            capture_output=True,
-            text=True,
-            timeout=30,
-        )
+        path = daemon_config(tmp_path, device, 14550, extra)
+        done = navbridge("check-config", str(path))
         assert done.returncode == 78, done
         lines = done.stderr.strip().splitlines()
         assert len(lines) == 1 and "heartbeat" in lines[0] and "0.2" in lines[0], lines

@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 import time
 
-from helpers import Streamer, until_flowing
+from helpers import Streamer, until_flowing, write_config
 
 
 def log_lines(daemon, pattern: str, timeout: float = 10.0) -> list[str]:
@@ -22,8 +22,7 @@ def log_lines(daemon, pattern: str, timeout: float = 10.0) -> list[str]:
 
 def test_events_and_summary_not_frames(start_daemon, device, gcs, tmp_path):
     conn, port = gcs
-    config = tmp_path / "navbridge.toml"
-    config.write_text("summary_interval = 1.0\n")
+    config = write_config(tmp_path, "summary_interval = 1.0\n")
     daemon = start_daemon(
         "run", "--config", str(config), "--serial", device.path, "--out", f"udp:127.0.0.1:{port}"
     )
@@ -47,8 +46,7 @@ def test_events_and_summary_not_frames(start_daemon, device, gcs, tmp_path):
 
 def test_no_summary_when_interval_is_zero(start_daemon, device, gcs, tmp_path):
     conn, port = gcs
-    config = tmp_path / "navbridge.toml"
-    config.write_text("summary_interval = 0\n")
+    config = write_config(tmp_path, "summary_interval = 0\n")
     daemon = start_daemon(
         "run", "--config", str(config), "--serial", device.path, "--out", f"udp:127.0.0.1:{port}"
     )

@@ -25,7 +25,7 @@ from typing import Any
 
 import pexpect
 import pytest
-from helpers import REPO, Daemon, PtyDevice, drain, mavutil, nav_bytes, wait_for
+from helpers import REPO, Daemon, PtyDevice, drain, mavutil, nav_bytes, wait_for, write_config
 
 from navbridge.nav.decoder import FROM_HOST, FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command, encode_magcal_status
@@ -312,8 +312,7 @@ def test_failure_with_retry_starts_again_and_then_succeeds(start_daemon, device,
 
 def test_a_silent_device_ends_the_calibration_as_failed(start_daemon, device, station, tmp_path):
     conn, port = station
-    config = tmp_path / "navbridge.toml"
-    config.write_text("[magcal]\ntimeout = 1.0\n")
+    config = write_config(tmp_path, "[magcal]\ntimeout = 1.0\n")
     with ScriptedDevice(device, timing=SLOW) as dev:
         bridge(start_daemon, device, port, config=config)
         port_open(conn)

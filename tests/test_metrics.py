@@ -7,59 +7,24 @@ with prometheus_client's own parser, as Prometheus would read it.
 from __future__ import annotations
 
 import contextlib
-import http.client
 import os
 import socket
 import time
 from pathlib import Path
-from typing import Any
 
 import pytest
-from helpers import Streamer, nav_bytes, until_flowing, wait_for
-from prometheus_client.parser import text_string_to_metric_families
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def get(port: int, path: str = "/metrics", method: str = "GET") -> http.client.HTTPResponse:
-    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
-    conn.request(method, path)
-    response = conn.getresponse()
-    response.body = response.read()  # type: ignore[attr-defined]
-    conn.close()
-    return response
-
-
-def scrape(port: int) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
-    """Every sample: (name, sorted labels) -> value."""
-    response = get(port)
-    assert response.status == 200
-    text = response.body.decode()  # type: ignore[attr-defined]
-    return {
-        (s.name, tuple(sorted(s.labels.items()))): s.value
-        for family in text_string_to_metric_families(text)
-        for s in family.samples
-    }
-
-
-def value(samples: dict, name: str, **labels: str) -> float:
-    return samples[(name, tuple(sorted(labels.items())))]
-
-
-def wait_for_metrics(port: int, daemon: Any, timeout: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            get(port)
-            return
-        except OSError:
-            assert daemon.proc.poll() is None, daemon.log
-            time.sleep(0.1)
-    raise AssertionError(f"no metrics endpoint within {timeout} s")
+from helpers import (
+    Streamer,
+    free_tcp_port,
+    http_get,
+    nav_bytes,
+    scrape,
+    until_flowing,
+    value,
+    wait_for,
+    wait_for_metrics,
+    write_config,
+)
 
 
 @pytest.fixture
@@ -152,11 +117,11 @@ def test_drops_by_reason_and_mavlink_in(bridge, device):
 
 def test_other_paths_and_methods(bridge):
     _daemon, port, _conn = bridge
-    assert get(port, "/nothing").status == 404
-    head = get(port, "/metrics", method="HEAD")
+    assert http_get(port, "/nothing").status == 404
+    head = http_get(port, "/metrics", method="HEAD")
     assert head.status == 200 and head.body == b""  # type: ignore[attr-defined]
-    assert get(port, "/metrics", method="POST").status == 405
-    assert b"/metrics" in get(port, "/").body  # type: ignore[attr-defined]
+    assert http_get(port, "/metrics", method="POST").status == 405
+    assert b"/metrics" in http_get(port, "/").body  # type: ignore[attr-defined]
 
 
 def test_metrics_port_in_use_is_a_one_line_config_error(start_daemon, gcs):
@@ -279,9 +244,9 @@ def test_mqtt_counters_with_a_real_broker(start_daemon, device, gcs, tmp_path):
 def test_mqtt_drops_while_the_broker_is_away(start_daemon, device, gcs, tmp_path):
     conn, udp_port = gcs
     port = free_tcp_port()
-    config = tmp_path / "navbridge.toml"
-    # Nobody listens on the broker's port; a queue of 2 overflows within a second.
-    config.write_text(f'[mqtt]\nurl = "mqtt://127.0.0.1:{free_tcp_port()}"\nqueue_size = 2\n')
+    config = write_config(
+        tmp_path, f'[mqtt]\nurl = "mqtt://127.0.0.1:{free_tcp_port()}"\nqueue_size = 2\n'
+    )
     daemon = start_daemon(
         "run", "--config", str(config), "--serial", device.path,
         "--out", f"udp:127.0.0.1:{udp_port}", "--metrics", f"127.0.0.1:{port}",

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import Daemon, PtyDevice, nav_bytes, nav_frame, wait_for
+from helpers import Daemon, PtyDevice, nav_bytes, nav_frame, wait_for, write_config
 from mqtt_broker import Broker, Received, Subscriber, free_port, mosquitto_binary
 
 from navbridge.config import ConfigError, MqttConfig, load_config
@@ -69,8 +69,7 @@ def absent_broker(tmp_path: Path) -> Iterator[Broker]:
 
 @pytest.fixture
 def config_file(tmp_path: Path) -> Path:
-    path = tmp_path / "navbridge.toml"
-    path.write_text(f'[mqtt]\ndevice_id = "{DEVICE_ID}"\n')
+    path = write_config(tmp_path, f'[mqtt]\ndevice_id = "{DEVICE_ID}"\n')
     return path
 
 

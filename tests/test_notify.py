@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from helpers import PtyDevice, Streamer, until_flowing, wait_for
+from helpers import PtyDevice, Streamer, until_flowing, wait_for, write_config
 from pymavlink import mavutil
 
 from navbridge.adapters.notify import Notifier
@@ -165,8 +165,7 @@ def test_a_reload_says_reloading_then_ready(start_daemon, notify_socket, tmp_pat
 
 
 def test_bad_config_exits_78_without_ready(start_daemon, notify_socket, tmp_path):
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[serial]\nspeed = 115200\n")
+    bad = write_config(tmp_path, "[serial]\nspeed = 115200\n", "bad.toml")
     daemon = start_daemon("run", "--config", str(bad), env={"NOTIFY_SOCKET": notify_socket.env})
     daemon.proc.wait(30)
     assert daemon.stop() == 78  # EX_CONFIG: the unit's RestartPreventExitStatus

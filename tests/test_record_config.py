@@ -13,7 +13,6 @@ import json
 import os
 import re
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -24,10 +23,12 @@ from helpers import (
     REPO,
     drain,
     nav_bytes,
+    navbridge,
     read_tlog,
     tlog_parts,
     tlog_records,
     until_flowing,
+    write_config,
 )
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -42,14 +43,13 @@ from navbridge.sizes import MIN_BYTES
 ROLLS = [round(0.01 * i, 4) for i in range(20)]
 
 
-def write_config(tmp_path: Path, device: Any, port: int, record: str) -> Path:
-    path = tmp_path / "navbridge.toml"
-    path.write_text(
+def daemon_config(tmp_path: Path, device: Any, port: int, record: str) -> Path:
+    return write_config(
+        tmp_path,
         f'[serial]\nport = "{device.path}"\n'
         f'[mavlink]\nendpoints = ["udp:127.0.0.1:{port}"]\n'
-        f"[record]\n{record}"
+        f"[record]\n{record}",
     )
-    return path
 
 
 def stream(conn: Any, device: Any) -> list[Any]:
@@ -63,13 +63,7 @@ def stream(conn: Any, device: Any) -> list[Any]:
 
 def decoded(*files: Path) -> list[dict[str, Any]]:
     """``navbridge decode --format jsonl``'s NavFrame rows of the files, as one stream."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "navbridge", "decode", *map(str, files), "--format", "jsonl"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        cwd=REPO,
-    )
+    proc = navbridge("decode", *map(str, files), "--format", "jsonl", timeout=60)
     assert proc.returncode == 0, proc.stderr
     rows = [json.loads(line) for line in proc.stdout.splitlines()]
     return [r for r in rows if r["type"] == "NavFrame"]
@@ -84,7 +78,7 @@ def test_a_configured_daemon_records_the_capture_and_the_tlog(
 ) -> None:
     conn, port = gcs
     capture, tlog = tmp_path / "nav.navcap", tmp_path / "nav.tlog"
-    config = write_config(tmp_path, device, port, f'capture = "{capture}"\ntlog = "{tlog}"\n')
+    config = daemon_config(tmp_path, device, port, f'capture = "{capture}"\ntlog = "{tlog}"\n')
     daemon = start_daemon("run", "--config", str(config))
     received = stream(conn, device)
     assert daemon.stop() == 0, daemon.log
@@ -109,7 +103,7 @@ def test_the_flags_override_the_section_key_by_key(start_daemon, device, gcs, tm
     conn, port = gcs
     configured, flagged = tmp_path / "file.navcap", tmp_path / "flag.navcap"
     tlog = tmp_path / "file.tlog"
-    config = write_config(
+    config = daemon_config(
         tmp_path,
         device,
         port,
@@ -136,7 +130,7 @@ def test_the_flags_override_the_section_key_by_key(start_daemon, device, gcs, tm
 def test_the_configured_tlog_rotates(start_daemon, device, gcs, tmp_path) -> None:
     conn, port = gcs
     tlog = tmp_path / "nav.tlog"
-    config = write_config(tmp_path, device, port, f'tlog = "{tlog}"\ntlog_max_size = "2k"\n')
+    config = daemon_config(tmp_path, device, port, f'tlog = "{tlog}"\ntlog_max_size = "2k"\n')
     daemon = start_daemon("run", "--config", str(config))
     received = stream(conn, device)
     assert daemon.stop() == 0, daemon.log
@@ -158,10 +152,10 @@ def test_the_configured_tlog_rotates(start_daemon, device, gcs, tmp_path) -> Non
 
 
 def test_the_flags_merge_into_the_section(tmp_path) -> None:
-    path = tmp_path / "navbridge.toml"
-    path.write_text(
+    path = write_config(
+        tmp_path,
         '[record]\ncapture = "a.navcap"\ncapture_max_size = "1G"\ntlog = "a.tlog"\n'
-        'tlog_max_size = "500k"\n'
+        'tlog_max_size = "500k"\n',
     )
     record = load_config(path).record
     assert (record.capture, record.capture_max_size, record.tlog, record.tlog_max_size) == (
@@ -200,21 +194,14 @@ def test_the_example_section_is_valid_once_uncommented(tmp_path) -> None:
         "tlog",
         "tlog_max_size",
     }
-    path = tmp_path / "example.toml"
-    path.write_text("[record]\n" + "\n".join(keys) + "\n")
+    path = write_config(tmp_path, "[record]\n" + "\n".join(keys) + "\n", "example.toml")
     record = load_config(path).record
     assert record.capture == Path("/var/lib/navbridge/nav.navcap")
     assert record.capture_max_size == record.tlog_max_size == 64 * 1024**2
 
 
 def run_navbridge(tmp_path: Path, *args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "navbridge", *args],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        cwd=tmp_path,
-    )
+    return navbridge(*args, timeout=60, cwd=tmp_path)
 
 
 def one_error_line(proc: subprocess.CompletedProcess[str]) -> str:
@@ -243,8 +230,7 @@ def one_error_line(proc: subprocess.CompletedProcess[str]) -> str:
 )
 @pytest.mark.parametrize("command", ["check-config", "run"])
 def test_a_bad_value_is_one_line_naming_the_key(tmp_path, text, key, command) -> None:
-    path = tmp_path / "bad.toml"
-    path.write_text(f"[record]\n{text}\n")
+    path = write_config(tmp_path, f"[record]\n{text}\n", "bad.toml")
     args = [command, str(path)] if command == "check-config" else ["run", "--config", str(path)]
     proc = run_navbridge(tmp_path, *args)
     assert proc.returncode == EX_CONFIG, proc.stderr
@@ -253,8 +239,7 @@ def test_a_bad_value_is_one_line_naming_the_key(tmp_path, text, key, command) ->
 
 @pytest.mark.parametrize("key", ["capture", "tlog"])
 def test_a_file_that_cannot_be_created_is_one_line(tmp_path, key) -> None:
-    path = tmp_path / "navbridge.toml"
-    path.write_text(f'[record]\n{key} = "/nonexistent/dir/x"\n')
+    path = write_config(tmp_path, f'[record]\n{key} = "/nonexistent/dir/x"\n')
     proc = run_navbridge(
         tmp_path, "run", "--config", str(path), "--simulate", "--out", "udp:127.0.0.1:9"
     )

@@ -13,8 +13,7 @@ import math
 from collections.abc import Callable
 
 import pytest
-from test_baud import Line
-from test_translate import BOOT, UNIX, nav, of_type, over_the_wire, stats, texts, translator, wire
+from helpers import BOOT, UNIX, Line, nav, of_type, over_the_wire, stats, texts, translator, wire
 
 from navbridge.adapters.notify import Notifier
 from navbridge.app import Bridge

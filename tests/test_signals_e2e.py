@@ -13,7 +13,7 @@ import termios
 import time
 
 import pytest
-from helpers import REPO, Daemon, Streamer, until_flowing, wait_for
+from helpers import REPO, Daemon, Streamer, until_flowing, wait_for, write_config
 
 from navbridge.capture.navcap import HEADER_SIZE
 from navbridge.clients.magcal_options import EXIT_CANCELLED
@@ -30,8 +30,7 @@ assert encode_magcal_command(MagCalAction.CANCEL) == CANCEL_FRAME
 @pytest.fixture
 def config(tmp_path):
     # A device that never answers a poll does not end the calibration before the test acts.
-    path = tmp_path / "navbridge.toml"
-    path.write_text("[magcal]\ntimeout = 60\n")  # the longest there is
+    path = write_config(tmp_path, "[magcal]\ntimeout = 60\n")  # the longest there is
     return path
 
 

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from helpers import drain, ground_station, wait_for
+from helpers import drain, ground_station, wait_for, write_config
 
 from navbridge.mavlink.dialect import mavlink
 from navbridge.nav.encoder import encode_magcal_command
@@ -30,10 +30,10 @@ def signed_daemon(start_daemon: Any, tmp_path: Path, device: Any, *ports: int, e
     secret = tmp_path / "passphrase"
     secret.write_text(PASSPHRASE + "\n")
     endpoints = ", ".join(f'"udp:127.0.0.1:{p}"' for p in ports)
-    config = tmp_path / "navbridge.toml"
-    config.write_text(
+    config = write_config(
+        tmp_path,
         f'[serial]\nport = "{device.path}"\n\n[mavlink]\nendpoints = [{endpoints}]\n'
-        f'signing_passphrase_file = "{secret}"\nstate_dir = "{tmp_path / "state"}"\n{extra}'
+        f'signing_passphrase_file = "{secret}"\nstate_dir = "{tmp_path / "state"}"\n{extra}',
     )
     return start_daemon("run", "--config", str(config))
 
@@ -134,10 +134,10 @@ def test_a_replayed_command_is_refused_before_and_after_a_restart(start_daemon, 
 def test_a_bad_key_file_is_one_line_naming_the_key(start_daemon, device, tmp_path):
     key = tmp_path / "key"
     key.write_bytes(b"too short")
-    config = tmp_path / "navbridge.toml"
-    config.write_text(
+    config = write_config(
+        tmp_path,
         f'[serial]\nport = "{device.path}"\n[mavlink]\nsigning_key_file = "{key}"\n'
-        f'state_dir = "{tmp_path}"\n'
+        f'state_dir = "{tmp_path}"\n',
     )
     daemon = start_daemon("run", "--config", str(config))
     assert daemon.proc.wait(20) == 78

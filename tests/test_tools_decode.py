@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import navbridge
 
 from navbridge.capture.navcap import (
     HEADER_SIZE,
@@ -227,12 +228,7 @@ def test_decode_reads_the_parts_of_a_rotated_capture_as_one_stream(tmp_path) -> 
 
 
 def test_decode_prints_its_throughput_and_counters_to_stderr_only() -> None:
-    proc = subprocess.run(
-        [sys.executable, "-m", "navbridge", "decode", str(DATA / "faults.bin")],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    proc = navbridge("decode", str(DATA / "faults.bin"), timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines()[0].startswith("counter,state,pitch,roll,yaw")
     figures, counters = proc.stderr.splitlines()
@@ -251,12 +247,7 @@ def test_bad_input_is_one_line_and_a_sysexits_status(tmp_path, content, status, 
     path = tmp_path / "in.navcap"
     if content is not None:
         path.write_bytes(content)
-    proc = subprocess.run(
-        [sys.executable, "-m", "navbridge", "decode", str(path)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    proc = navbridge("decode", str(path), timeout=60)
     assert proc.returncode == status
     assert len(proc.stderr.splitlines()) == 1 and words in proc.stderr, proc.stderr
 
@@ -266,13 +257,7 @@ def test_a_file_without_nav_data_is_one_line_and_status_65(tmp_path, content) ->
     # An empty CSV and exit 0 would pass for a flight with no frames.
     path = tmp_path / "junk.txt"
     path.write_bytes(content)
-    proc = subprocess.run(
-        [sys.executable, "-m", "navbridge", "decode", str(path), "-o", "junk.csv"],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        cwd=tmp_path,
-    )
+    proc = navbridge("decode", str(path), "-o", "junk.csv", timeout=60, cwd=tmp_path)
     assert proc.returncode == 65
     assert proc.stderr == (
         f"navbridge decode: {path}: no NAV frames in {len(content)} bytes: nothing to decode\n"

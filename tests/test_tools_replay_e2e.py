@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import REPO, drain, nav_bytes, read_tlog, until_flowing
+from helpers import REPO, drain, nav_bytes, read_tlog, until_flowing, write_config
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -171,8 +171,7 @@ def test_a_10_hz_capture_is_logged_at_10_hz_at_any_speed(start_daemon, tmp_path)
     ]
     capture = tmp_path / "ten.navcap"
     capture.write_bytes(pack_header(1_600_000_000_000_000, 115200) + b"".join(records))
-    config = tmp_path / "summary.toml"
-    config.write_text("summary_interval = 1\n")
+    config = write_config(tmp_path, "summary_interval = 1\n", "summary.toml")
     replay = start_daemon(
         "run", "--config", str(config), "--replay", str(capture), "--speed", "10",
         "--out", "udp:127.0.0.1:9",

@@ -10,27 +10,37 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from typing import Any
 
 import pytest
-from helpers import core
+from helpers import (
+    BOOT,
+    EVERY,
+    UNIX,
+    core,
+    nav,
+    of_type,
+    over_the_wire,
+    stats,
+    texts,
+    translator,
+    wire,
+)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from navbridge.config import DeviceConfig, MavlinkConfig, RatesConfig
+from navbridge.config import MavlinkConfig, RatesConfig
 from navbridge.core.messages import SENSORS_PRESENT
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.dialect import mavlink
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.statustext import statustext
 from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
-from navbridge.nav.encoder import encode_nav_frame
 from navbridge.nav.frames import (
     DEG,
     NAV_FRAME_ID,
-    NAV_LENGTH_DEFAULT,
     NAV_LENGTH_LEGACY,
     NAV_LENGTHS,
     NavFrame,
@@ -44,9 +54,6 @@ from navbridge.nav.names import (
     STATE_GYRO_FAULT,
 )
 
-BOOT = 1000.0  # the monotonic time the bridge started
-UNIX = datetime(2025, 6, 1, 12, tzinfo=UTC).timestamp()  # the host's wall clock
-EVERY = math.inf
 INF = math.inf
 NAN = math.nan
 
@@ -59,65 +66,6 @@ GPS = M.MAV_SYS_STATUS_SENSOR_GPS
 AHRS = M.MAV_SYS_STATUS_AHRS
 NO_BREACH = M.MAV_SYS_STATUS_GEOFENCE  # healthy: there is no fence to breach
 
-# A vehicle in Sydney (southern and eastern hemispheres), level, AHRS normal, 3D fix.
-DEFAULTS: dict[str, Any] = {f.name: 0 for f in dataclasses.fields(NavFrame)}
-DEFAULTS.update(
-    state=1,
-    lat=-33.8688123,
-    lon=151.2093456,
-    alt=58.0,
-    alt_gps=58.2,
-    alt_baro=57.5,
-    satellite_num=14,
-    hdop=0.8,
-    vdop=1.3,
-    gps_status=3,
-    gps_hh=12,
-    gps_mm=0,
-    gps_ss=0,
-    temperature=21,
-    redundancy=0b01_01_01_01,
-    GPS0_DT=0.2,
-    gps_ms=0,
-    gps_day=0,
-    gps_week=2369 % 1024,  # 2025-06-01, a Sunday
-    ahrs_state=0,
-)
-DEFAULTS.update(pitch2=None, roll2=None, yaw2=None)
-
-
-def nav(**fields: Any) -> NavFrame:
-    return NavFrame(**{**DEFAULTS, **fields})
-
-
-def wire(frame: NavFrame, length: int = NAV_LENGTH_DEFAULT) -> NavFrame:
-    """``frame`` as a device sends it and the bridge decodes it."""
-    decoded = FrameDecoder().feed(encode_nav_frame(frame, length))
-    assert len(decoded) == 1
-    out = decoded[0]
-    assert isinstance(out, NavFrame)
-    return out
-
-
-def translator(identity: str = "vehicle", dual_antenna: bool = False, **rates: float) -> Translator:
-    # EVERY (inf) is how the Translator holds "frame"; the configuration takes only the word.
-    given = {name: "frame" if hz == EVERY else hz for name, hz in rates.items()}
-    cfg = MavlinkConfig(identity=identity, rates=RatesConfig(**given))  # type: ignore[arg-type]
-    return Translator(core(cfg, DeviceConfig(dual_antenna=dual_antenna)).translator, BOOT)
-
-
-def over_the_wire(msgs: Iterable[MAVLinkMessage], system: int = 1, component: int = 1) -> list:
-    """``msgs`` packed as MAVLink 2 and parsed back, as a ground station receives them."""
-    encoder = M.MAVLink(None, system, component)
-    data = b"".join(m.pack(encoder) for m in msgs)
-    parsed = M.MAVLink(None).parse_buffer(data) or []
-    assert all(p.get_header().mlen and p.get_srcSystem() == system for p in parsed)
-    return parsed
-
-
-def of_type(msgs: Sequence, name: str) -> list:
-    return [m for m in msgs if m.get_type() == name]
-
 
 def one(msgs: Sequence, name: str) -> Any:
     found = of_type(msgs, name)
@@ -127,17 +75,6 @@ def one(msgs: Sequence, name: str) -> Any:
 
 def feed(t: Translator, frame: NavFrame, now: float = BOOT + 1.0, unix: float = UNIX) -> list:
     return over_the_wire(t.on_frame(wire(frame), now, unix))
-
-
-def texts(msgs: Sequence) -> list[str]:
-    return [m.text for m in of_type(msgs, "STATUSTEXT")]
-
-
-def stats(decoded: int = 0, dropped: int = 0) -> DecoderStats:
-    s = DecoderStats()
-    s.frames[NAV_FRAME_ID] = decoded
-    s.bad_checksum = dropped
-    return s
 
 
 def tick(t: Translator, now: float, connected: bool = True, s: DecoderStats | None = None) -> list:

@@ -12,20 +12,26 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from helpers import Daemon, Streamer, mavutil, until_flowing, wait_for
-from test_config_cli import EX_CONFIG, navbridge
-from test_metrics import free_tcp_port, scrape, value, wait_for_metrics
+from helpers import (
+    Daemon,
+    Streamer,
+    free_tcp_port,
+    free_udp_port,
+    mavutil,
+    navbridge,
+    scrape,
+    until_flowing,
+    value,
+    wait_for,
+    wait_for_metrics,
+    write_config,
+)
 
 from navbridge.adapters.log_summary import FIRST
+from navbridge.exits import EX_CONFIG
 from navbridge.mavlink.dialect import mavlink
 
 SENDERS = 300
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
@@ -101,10 +107,8 @@ def test_a_flood_of_valid_peers_keeps_max_peers_and_the_log_short(
 ) -> None:
     port = free_udp_port()
     endpoint = f"udpin:127.0.0.1:{port}"
-    config = tmp_path / "navbridge.toml"
-    config.write_text(
-        f'[mavlink]\nendpoints = ["{endpoint}"]\nmax_peers = 4\n'
-        "peer_timeout = 300.0\n"  # none times out while the test looks
+    config = write_config(
+        tmp_path, f'[mavlink]\nendpoints = ["{endpoint}"]\nmax_peers = 4\npeer_timeout = 300.0\n'
     )
     metrics = free_tcp_port()
     d = start_daemon(
@@ -150,10 +154,10 @@ def test_a_real_ground_station_is_a_peer_with_signing_on(start_daemon, device, t
     key = tmp_path / "signing.key"
     key.write_bytes(bytes(range(32)))
     port = free_udp_port()
-    config = tmp_path / "navbridge.toml"
-    config.write_text(
+    config = write_config(
+        tmp_path,
         f'[mavlink]\nendpoints = ["udpin:127.0.0.1:{port}"]\n'
-        f'signing_key_file = "{key}"\nstate_dir = "{tmp_path}"\n'
+        f'signing_key_file = "{key}"\nstate_dir = "{tmp_path}"\n',
     )
     start_daemon("run", "--config", str(config), "--serial", device.path)
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
@@ -172,8 +176,7 @@ def test_a_real_ground_station_is_a_peer_with_signing_on(start_daemon, device, t
 
 @pytest.mark.parametrize("bad", ["0", "1025", "true", "2.5", "'16'"])
 def test_max_peers_out_of_range_is_one_line_naming_the_key(tmp_path: Path, bad: str) -> None:
-    path = tmp_path / "bad.toml"
-    path.write_text(f"[mavlink]\nmax_peers = {bad}\n")
+    path = write_config(tmp_path, f"[mavlink]\nmax_peers = {bad}\n", "bad.toml")
     result = navbridge("check-config", str(path))
     assert result.returncode == EX_CONFIG
     assert result.stderr.count("\n") == 1 and "mavlink.max_peers" in result.stderr

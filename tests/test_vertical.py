@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import REPO, core, nav_frame
+from helpers import REPO, core, nav_frame, write_config
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -295,8 +295,9 @@ def test_ahrs2_can_be_capped_per_endpoint() -> None:
 
 
 def test_attitude_base_is_read_from_the_file(tmp_path: Path) -> None:
-    path = tmp_path / "navbridge.toml"
-    path.write_text('[device]\nattitude_base = "vertical"\n[mavlink.rates]\nahrs2 = 2\n')
+    path = write_config(
+        tmp_path, '[device]\nattitude_base = "vertical"\n[mavlink.rates]\nahrs2 = 2\n'
+    )
     config = load_config(path)
     assert config.device.attitude_base == "vertical"
     assert config.mavlink.rates.ahrs2 == 2.0
@@ -307,8 +308,7 @@ def test_attitude_base_is_read_from_the_file(tmp_path: Path) -> None:
 def test_a_bad_attitude_base_is_one_line_naming_the_key_and_exit_78(
     tmp_path: Path, value: str
 ) -> None:
-    path = tmp_path / "bad.toml"
-    path.write_text(f"[device]\nattitude_base = {value}\n")
+    path = write_config(tmp_path, f"[device]\nattitude_base = {value}\n", "bad.toml")
     with pytest.raises(ConfigError, match=r"device\.attitude_base"):
         load_config(path)
     result = subprocess.run(

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import Streamer, wait_for
+from helpers import Streamer, wait_for, write_config
 
 from navbridge.mavlink.units import euler_to_quaternion
 from navbridge.sim.device import hover_base
@@ -33,9 +33,9 @@ WANTED = ("ATTITUDE", "ATTITUDE_QUATERNION", "AHRS2", "VFR_HUD", "GLOBAL_POSITIO
 
 
 def run(start_daemon, tmp_path: Path, device, port: int, conn: Any, base: str):
-    config = tmp_path / "navbridge.toml"
-    config.write_text(
-        f'[device]\nattitude_base = "{base}"\n[mavlink.rates]\nattitude_quaternion = "frame"\n'
+    config = write_config(
+        tmp_path,
+        f'[device]\nattitude_base = "{base}"\n[mavlink.rates]\nattitude_quaternion = "frame"\n',
     )
     daemon = start_daemon(
         "run", "--config", str(config), "--serial", device.path, "--out", f"udp:127.0.0.1:{port}"
