@@ -34,7 +34,13 @@ from uart import misread
 from navbridge.bench.children import die_with_parent
 from navbridge.config import Config, DeviceConfig, MavlinkConfig, RatesConfig, core_settings
 from navbridge.core.settings import CoreSettings
+from navbridge.mavlink.authority import Authority
+from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.magcal import MagCalMachine
+from navbridge.mavlink.params import bridge_params
+from navbridge.mavlink.signing import SignedParser, SigningState
+from navbridge.mavlink.streams import StreamControl
 from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
 from navbridge.nav.encoder import encode_nav_frame
@@ -485,3 +491,48 @@ class Line:
             data = misread(data, self.device_baud, read_baud)
         self.decoder.feed(data)
         self.now += dt
+
+
+# ---------------------------------------------------------------------------------------------
+# The MAVLink parts (commands, parameters, streams, signing) driven by hand
+
+
+def vehicle_parts(cfg: MavlinkConfig | None = None, signed_only: bool = False, sources=()):
+    """A translator and the command handler over it, as the bridge wires them."""
+    cfg = cfg or MavlinkConfig()
+    settings = core(cfg)
+    t = Translator(settings.translator, boot_time=0.0)
+    magcal = MagCalMachine(settings.magcal)
+    params = bridge_params(t, magcal, t.identity)
+    streams = StreamControl(t, DecoderStats)
+    handler = CommandHandler(1, 1, magcal, params, streams, Authority(sources, signed_only))
+    return t, handler
+
+
+def robust_parser() -> SignedParser:
+    """A parser as the bridge's: bad frames come back as BAD_DATA."""
+    parser = SignedParser(None)
+    parser.robust_parsing = True
+    return parser
+
+
+def received(msg, src=(255, 190), signing: SigningState | None = None, parser=None):
+    """``msg`` as a ground station sends it and the bridge's parser reads it."""
+    sender = mavlink.MAVLink(None, *src)
+    if signing is not None:
+        signing.attach(sender)
+    data = msg.pack(sender)
+    parser = parser or robust_parser()
+    out = parser.parse_buffer(data)
+    assert out and len(out) == 1
+    return out[0]
+
+
+def command_long(cmd: int, *p: float):
+    p7 = [*p, 0, 0, 0, 0, 0, 0, 0][:7]
+    return mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p7)
+
+
+def ack_of(answer) -> int:
+    assert answer.messages[0].get_type() == "COMMAND_ACK"
+    return answer.messages[0].result
