@@ -237,7 +237,7 @@ def test_a_bad_output_is_one_line(tmp_path, out, status, words) -> None:
 
 
 def test_without_matplotlib_plot_says_how_to_install_it(tmp_path) -> None:
-    # As in test_tools_decode: None in sys.modules makes the import fail as if not installed.
+    # As in test_capture_decode: None in sys.modules makes the import fail as if not installed.
     code = (
         "import sys; sys.modules['matplotlib'] = None; from navbridge.cli import main; "
         f"sys.exit(main(['plot', {str(DATA / 'clean-122.bin')!r}, '-o', 'x.png']))"
