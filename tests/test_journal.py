@@ -7,33 +7,30 @@ The real daemon writes to a real file that the test names in $JOURNAL_STREAM as 
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
-from helpers import REPO
+from helpers import Daemon
 
 
 def run_briefly(log: Path, journal_stream: str | None = None) -> list[str]:
-    """The daemon waiting for a missing port, stopped once it said so: its stderr's lines.
+    """The daemon waiting for a missing port, stopped once it said so: its log's lines.
 
-    ``journal_stream``: $JOURNAL_STREAM; by default the log file's own DEVICE:INODE.
+    ``journal_stream``: $JOURNAL_STREAM; by default the log file's own DEVICE:INODE (the daemon's
+    log is opened over the file made here, so the inode is the one its stderr writes to).
     """
     args = ["run", "--serial", str(log.with_name("none")), "--out", "udp:127.0.0.1:9"]
-    with open(log, "wb") as out:
-        st = os.fstat(out.fileno())
-        env = {**os.environ, "JOURNAL_STREAM": journal_stream or f"{st.st_dev}:{st.st_ino}"}
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "navbridge", *args], stderr=out, cwd=REPO, env=env
-        )
+    log.touch()
+    st = os.stat(log)
+    daemon = Daemon(args, log, {"JOURNAL_STREAM": journal_stream or f"{st.st_dev}:{st.st_ino}"})
+    try:
         deadline = time.monotonic() + 20
-        while "waiting for" not in log.read_text() and time.monotonic() < deadline:
+        while "waiting for" not in daemon.log and time.monotonic() < deadline:
             time.sleep(0.1)
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(10) == 0
-    return log.read_text().splitlines()
+    finally:
+        status = daemon.stop()
+    assert status == 0
+    return daemon.log.splitlines()
 
 
 def test_priorities_when_stderr_is_the_journal(tmp_path):
