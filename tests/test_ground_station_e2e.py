@@ -183,11 +183,12 @@ def test_message_intervals_take_effect(start_daemon, device, gcs, tmp_path):
     start(start_daemon, tmp_path, device, port)
     until_flowing(conn, device)
     with Streamer(device, rate=50.0):
-        assert command(conn, SET_INTERVAL, ATTITUDE, 1_000_000).result == ACCEPTED
+        # 2 Hz over 2 s: four expected, as many as 1 Hz over 4 s, in half the time.
+        assert command(conn, SET_INTERVAL, ATTITUDE, 500_000).result == ACCEPTED
         interval = wait_for(conn, "MESSAGE_INTERVAL", 5.0, lambda m: m.message_id == ATTITUDE)
-        assert interval.interval_us == 1_000_000
+        assert interval.interval_us == 500_000
         drain(conn, 0.5)
-        assert 2 <= count(conn, "ATTITUDE", 4.0) <= 6  # 1 Hz over 4 s
+        assert 2 <= count(conn, "ATTITUDE", 2.0) <= 6
 
         assert command(conn, SET_INTERVAL, ATTITUDE, -1).result == ACCEPTED
         drain(conn, 0.5)
@@ -205,10 +206,10 @@ def test_message_intervals_take_effect(start_daemon, device, gcs, tmp_path):
         drain(conn, 0.5)
         assert count(conn, "ATTITUDE", 2.0) >= 20
 
-        # The legacy request, as MAVProxy sends it: EXTRA1 (ATTITUDE) at 1 Hz.
-        conn.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_EXTRA1, 1, 1)
+        # The legacy request, as MAVProxy sends it: EXTRA1 (ATTITUDE) at 2 Hz.
+        conn.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_EXTRA1, 2, 1)
         drain(conn, 0.5)
-        assert 2 <= count(conn, "ATTITUDE", 4.0) <= 6
+        assert 2 <= count(conn, "ATTITUDE", 2.0) <= 6
 
         # Never: HEARTBEAT off; a message we do not send.
         hb = mavlink.MAVLINK_MSG_ID_HEARTBEAT
