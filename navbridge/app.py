@@ -12,6 +12,11 @@ no fixed tick: each sans-I/O part says when it next has something to do, and the
 sleeps until the earliest of those deadlines. What can bring a deadline forward wakes it: the
 serial port opening or closing, a command or parameter from a ground station, an MQTT command.
 An idle daemon wakes about once a second (the heartbeat), with the rest riding on that wake.
+
+Every part returns one Output (core/output.py), applied in one place (``Bridge._apply``). The
+observers (health: the journal and STATUS=; MQTT; the metrics) are given the Bridge only as a
+StateSource: they read its snapshot (core/state.py) and are told the core's events, and reach
+into nothing else.
 """
 
 from __future__ import annotations
@@ -25,43 +30,52 @@ import signal
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import TYPE_CHECKING, TypeVar
 
 from navbridge.adapters.notify import Notifier
 from navbridge.adapters.serial import SerialLink
 from navbridge.adapters.signing_files import SigningService
 from navbridge.adapters.udp import Address, UdpEndpoint
-from navbridge.config import Config
+from navbridge.config import Config, core_settings
+from navbridge.core.output import Output, Part
+from navbridge.core.state import (
+    DecoderCounts,
+    EndpointState,
+    LinkState,
+    MavlinkCounts,
+    Observer,
+    Snapshot,
+    StateTracker,
+)
 from navbridge.health import Health
 from navbridge.mavlink.authority import Authority
 from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.endpoint_limits import EndpointCaps, endpoint_caps
-from navbridge.mavlink.magcal import MagCalMachine, MagCalOutput
+from navbridge.mavlink.magcal import MagCalMachine
 from navbridge.mavlink.packer import Packer, datagrams
 from navbridge.mavlink.params import bridge_params
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
 from navbridge.mavlink.signing import SignedParser
 from navbridge.mavlink.streams import StreamControl
 from navbridge.mavlink.translate import Translator
-from navbridge.nav.baud import BaudHunter, WrongBaudDetector
+from navbridge.nav.baud import BaudHunter, LineNote, WrongBaudDetector
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalStatus, NavFrame
 
 if TYPE_CHECKING:
     from navbridge.adapters.metrics import MetricsServer
+    from navbridge.capture.recording import Recording
+    from navbridge.capture.replay import ReplaySource
     from navbridge.mqtt.service import MqttService
     from navbridge.sim.serve import SimulatorOptions
-    from navbridge.tools.attach import RunTools
 
 log = logging.getLogger("navbridge")
 
 T = TypeVar("T")
 
-# The pace at which a replay (tools/replay.py) ticks the bridge on the capture's clock, which
-# the scheduler's real-time sleeps cannot follow at other speeds.
-TICK_INTERVAL = 0.05
 # How often the state is looked at: STATUS= when it changed, a log line per change of state.
 HEALTH_INTERVAL = 1.0
 # ... or up to this much sooner, so that it rides on a wake-up that comes for other work (the
@@ -94,20 +108,26 @@ class Bridge:
         config: Config,
         clock: Callable[[], float] = time.monotonic,
         wall_clock: Callable[[], float] = time.time,
+        source: ReplaySource | None = None,
     ) -> None:
+        """``source``: a replayed capture as the bytes from the device, in the serial port's
+        place (capture/replay.py); the Bridge then runs on the capture's clocks."""
+        if source is not None:
+            clock, wall_clock = source.clock, source.wall_clock
         self.config = config
         self.clock = clock
         self.wall_clock = wall_clock
         mav = config.mavlink
         self.system_id = mav.system_id
         self.component_id = mav.effective_component_id
+        # The core is built from plain values; the configuration's models stop here.
+        settings = core_settings(config)
         self.decoder = FrameDecoder()
-        self.translator = Translator(mav, config.device, boot_time=clock())
-        self.magcal = MagCalMachine(config.magcal)
-        gps_input = mav.gps_input.enabled
+        self.translator = Translator(settings.translator, boot_time=clock())
+        self.magcal = MagCalMachine(settings.magcal)
         identity = self.translator.identity
-        self.params = bridge_params(self.translator, self.magcal, identity, gps_input)
-        self.streams = StreamControl(self.translator, lambda: self.decoder.stats, gps_input)
+        self.params = bridge_params(self.translator, self.magcal, identity)
+        self.streams = StreamControl(self.translator, lambda: self.decoder.stats)
         self.authority = Authority(mav.command_sources, signed_only=mav.signing)
         self.commands = CommandHandler(
             self.system_id,
@@ -136,20 +156,26 @@ class Bridge:
             if config.serial.baud == "auto"
             else WrongBaudDetector(config.serial.start_baud)
         )
-        self.serial = SerialLink(
-            config.serial.port,
-            self.line.baud,
-            on_data=self.on_serial_data,
-            on_connected=self._on_connected,
-            reconnect_interval=config.serial.reconnect_interval,
-        )
+        self.serial: SerialLink | ReplaySource
+        if source is None:
+            self.serial = SerialLink(
+                config.serial.port,
+                self.line.baud,
+                on_data=self.on_serial_data,
+                on_connected=self._on_connected,
+                reconnect_interval=config.serial.reconnect_interval,
+            )
+        else:
+            source.on_data = self.on_serial_data
+            source.on_tick = self.tick  # on the capture's time line, which the scheduler's
+            self.serial = source  # real-time sleeps do not follow
         self.endpoints = [
             UdpEndpoint(ep, self.on_datagram, clock, mav.peer_timeout, mav.max_peers)
             for ep in mav.parsed_endpoints()
         ]
         self._parsers = {id(ep): _parser() for ep in self.endpoints}
         # Endpoints with caps ([[mavlink.endpoint_limits]]) apart, so the others pay nothing.
-        caps = endpoint_caps(mav)
+        caps = endpoint_caps(settings.caps)
         self._uncapped = [ep for ep in self.endpoints if ep.endpoint not in caps]
         self._capped: list[tuple[UdpEndpoint, EndpointCaps]] = [
             (ep, caps[ep.endpoint]) for ep in self.endpoints if ep.endpoint in caps
@@ -164,13 +190,23 @@ class Bridge:
         self.sinks: list[Callable[[bytes, MAVLinkMessage], None]] = []
         # Extra consumers of the serial bytes as they arrive (the capture recorder).
         self.serial_taps: list[Callable[[bytes], None]] = []
+        # Those told of the core's events (core/state.py), each of which reads the snapshot.
+        self.health = Health(self)
+        self.observers: list[Observer] = [self.health]
         # MQTT when configured (navbridge/mqtt/): fed from on_serial_data, run in run().
         self.mqtt: MqttService | None = None
         if config.mqtt.url:
             from navbridge.mqtt.service import MqttService
 
-            self.mqtt = MqttService(self)
-        self.health = Health(self)
+            self.mqtt = MqttService(
+                config.mqtt, self, self.calibrate, clock=clock, wall_clock=wall_clock
+            )
+            self.observers.append(self.mqtt)
+        # The parts with periodic work, as the scheduler ticks them (signing's saves its
+        # timestamp: not sans-I/O, but the same shape).
+        self.parts: list[Part] = [self.translator, self.magcal, self.line]
+        if self.signing is not None:
+            self.parts.append(self.signing)
         # The scheduler's sleep (run()): the future it awaits, its timer and that timer's deadline.
         self._waiter: asyncio.Future[None] | None = None
         self._timer: asyncio.TimerHandle | None = None
@@ -200,7 +236,7 @@ class Bridge:
                 if mqtt is not None:  # after MAVLink: MQTT never delays it
                     self.send(pending)
                     pending = []
-                    mqtt.on_frame(frame, now, unix_now)
+                    mqtt.on_frame(frame, now, unix_now, self.translator.position_valid)
             elif isinstance(frame, MagCalStatus):
                 if pending:
                     self.send(pending)
@@ -249,55 +285,99 @@ class Bridge:
         self.pack_errors += 1
         log.error("cannot pack %s: %s", msg.get_type(), exc)
 
-    def apply_magcal(self, out: MagCalOutput) -> None:
-        """Send a calibration output: its messages to every endpoint, its 0xCC to the device."""
+    def calibrate(self, command: int, params: list[float], source: str) -> int:
+        """A MAG_CAL command from elsewhere than MAVLink (MQTT): its MAV_RESULT, its output
+        applied."""
+        result, out = self.magcal.command(command, params, self.clock(), source)
         self._apply(out)
         self._reschedule()  # a calibration started or ended: its polls are due, or no longer
+        return result
 
-    def _apply(self, out: MagCalOutput) -> None:
-        # The device first: a report that says "autosaved" follows the 0x03 that saved it.
+    def _apply(self, out: Output) -> bool:
+        """Every part's output, one way: the device first (a report that says "autosaved"
+        follows the 0x03 that saved it), then the observers (the journal is never behind the
+        ground stations), then the messages. Whether every 0xCC was written."""
+        written = True
         for action in out.device:
-            self.serial.write(encode_magcal_command(action))
-        self._log_magcal()
+            written = self.serial.write(encode_magcal_command(action)) and written
+        for event in out.events:
+            if isinstance(event, LineNote):
+                level = logging.WARNING if event.warning else logging.INFO
+                log.log(level, "%s: %s", self.serial.port, event.message)
+                continue
+            for observer in self.observers:
+                observer.on_event(event)
         self.send(out.messages)
-
-    def _log_magcal(self) -> None:
-        # On the event, before the ground stations hear of it: the journal is never behind.
-        change = self.health.magcal_change()
-        if change is not None:
-            log.log(*change)
+        return written
 
     def tick(self) -> None:
         """The periodic work due now; any moment will do (each part sends nothing early)."""
         now = self.clock()
-        self.send(
-            self.translator.tick(now, self.wall_clock(), self.serial.connected, self.decoder.stats)
-        )
-        self._apply(self.magcal.tick(now))
-        self._watch_line(now)
-        if self.signing is not None:
-            self.signing.tick(now, self.wall_clock())
+        unix_now = self.wall_clock()
+        connected = self.serial.connected
+        stats = self.decoder.stats
+        for part in self.parts:
+            self._apply(part.tick(now, unix_now, connected, stats))
+        self._set_baud()
 
     def next_due(self, now: float) -> float | None:
         """When :meth:`tick` next has something to do: the earliest of its parts' deadlines,
         as of their latest tick; None when none has any (nothing until an event)."""
         due = math.inf
-        for part in (
-            self.translator.next_due(now),
-            self.magcal.next_deadline(),
-            self.line.next_due(now, self.decoder.stats, self.serial.connected),
-            None if self.signing is None else self.signing.next_due(),
-        ):
-            if part is not None and part < due:
-                due = part
+        for part in self.parts:
+            when = part.next_due(now)
+            if when is not None and when < due:
+                due = when
         return None if due == math.inf else due
 
-    def _watch_line(self, now: float) -> None:
-        note = self.line.tick(now, self.decoder.stats, self.serial.connected)
-        if note is not None:
-            level = logging.WARNING if note.warning else logging.INFO
-            log.log(level, "%s: %s", self.serial.port, note.message)
-        # A replayed capture (tools/replay.py) stands in for the port and has no rate to set.
+    def snapshot(self) -> Snapshot:
+        """The state as of now (core/state.py): what every observer reads."""
+        st = self.decoder.stats
+        cs = self.commands.stats
+        inbound = self.inbound
+        return Snapshot(
+            now=self.clock(),
+            link=LinkState(self.serial.port, self.serial.baud, self.serial.connected),
+            device=self.translator.state(),
+            decoder=DecoderCounts(
+                bytes_received=st.bytes_received,
+                bytes_skipped=st.bytes_skipped,
+                frames_decoded=st.frames_decoded,
+                frames=MappingProxyType(dict(st.frames)),
+                frames_dropped=st.frames_dropped,
+                bad_checksum=st.bad_checksum,
+                bad_length=st.bad_length,
+                unknown_id=st.unknown_id,
+                odd_length=st.odd_length,
+            ),
+            mavlink=MavlinkCounts(
+                sent=MappingProxyType(dict(self.messages_out)),
+                pack_errors=self.pack_errors,
+                datagrams_in=inbound.datagrams,
+                messages_in=inbound.messages,
+                bad_in=inbound.bad,
+                commands=cs.commands,
+                unsupported=cs.unsupported,
+                not_for_us=cs.not_for_us,
+                denied=cs.denied,
+                requests_dropped=self.requests.stats.dropped,
+            ),
+            endpoints=tuple(
+                EndpointState(
+                    str(ep.endpoint),
+                    ep.datagrams_out,
+                    ep.send_errors,
+                    len(ep.peers()),
+                    ep.peers_dropped,
+                )
+                for ep in self.endpoints
+            ),
+            calibration=self.magcal.snapshot(),
+            mqtt=None if self.mqtt is None else self.mqtt.counts(),
+        )
+
+    def _set_baud(self) -> None:
+        # A replayed capture (capture/replay.py) stands in for the port and has no rate to set.
         set_baud = getattr(self.serial, "set_baud", None)
         if self.line.baud != self.serial.baud and set_baud is not None:
             set_baud(self.line.baud)
@@ -347,12 +427,8 @@ class Bridge:
             # A rate (REQUEST_DATA_STREAM too, which has no answer), a timeout or a calibration
             # may have changed: the deadlines with them.
             self._reschedule()
-            self._log_magcal()
-            if answer is None:
-                continue
-            for action in answer.device:
-                self.serial.write(encode_magcal_command(action))
-            self.send(answer.messages)
+            if answer is not None:
+                self._apply(answer)
 
     # -- running ------------------------------------------------------------------------------
 
@@ -424,10 +500,10 @@ class Bridge:
 
     def status_text(self) -> str:
         """The live state in a few words, for systemd's STATUS= and the periodic summary."""
-        return self.health.status_text()
+        return self.health.status_text(self.snapshot())
 
     def summary_line(self) -> str:
-        return self.health.summary_line(self.clock())
+        return self.health.summary_line(self.snapshot())
 
     async def _watchdog(self, notifier: Notifier, interval: float) -> None:
         """WATCHDOG=1 every ``interval`` (half of WatchdogSec), on a drift-free schedule.
@@ -489,9 +565,7 @@ class Bridge:
         out = self.magcal.stop()
         if not out.device:
             return False
-        written = all(self.serial.write(encode_magcal_command(a)) for a in out.device)
-        self._log_magcal()
-        self.send(out.messages)
+        written = self._apply(out)
         if not written:
             log.warning(
                 "%s: not open: the compass calibration under way cannot be cancelled",
@@ -507,11 +581,13 @@ class _Housekeeping:
     def __init__(self, bridge: Bridge, notifier: Notifier, now: float) -> None:
         self.bridge = bridge
         self.notifier = notifier
-        self.last_status = bridge.status_text()
+        snapshot = bridge.snapshot()
+        self.last_status = bridge.health.status_text(snapshot)
         self.last_summary = now
         self.due = now + HEALTH_INTERVAL
-        bridge.health.start(now)
-        bridge.health.changes()  # the state to compare with; startup is logged elsewhere
+        bridge.health.start(snapshot)
+        self.tracker = StateTracker()
+        self.tracker.update(snapshot)  # the state to compare with; startup is logged elsewhere
 
     def run(self, now: float) -> None:
         if now < self.due - HEALTH_EARLY:
@@ -519,15 +595,15 @@ class _Housekeeping:
         # From now, not from the slot: it follows the wake-ups it rides on.
         self.due = now + HEALTH_INTERVAL
         bridge = self.bridge
-        for level, line in bridge.health.changes():
-            log.log(level, "%s", line)
-        status = bridge.status_text()
+        snapshot = bridge.snapshot()
+        bridge._apply(Output(events=self.tracker.update(snapshot)))
+        status = bridge.health.status_text(snapshot)
         if status != self.last_status:
             self.notifier.status(status)
             self.last_status = status
         summary_interval = bridge.config.summary_interval
         if summary_interval and now - self.last_summary >= summary_interval:
-            log.info("%s", bridge.summary_line())
+            log.info("%s", bridge.health.summary_line(snapshot))
             self.last_summary = now
 
 
@@ -578,7 +654,7 @@ async def open_metrics(bridge: Bridge) -> MetricsServer | None:
     # Imported here: prometheus_client is loaded only by those who asked for metrics.
     from navbridge.adapters.metrics import MetricsServer, registry_for
 
-    server = MetricsServer(listen, registry_for(bridge))
+    server = MetricsServer(listen, registry_for(bridge))  # the snapshot, not the bridge
     try:
         await server.open()
     except OSError as exc:
@@ -589,15 +665,18 @@ async def open_metrics(bridge: Bridge) -> MetricsServer | None:
 
 
 async def run_daemon(
-    config: Config, simulate: SimulatorOptions | None = None, tools: RunTools | None = None
+    config: Config,
+    simulate: SimulatorOptions | None = None,
+    recording: Recording | None = None,
+    replay: ReplaySource | None = None,
 ) -> int:
     """The whole daemon until SIGTERM/SIGINT; returns the exit status: 0, or 128 + the
     signal when a second one cut the stop short. SIGHUP reloads (:func:`_reload`).
 
     ``simulate``: options for a built-in simulated device (navbridge.sim.serve), which then
-    takes the place of the serial port, on a real pseudo-terminal. ``tools``: a recorder, a
-    tlog or a replayed capture as the serial source (navbridge.tools.attach); a replay stops
-    the daemon when the capture ends.
+    takes the place of the serial port, on a real pseudo-terminal. ``recording``: the capture
+    and tlog to write (navbridge.capture.recording). ``replay``: a capture as the serial source
+    (navbridge.capture.replay), which stops the daemon when it ends.
     """
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
@@ -621,7 +700,7 @@ async def run_daemon(
             log.info("SIGHUP: stopping: nothing is reloaded")
             return  # the files are being closed, none are to be opened
         notifier.notify("RELOADING=1")
-        _reload(tools)
+        _reload(recording)
         notifier.ready(bridge.status_text())
 
     notifier = Notifier()
@@ -638,7 +717,11 @@ async def run_daemon(
         )
         log.info("simulated NAV device on %s", port)
 
-    bridge = tools.bridge(config, stop) if tools is not None else Bridge(config)
+    if replay is not None:
+        replay.on_end = stop.set
+    bridge = Bridge(config, source=replay)
+    if recording is not None:
+        recording.attach(bridge)
     _on_signal(loop, signal.SIGHUP, on_hangup)
     metrics: MetricsServer | None = None
     try:
@@ -674,8 +757,8 @@ async def run_daemon(
         if metrics is not None:
             metrics.close()
         bridge.close()
-        if tools is not None:
-            tools.close()
+        if recording is not None:
+            recording.close()
         notifier.close()
         if sim_task is not None:
             sim_task.cancel()
@@ -704,9 +787,9 @@ def _on_signal(
     signal.signal(sig, handler)
 
 
-def _reload(tools: RunTools | None) -> None:
+def _reload(recording: Recording | None) -> None:
     """SIGHUP (``systemctl reload``): what can change without a stop, which is the recording
     files; the configuration is read at start only."""
-    reopened = tools.reopen() if tools is not None else False
+    reopened = recording.reopen() if recording is not None else False
     what = "new recording files" if reopened else "nothing to reload (no [record])"
     log.info("SIGHUP: %s; a changed configuration needs a restart", what)

@@ -13,12 +13,12 @@ import termios
 import time
 
 import pytest
-from helpers import REPO, Daemon, Streamer, until_flowing, wait_for
+from helpers import REPO, Daemon, Streamer, until_flowing, wait_for, write_config
 
+from navbridge.capture.navcap import HEADER_SIZE
+from navbridge.clients.magcal_options import EXIT_CANCELLED
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalAction
-from navbridge.tools.capture import HEADER_SIZE
-from navbridge.tools.magcal import EXIT_CANCELLED
 
 START, CANCEL = 42424, 42426  # MAV_CMD_DO_{START,CANCEL}_MAG_CAL
 START_FRAME = encode_magcal_command(MagCalAction.START)
@@ -30,8 +30,7 @@ assert encode_magcal_command(MagCalAction.CANCEL) == CANCEL_FRAME
 @pytest.fixture
 def config(tmp_path):
     # A device that never answers a poll does not end the calibration before the test acts.
-    path = tmp_path / "navbridge.toml"
-    path.write_text("[magcal]\ntimeout = 60\n")  # the longest there is
+    path = write_config(tmp_path, "[magcal]\ntimeout = 60\n")  # the longest there is
     return path
 
 

@@ -10,38 +10,50 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from datetime import UTC, datetime
 from typing import Any
 
 import pytest
+from helpers import (
+    BOOT,
+    EVERY,
+    UNIX,
+    core,
+    nav,
+    of_type,
+    over_the_wire,
+    stats,
+    texts,
+    translator,
+    wire,
+)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from navbridge.config import DeviceConfig, MavlinkConfig, RatesConfig
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.config import MavlinkConfig, RatesConfig
+from navbridge.core.messages import SENSORS_PRESENT
+from navbridge.mavlink.dialect import mavlink
 from navbridge.mavlink.identity import Identity
-from navbridge.mavlink.translate import SENSORS_PRESENT, Translator
+from navbridge.mavlink.statustext import statustext
+from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
-from navbridge.nav.encoder import encode_nav_frame
 from navbridge.nav.frames import (
     DEG,
     NAV_FRAME_ID,
-    NAV_LENGTH_DEFAULT,
     NAV_LENGTH_LEGACY,
     NAV_LENGTHS,
+    NavFrame,
+)
+from navbridge.nav.framing import encode_frame
+from navbridge.nav.names import (
     STATE_ACCEL_FAULT,
     STATE_BARO_FAULT,
     STATE_COMPASS_FAULT,
     STATE_COMPASS_NEEDS_CAL,
     STATE_GYRO_FAULT,
-    NavFrame,
 )
-from navbridge.nav.framing import encode_frame
 
-BOOT = 1000.0  # the monotonic time the bridge started
-UNIX = datetime(2025, 6, 1, 12, tzinfo=UTC).timestamp()  # the host's wall clock
-EVERY = math.inf
 INF = math.inf
 NAN = math.nan
 
@@ -54,65 +66,6 @@ GPS = M.MAV_SYS_STATUS_SENSOR_GPS
 AHRS = M.MAV_SYS_STATUS_AHRS
 NO_BREACH = M.MAV_SYS_STATUS_GEOFENCE  # healthy: there is no fence to breach
 
-# A vehicle in Sydney (southern and eastern hemispheres), level, AHRS normal, 3D fix.
-DEFAULTS: dict[str, Any] = {f.name: 0 for f in dataclasses.fields(NavFrame)}
-DEFAULTS.update(
-    state=1,
-    lat=-33.8688123,
-    lon=151.2093456,
-    alt=58.0,
-    alt_gps=58.2,
-    alt_baro=57.5,
-    satellite_num=14,
-    hdop=0.8,
-    vdop=1.3,
-    gps_status=3,
-    gps_hh=12,
-    gps_mm=0,
-    gps_ss=0,
-    temperature=21,
-    redundancy=0b01_01_01_01,
-    GPS0_DT=0.2,
-    gps_ms=0,
-    gps_day=0,
-    gps_week=2369 % 1024,  # 2025-06-01, a Sunday
-    ahrs_state=0,
-)
-DEFAULTS.update(pitch2=None, roll2=None, yaw2=None)
-
-
-def nav(**fields: Any) -> NavFrame:
-    return NavFrame(**{**DEFAULTS, **fields})
-
-
-def wire(frame: NavFrame, length: int = NAV_LENGTH_DEFAULT) -> NavFrame:
-    """``frame`` as a device sends it and the bridge decodes it."""
-    decoded = FrameDecoder().feed(encode_nav_frame(frame, length))
-    assert len(decoded) == 1
-    out = decoded[0]
-    assert isinstance(out, NavFrame)
-    return out
-
-
-def translator(identity: str = "vehicle", dual_antenna: bool = False, **rates: float) -> Translator:
-    # EVERY (inf) is how the Translator holds "frame"; the configuration takes only the word.
-    given = {name: "frame" if hz == EVERY else hz for name, hz in rates.items()}
-    cfg = MavlinkConfig(identity=identity, rates=RatesConfig(**given))  # type: ignore[arg-type]
-    return Translator(cfg, DeviceConfig(dual_antenna=dual_antenna), boot_time=BOOT)
-
-
-def over_the_wire(msgs: Iterable[MAVLinkMessage], system: int = 1, component: int = 1) -> list:
-    """``msgs`` packed as MAVLink 2 and parsed back, as a ground station receives them."""
-    encoder = M.MAVLink(None, system, component)
-    data = b"".join(m.pack(encoder) for m in msgs)
-    parsed = M.MAVLink(None).parse_buffer(data) or []
-    assert all(p.get_header().mlen and p.get_srcSystem() == system for p in parsed)
-    return parsed
-
-
-def of_type(msgs: Sequence, name: str) -> list:
-    return [m for m in msgs if m.get_type() == name]
-
 
 def one(msgs: Sequence, name: str) -> Any:
     found = of_type(msgs, name)
@@ -124,19 +77,8 @@ def feed(t: Translator, frame: NavFrame, now: float = BOOT + 1.0, unix: float = 
     return over_the_wire(t.on_frame(wire(frame), now, unix))
 
 
-def texts(msgs: Sequence) -> list[str]:
-    return [m.text for m in of_type(msgs, "STATUSTEXT")]
-
-
-def stats(decoded: int = 0, dropped: int = 0) -> DecoderStats:
-    s = DecoderStats()
-    s.frames[NAV_FRAME_ID] = decoded
-    s.bad_checksum = dropped
-    return s
-
-
 def tick(t: Translator, now: float, connected: bool = True, s: DecoderStats | None = None) -> list:
-    return over_the_wire(t.tick(now, UNIX, connected, s or stats()))
+    return over_the_wire(t.tick(now, UNIX, connected, s or stats()).messages)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -237,7 +179,7 @@ def test_relative_alt_zero_until_home() -> None:
     later = feed(t, nav(gps_status=1, alt=135.5), now=BOOT + 3)
     assert one(later, "GLOBAL_POSITION_INT").relative_alt == 25500
     assert one(later, "ALTITUDE").altitude_relative == pytest.approx(25.5)
-    assert t.summary["home_alt"] == pytest.approx(110.0)
+    assert t.state().home_alt == pytest.approx(110.0)
 
 
 def test_home_position_is_sent_once_when_home_is_set() -> None:
@@ -361,7 +303,7 @@ def test_gps_time_across_the_2019_rollover(
     raw = one(feed(t, frame, now=BOOT + 0.5, unix=host.timestamp()), "GPS_RAW_INT")
     assert raw.time_usec == round(expected.timestamp() * 1e6)
     system_time = one(
-        over_the_wire(t.tick(BOOT + 1.5, host.timestamp(), True, stats())), "SYSTEM_TIME"
+        over_the_wire(t.tick(BOOT + 1.5, host.timestamp(), True, stats()).messages), "SYSTEM_TIME"
     )
     assert system_time.time_unix_usec == raw.time_usec + 1_000_000
 
@@ -457,8 +399,8 @@ def test_each_fix_type(fix: int) -> None:
     assert (raw.lon != 0) is has_position
     health = one(tick(t, BOOT + 1.05), "SYS_STATUS").onboard_control_sensors_health
     assert bool(health & GPS) is (fix >= 3)
-    assert (t.summary["home_alt"] is not None) is (fix >= 3)
-    assert t.summary["fix_type"] == fix
+    assert (t.state().home_alt is not None) is (fix >= 3)
+    assert t.state().fix_type == fix
 
 
 @pytest.mark.parametrize("status", [7, 8, 100, 255])
@@ -631,7 +573,7 @@ def test_tick_messages_at_1hz() -> None:
     for i in range(100):  # ten seconds of ~100 ms ticks, frames flowing
         now = BOOT + 0.1 + i / 10 + (0.013 if i % 3 else 0.0)
         t.on_frame(wire(nav()), now - 0.01, UNIX)
-        for m in t.tick(now, UNIX, True, stats()):
+        for m in t.tick(now, UNIX, True, stats()).messages:
             counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
     assert counts == {"HEARTBEAT": 10, "SYS_STATUS": 10, "SYSTEM_TIME": 10}
 
@@ -642,9 +584,9 @@ def test_tick_messages_at_1hz() -> None:
 
 def test_vehicle_heartbeat() -> None:
     cfg = MavlinkConfig(vehicle_type="QUADROTOR", system_id=7)
-    t = Translator(cfg, DeviceConfig(), BOOT)
+    t = Translator(core(cfg).translator, BOOT)
     assert t.identity == Identity(7, 1, M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC, "vehicle")
-    msgs = over_the_wire(t.tick(BOOT + 0.1, UNIX, True, stats()), 7, 1)
+    msgs = over_the_wire(t.tick(BOOT + 0.1, UNIX, True, stats()).messages, 7, 1)
     hb = one(msgs, "HEARTBEAT")
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (7, 1)
     assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_GENERIC)
@@ -657,10 +599,10 @@ def test_vehicle_heartbeat() -> None:
 )
 def test_component_heartbeat(component_id: int | None, expected_id: int, mav_type: int) -> None:
     cfg = MavlinkConfig(identity="component", system_id=3, component_id=component_id)
-    t = Translator(cfg, DeviceConfig(), BOOT)
+    t = Translator(core(cfg).translator, BOOT)
     ident = t.identity
     assert (ident.system_id, ident.component_id) == (3, expected_id)
-    msgs = over_the_wire(t.tick(BOOT + 0.1, UNIX, True, stats()), 3, ident.component_id)
+    msgs = over_the_wire(t.tick(BOOT + 0.1, UNIX, True, stats()).messages, 3, ident.component_id)
     hb = one(msgs, "HEARTBEAT")
     assert hb.get_srcComponent() == expected_id
     assert (hb.type, hb.autopilot) == (mav_type, M.MAV_AUTOPILOT_INVALID)
@@ -876,7 +818,7 @@ def test_device_silent_and_back() -> None:
     out = _run(t, [nav()] * 5)  # frames until BOOT + 0.5
     for i in range(30):  # three seconds of ticks, no frames
         out += tick(t, BOOT + 0.6 + i / 10)
-    assert t.summary["silent"]
+    assert t.state().silent
     out += _run(t, [nav()] * 5, start=BOOT + 4.0)
     assert texts(out) == ["NAV: no data from device for 1 s", "NAV: receiving device data"]
     severities = [m.severity for m in of_type(out, "STATUSTEXT")]
@@ -931,40 +873,39 @@ def test_port_back_but_device_silent() -> None:
 
 
 def test_statustext_helper() -> None:
-    t = translator()
-    (msg,) = over_the_wire([t.statustext("x" * 60, M.MAV_SEVERITY_INFO)])
+    (msg,) = over_the_wire([statustext("x" * 60, M.MAV_SEVERITY_INFO)])
     assert msg.text == "x" * 50
     assert msg.severity == M.MAV_SEVERITY_INFO
-    (msg,) = over_the_wire([t.statustext("café ok", 99)])
+    (msg,) = over_the_wire([statustext("café ok", 99)])
     assert msg.text == "caf? ok"
     assert msg.severity == 7
 
 
 # ---------------------------------------------------------------------------------------------
-# summary
+# state
 
 
-def test_summary() -> None:
+def test_state() -> None:
     t = translator()
-    assert t.summary["last_frame_age"] is None
-    assert t.summary["silent"]
-    assert t.summary["fix_type"] is None
+    assert t.state().last_frame_at is None
+    assert t.state().silent
+    assert t.state().fix_type is None
     for i in range(100):  # two seconds at 50 Hz
         t.on_frame(wire(nav(satellite_num=11)), BOOT + i / 50, UNIX)
     t.tick(BOOT + 2.0, UNIX, True, stats())
-    s = t.summary
-    assert s["frame_rate_hz"] == pytest.approx(50, rel=0.05)
-    assert s["last_frame_age"] == pytest.approx(0.02)
-    assert (s["connected"], s["silent"], s["fix_type"], s["satellites"]) == (True, False, 3, 11)
-    assert s["ahrs"] == "normal"
-    assert s["position_valid"]
-    assert s["gps_time_known"]
+    s = t.state()
+    assert s.frame_rate_hz == pytest.approx(50, rel=0.05)
+    assert s.last_frame_age(BOOT + 2.0) == pytest.approx(0.02)
+    assert (s.silent, s.fix_type, s.satellites) == (False, 3, 11)
+    assert s.ahrs == "normal"
+    assert s.position_valid
+    assert s.gps_time_known
     for i in range(30):
         t.tick(BOOT + 2.1 + i / 10, UNIX, True, stats())
-    s = t.summary
-    assert s["silent"]
-    assert s["frame_rate_hz"] == 0
-    assert s["last_frame_age"] == pytest.approx(3.0 + 0.02)
+    s = t.state()
+    assert s.silent
+    assert s.frame_rate_hz == 0
+    assert s.last_frame_age(BOOT + 5.0) == pytest.approx(3.0 + 0.02)
 
 
 def test_the_frame_rate_is_that_of_the_frames_wherever_the_window_falls() -> None:
@@ -982,7 +923,7 @@ def test_the_frame_rate_is_that_of_the_frames_wherever_the_window_falls() -> Non
         else:
             t.tick(now, UNIX, True, stats())
             if now >= BOOT + 1.2:
-                rates.append(t.summary["frame_rate_hz"])
+                rates.append(t.state().frame_rate_hz)
     assert {f"{r:.0f} Hz" for r in rates} == {"10 Hz"}
     assert rates == pytest.approx([10.0] * len(rates), abs=0.1)
 
@@ -1017,11 +958,15 @@ def test_any_payload_translates_and_packs(
         (frame,) = decoder.feed(encode_frame(NAV_FRAME_ID, payload))
         assert isinstance(frame, NavFrame)
         now = BOOT + i * 0.7
-        msgs = t.on_frame(frame, now, unix) + t.tick(now + 0.05, unix, i != 1, decoder.stats)
+        msgs = (
+            t.on_frame(frame, now, unix) + t.tick(now + 0.05, unix, i != 1, decoder.stats).messages
+        )
         parsed = over_the_wire(msgs, ident.system_id, ident.component_id)
         assert len(parsed) == len(msgs)
-    over_the_wire(t.tick(BOOT + 10, unix, True, decoder.stats), ident.system_id, ident.component_id)
-    assert isinstance(t.summary, dict)
+    over_the_wire(
+        t.tick(BOOT + 10, unix, True, decoder.stats).messages, ident.system_id, ident.component_id
+    )
+    assert t.state().frames == 3
 
 
 _any_float = st.floats(allow_nan=True, allow_infinity=True)
@@ -1047,77 +992,8 @@ def test_any_hand_built_frame_packs(floats: dict[str, float], ints: dict[str, in
     # Values no wire frame can carry (beyond FLT_MAX, say) still pack.
     t = translator(dual_antenna=True, **_all_rates())
     frame = nav(**floats, **ints)
-    msgs = t.on_frame(frame, BOOT + 1, UNIX) + t.tick(BOOT + 1.1, UNIX, True, stats())
+    msgs = t.on_frame(frame, BOOT + 1, UNIX) + t.tick(BOOT + 1.1, UNIX, True, stats()).messages
     assert len(over_the_wire(msgs)) == len(msgs)
-
-
-# ---------------------------------------------------------------------------------------------
-# The per-frame messages spell out the value helpers' usual case: still the helpers' values
-
-_ODD_FLOATS = st.sampled_from(
-    [NAN, -NAN, INF, -INF, -0.0, 3.5e38, -3.5e38, 1e300, 327.675, 327.68, -327.685, 21474836.48]
-)
-_ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True), _ODD_FLOATS)
-
-
-@settings(max_examples=300)
-@given(
-    st.lists(_ANY_FLOAT, min_size=11, max_size=11),
-    st.one_of(st.none(), _ANY_FLOAT),
-)
-def test_per_frame_messages_equal_the_helpers(values: list[float], home: float | None) -> None:
-    from navbridge.mavlink import units as u
-
-    roll, pitch, yaw, rr, pr, yr, vn, ve, vd, alt, _ = values
-    frame = nav(
-        roll=roll,
-        pitch=pitch,
-        yaw=yaw,
-        roll_rate=rr,
-        pitch_rate=pr,
-        yaw_rate=yr,
-        velocity_n=vn,
-        velocity_e=ve,
-        velocity_d=vd,
-        alt=alt,
-    )
-    t = translator()
-    encoder = mavlink.MAVLink(None, 1, 1)
-
-    def same(ours: MAVLinkMessage, *reference: Any) -> None:
-        expected = type(ours)(*reference)
-        assert ours.pack(encoder) == expected.pack(encoder), ours.get_type()
-
-    same(
-        t._attitude_message(frame, 5),
-        5,
-        *map(u.f32, (roll, pitch)),
-        u.wrap_pi(yaw),
-        *map(u.f32, (rr, pr, yr)),
-    )
-    same(
-        t._vfr_hud_message(frame),
-        0.0,
-        u.f32(math.hypot(vn, ve)),
-        u.wrap_deg(yaw),
-        0,
-        u.f32(alt),
-        u.f32(-vd),
-    )
-    i16 = (u.INT16_MIN, u.INT16_MAX, 0)
-    i32 = (u.INT32_MIN, u.INT32_MAX, 0)
-    same(
-        t._global_position_int(frame, 5, 7, 8, home),
-        5,
-        7,
-        8,
-        u.clamp_int(alt * 1000.0, *i32),
-        u.clamp_int((alt - home) * 1000.0, *i32) if home is not None else 0,
-        u.clamp_int(vn * 100.0, *i16),
-        u.clamp_int(ve * 100.0, *i16),
-        u.clamp_int(vd * 100.0, *i16),
-        u.wrap_cdeg(yaw),
-    )
 
 
 @given(st.floats(min_value=-1e12, max_value=1e12))

@@ -14,14 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import REPO, nav_frame
+from helpers import REPO, core, nav_frame, write_config
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from navbridge.config import (
     ConfigError,
     DeviceConfig,
-    MagcalConfig,
     MavlinkConfig,
     RatesConfig,
     load_config,
@@ -65,7 +64,7 @@ def translator(base: str = "primary", **rates: float | str) -> Translator:
     rates.setdefault("attitude_quaternion", EVERY)
     rates.setdefault("ahrs2", EVERY)
     cfg = MavlinkConfig(rates=RatesConfig(**rates))
-    return Translator(cfg, DeviceConfig(attitude_base=base), boot_time=BOOT)
+    return Translator(core(cfg, DeviceConfig(attitude_base=base)).translator, BOOT)
 
 
 def wire(frame: NavFrame, length: int) -> NavFrame:
@@ -156,7 +155,7 @@ def test_vertical_base_reports_the_second_attitude_everywhere_and_ahrs2_the_prim
     (ahrs2,) = msgs["AHRS2"]
     assert euler(ahrs2) == pytest.approx(PRIMARY, abs=1e-6)
     assert "STATUSTEXT" not in msgs
-    assert t.summary["attitude_base"] == "vertical"
+    assert t.state().attitude_base == "vertical"
 
 
 def test_vertical_base_turns_the_body_rates_onto_its_own_axes() -> None:
@@ -187,7 +186,7 @@ def test_vertical_base_falls_back_to_primary_and_says_so_once_per_change() -> No
         (mavlink.MAV_SEVERITY_WARNING, "NAV: no vertical attitude; ATTITUDE is primary")
     ]
     assert "AHRS2" not in msgs
-    assert t.summary["attitude_base"] == "primary"
+    assert t.state().attitude_base == "primary"
     # Said once, not per frame.
     assert "STATUSTEXT" not in feed(t, NAV_LENGTH_DEFAULT, now=BOOT + 1.1)
     # 134-byte frames again: the vertical base, announced.
@@ -228,7 +227,7 @@ def test_any_134_byte_payload_translates_and_packs(data: st.DataObject, base: st
 
 
 def stream_control(t: Translator) -> StreamControl:
-    return StreamControl(t, DecoderStats, gps_input=False)
+    return StreamControl(t, DecoderStats)
 
 
 def test_ahrs2_on_request_only_while_the_frames_carry_both_attitudes() -> None:
@@ -252,7 +251,7 @@ def test_ahrs2_on_request_only_while_the_frames_carry_both_attitudes() -> None:
 
 def test_ahrs2_has_a_rate_like_every_stream() -> None:
     # 5 Hz by default: of 100 Hz of frames, one in twenty.
-    t = Translator(MavlinkConfig(), DeviceConfig(), boot_time=BOOT)
+    t = Translator(core().translator, BOOT)
     sent = sum("AHRS2" in feed(t, now=BOOT + 1 + i / 100) for i in range(100))
     assert sent == 5
     streams = stream_control(t)
@@ -268,8 +267,8 @@ def test_ahrs2_has_a_rate_like_every_stream() -> None:
 
 def test_ahrs2_rate_and_attitude_base_are_parameters() -> None:
     t = translator()
-    magcal = MagCalMachine(MagcalConfig())
-    params = bridge_params(t, magcal, t.identity, gps_input=False)
+    magcal = MagCalMachine(core().magcal)
+    params = bridge_params(t, magcal, t.identity)
     assert params.get("RATE_AHRS2") == -1.0  # every frame, as configured here
     assert params.get("DEV_ATT_BASE") == 0
     (value,) = params.set("DEV_ATT_BASE", 1.0)
@@ -287,7 +286,7 @@ def test_ahrs2_can_be_capped_per_endpoint() -> None:
         endpoints=["udp:127.0.0.1:14550"],
         endpoint_limits=[{"endpoint": "udp:127.0.0.1:14550", "ahrs2": 1}],
     )
-    (caps,) = endpoint_caps(cfg).values()
+    (caps,) = endpoint_caps(core(cfg).caps).values()
     assert caps.caps == {mavlink.MAVLINK_MSG_ID_AHRS2: 1.0}
 
 
@@ -296,8 +295,9 @@ def test_ahrs2_can_be_capped_per_endpoint() -> None:
 
 
 def test_attitude_base_is_read_from_the_file(tmp_path: Path) -> None:
-    path = tmp_path / "navbridge.toml"
-    path.write_text('[device]\nattitude_base = "vertical"\n[mavlink.rates]\nahrs2 = 2\n')
+    path = write_config(
+        tmp_path, '[device]\nattitude_base = "vertical"\n[mavlink.rates]\nahrs2 = 2\n'
+    )
     config = load_config(path)
     assert config.device.attitude_base == "vertical"
     assert config.mavlink.rates.ahrs2 == 2.0
@@ -308,8 +308,7 @@ def test_attitude_base_is_read_from_the_file(tmp_path: Path) -> None:
 def test_a_bad_attitude_base_is_one_line_naming_the_key_and_exit_78(
     tmp_path: Path, value: str
 ) -> None:
-    path = tmp_path / "bad.toml"
-    path.write_text(f"[device]\nattitude_base = {value}\n")
+    path = write_config(tmp_path, f"[device]\nattitude_base = {value}\n", "bad.toml")
     with pytest.raises(ConfigError, match=r"device\.attitude_base"):
         load_config(path)
     result = subprocess.run(

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from navbridge.bench.stream import FrameStream
-from navbridge.config import Config
+from navbridge.config import Config, core_settings
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
@@ -78,7 +78,7 @@ def sent_messages(stream: FrameStream, count: int) -> list[list[MAVLinkMessage]]
     """For each of ``count`` frames, what the bridge sends for it at default rates, ticks
     included (each tick's messages counted with the frame before it)."""
     config = Config()
-    translator = Translator(config.mavlink, config.device, boot_time=0.0)
+    translator = Translator(core_settings(config).translator, boot_time=0.0)
     stats = DecoderStats()
     per_frame: list[list[MAVLinkMessage]] = []
     tick_at = 0.0
@@ -86,7 +86,7 @@ def sent_messages(stream: FrameStream, count: int) -> list[list[MAVLinkMessage]]
         now = k / stream.rate
         out = translator.on_frame(stream.nav_frame(k), now, UNIX_START + now)
         if now >= tick_at:
-            out += translator.tick(now, UNIX_START + now, True, stats)
+            out += translator.tick(now, UNIX_START + now, True, stats).messages
             tick_at = next_tick(translator, now)
         per_frame.append(out)
     return per_frame
@@ -204,7 +204,7 @@ def translating(stream: FrameStream, count: int, repeat: int) -> float:
     stats = DecoderStats()
 
     def run() -> int:
-        translator = Translator(config.mavlink, config.device, boot_time=0.0)
+        translator = Translator(core_settings(config).translator, boot_time=0.0)
         tick_at = 0.0
         for k, frame in enumerate(frames):
             now = k / stream.rate
@@ -238,10 +238,10 @@ def bulk_decoding(stream: FrameStream, count: int, repeat: int) -> tuple[Any, An
         import numpy  # noqa: F401
     except ImportError:
         return None, None, None, "numpy is not installed (pip install 'navbridge[tools]')"
-    from navbridge.tools.capture import pack_header, pack_records
-    from navbridge.tools.decode import decode, timed_chunks
-    from navbridge.tools.framearray import locate, nav_table
-    from navbridge.tools.inputs import read_capture
+    from navbridge.capture.navcap import pack_header, pack_records
+    from navbridge.offline.decode import decode, timed_chunks
+    from navbridge.offline.framearray import locate, nav_table
+    from navbridge.offline.inputs import read_capture
 
     frames = stream.frames(0, count)
     body = b"".join(pack_records(round(k * 1e6 / stream.rate), f) for k, f in enumerate(frames))

@@ -3,13 +3,13 @@
 A sans-I/O state machine in the manner of h11: it is handed commands, 0xA1 frames and the time,
 and returns the MAVLink messages to send to the ground stations and the 0xCC actions to send to
 the device. It never reads a clock; the daemon calls :meth:`MagCalMachine.tick` at
-:meth:`MagCalMachine.next_deadline` (and whenever it wakes for something else) for the delayed
+:meth:`MagCalMachine.next_due` (and whenever it wakes for something else) for the delayed
 start, the polls and the timeout. ::
 
-    machine = MagCalMachine(config.magcal)
+    machine = MagCalMachine(settings.magcal)  # core/settings.py
     result, out = machine.command(MAV_CMD_DO_START_MAG_CAL, params, now)   # -> COMMAND_ACK
     out = machine.on_status(status, now)                                   # each 0xA1 frame
-    out = machine.tick(now)                                                # periodically
+    out = machine.tick(now, unix_now, connected, stats)                    # periodically
 
 The states and what moves between them are the table ``TRANSITIONS`` below; the answer to an
 ACCEPT is the decision list in :meth:`MagCalMachine._accept`.
@@ -120,8 +120,11 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
-from navbridge.config import MagcalConfig
+from navbridge.core.output import Output
+from navbridge.core.settings import MagcalSettings
+from navbridge.core.state import CalibrationChanged, CalibrationCommand, CalibrationState
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.statustext import ERROR, INFO, NOTICE, WARNING, statustext
 from navbridge.nav.frames import CompassCalState, MagCalAction, MagCalStatus
 
 COMPASS_SLOTS = 3  # an 0xA1 frame always carries three structs
@@ -149,11 +152,6 @@ START = mavlink.MAV_CMD_DO_START_MAG_CAL
 ACCEPT = mavlink.MAV_CMD_DO_ACCEPT_MAG_CAL
 CANCEL = mavlink.MAV_CMD_DO_CANCEL_MAG_CAL
 
-_INFO = mavlink.MAV_SEVERITY_INFO
-_NOTICE = mavlink.MAV_SEVERITY_NOTICE
-_WARNING = mavlink.MAV_SEVERITY_WARNING
-_ERROR = mavlink.MAV_SEVERITY_ERROR
-_STATUSTEXT_MAX = 50
 
 _NAN = math.nan
 
@@ -206,16 +204,6 @@ TRANSITIONS: dict[tuple[State, Event], State] = {
     (State.SUCCESS, Event.CANCEL): State.CANCELLED,
     (State.FAILED, Event.CANCEL): State.CANCELLED,
 }
-
-
-@dataclass
-class MagCalOutput:
-    """What one call produced."""
-
-    messages: list[MAVLinkMessage] = field(default_factory=list)
-    """MAG_CAL_PROGRESS, MAG_CAL_REPORT and STATUSTEXT for the ground stations, in order."""
-    device: list[MagCalAction] = field(default_factory=list)
-    """0xCC actions for the device, in order."""
 
 
 @dataclass
@@ -279,7 +267,7 @@ class MagCalMachine:
 
     HANDLED: frozenset[int] = frozenset((START, ACCEPT, CANCEL))
 
-    def __init__(self, config: MagcalConfig) -> None:
+    def __init__(self, config: MagcalSettings) -> None:
         self._period = 1.0 / config.poll_rate
         self._timeout = config.timeout
         self._state = State.IDLE
@@ -322,24 +310,41 @@ class MagCalMachine:
     # -- inputs ------------------------------------------------------------------------------
 
     def command(
-        self, command: int, params: Sequence[float], now: float
-    ) -> tuple[int, MagCalOutput]:
-        """Handle a MAG_CAL command (p1..p7); its MAV_RESULT and what it produced."""
+        self, command: int, params: Sequence[float], now: float, source: str = "mavlink"
+    ) -> tuple[int, Output]:
+        """Handle a MAG_CAL command (p1..p7) from ``source``; its MAV_RESULT and what it
+        produced, a CalibrationChanged carrying the command and its result among it."""
         p = [float(x) for x in params[:7]]
         p += [0.0] * (7 - len(p))
-        out = MagCalOutput()
+        out = Output()
         if command == START:
-            return self._start(p, now, out), out
-        if command == ACCEPT:
-            return self._accept(p, out), out
-        if command == CANCEL:
-            return self._cancel(out), out
-        return UNSUPPORTED, out
+            result = self._start(p, now, out)
+        elif command == ACCEPT:
+            result = self._accept(p, out)
+        elif command == CANCEL:
+            result = self._cancel(out)
+        else:
+            return UNSUPPORTED, out
+        out.events.append(
+            CalibrationChanged(self._state.value, CalibrationCommand(command, result, source))
+        )
+        return result, out
 
-    def on_status(self, status: MagCalStatus, now: float) -> MagCalOutput:
+    def on_status(self, status: MagCalStatus, now: float) -> Output:
         """A 0xA1 frame from the device."""
+        before = self._state
+        out = self._on_status(status, now)
+        return self._changed(before, out)
+
+    def _changed(self, before: State, out: Output) -> Output:
+        # What a ground station hears of the calibration is what its observers hear of.
+        if out.messages or self._state is not before:
+            out.events.append(CalibrationChanged(self._state.value))
+        return out
+
+    def _on_status(self, status: MagCalStatus, now: float) -> Output:
         self._device, self._device_at = status, now
-        out = MagCalOutput()
+        out = Output()
         cal = self._cal
         if self._state is not State.RUNNING or cal is None:
             return out
@@ -367,9 +372,14 @@ class MagCalMachine:
         self._end_attempt(cal, now, out)
         return out
 
-    def tick(self, now: float) -> MagCalOutput:
-        """The delayed 0x01, the polls and the timeout that are due at ``now``."""
-        out = MagCalOutput()
+    def tick(self, now: float, unix_now: float, connected: bool, stats: object) -> Output:
+        """The delayed 0x01, the polls and the timeout that are due at ``now`` (the other
+        inputs are core/output.py's shape, of no use here)."""
+        before = self._state
+        return self._changed(before, self._tick(now))
+
+    def _tick(self, now: float) -> Output:
+        out = Output()
         cal = self._cal
         if cal is None:
             return out
@@ -388,7 +398,7 @@ class MagCalMachine:
                     cal.poll_index += 1
         return out
 
-    def next_deadline(self) -> float | None:
+    def next_due(self, now: float) -> float | None:
         """When :meth:`tick` next has something to do; None when nothing is under way."""
         cal = self._cal
         if cal is None:
@@ -401,7 +411,7 @@ class MagCalMachine:
 
     # -- commands ----------------------------------------------------------------------------
 
-    def _start(self, p: list[float], now: float, out: MagCalOutput) -> int:
+    def _start(self, p: list[float], now: float, out: Output) -> int:
         mask = _mask(p[0])
         if mask is None:
             return DENIED
@@ -412,14 +422,14 @@ class MagCalMachine:
         cal = _Calibration(mask, _flag(p[1]), _flag(p[2]), start_at=now + delay)
         self._cal = cal
         if delay > 0:
-            out.messages.append(_text(_INFO, f"Compass calibration starts in {delay:g} s"))
+            out.messages.append(statustext(f"Compass calibration starts in {delay:g} s", INFO))
             self._fire(Event.START_DELAYED)
         else:
             self._send_start(cal, now, out)
             self._fire(Event.START_NOW)
         return ACCEPTED
 
-    def _accept(self, p: list[float], out: MagCalOutput) -> int:
+    def _accept(self, p: list[float], out: Output) -> int:
         cal = self._cal
         requested = _mask(p[0])
         if cal is None or self._state in (State.IDLE, State.CANCELLED) or requested is None:
@@ -440,28 +450,29 @@ class MagCalMachine:
             return ACCEPTED
         return DENIED
 
-    def _cancel(self, out: MagCalOutput) -> int:
+    def _cancel(self, out: Output) -> int:
         # Sent whatever the state: harmless when idle, and it stops a calibration the device
         # may be running without the bridge knowing (one from before a bridge restart).
         out.device.append(MagCalAction.CANCEL)
         if self._state in (State.WAITING, State.RUNNING) or self._awaiting_accept():
             self._fire(Event.CANCEL)
-            out.messages.append(_text(_NOTICE, "Compass calibration cancelled"))
+            out.messages.append(statustext("Compass calibration cancelled", NOTICE))
         return ACCEPTED
 
-    def stop(self) -> MagCalOutput:
+    def stop(self) -> Output:
         """The bridge is stopping: a calibration waiting or running is cancelled (0x02), since
         no one would be left to poll it, see its result or accept it. Nothing otherwise."""
-        out = MagCalOutput()
+        out = Output()
         if self._state in (State.WAITING, State.RUNNING):
             out.device.append(MagCalAction.CANCEL)
             self._fire(Event.CANCEL)
-            out.messages.append(_text(_NOTICE, "Compass calibration cancelled: bridge stops"))
+            out.messages.append(statustext("Compass calibration cancelled: bridge stops", NOTICE))
+            out.events.append(CalibrationChanged(self._state.value))
         return out
 
     # -- steps -------------------------------------------------------------------------------
 
-    def _send_start(self, cal: _Calibration, now: float, out: MagCalOutput) -> None:
+    def _send_start(self, cal: _Calibration, now: float, out: Output) -> None:
         cal.attempt += 1
         cal.started_at = now
         cal.start_sent_at = now
@@ -471,9 +482,9 @@ class MagCalMachine:
             comp.restart()
         out.device.append(MagCalAction.START)
         if cal.attempt == 1:
-            out.messages.append(_text(_INFO, "Compass calibration started"))
+            out.messages.append(statustext("Compass calibration started", INFO))
 
-    def _end_attempt(self, cal: _Calibration, now: float, out: MagCalOutput) -> None:
+    def _end_attempt(self, cal: _Calibration, now: float, out: Output) -> None:
         """Close the attempt once every compass in the mask has a final status."""
         compasses = cal.in_mask()
         if any(c.result is None for c in compasses):
@@ -482,7 +493,7 @@ class MagCalMachine:
         if failed and cal.retry:
             for comp in failed:
                 out.messages.append(
-                    _text(_WARNING, f"Compass {comp.index} calibration failed, retrying")
+                    statustext(f"Compass {comp.index} calibration failed, retrying", WARNING)
                 )
             self._send_start(cal, now, out)
             self._fire(Event.RETRY)
@@ -493,39 +504,41 @@ class MagCalMachine:
             self._report(cal, comp, comp.result or _FAILED, now, out)
         for comp in compasses:
             if comp.succeeded:
-                out.messages.append(_text(_NOTICE, f"Compass {comp.index} calibration succeeded"))
+                out.messages.append(
+                    statustext(f"Compass {comp.index} calibration succeeded", NOTICE)
+                )
             else:
-                out.messages.append(_text(_WARNING, f"Compass {comp.index} calibration failed"))
+                out.messages.append(statustext(f"Compass {comp.index} calibration failed", WARNING))
         if failed:
             self._fire(Event.SOME_FAILED)
         elif cal.autosave:
-            out.messages.append(_text(_INFO, "Compass calibration saved"))
+            out.messages.append(statustext("Compass calibration saved", INFO))
             self._fire(Event.ALL_SUCCEEDED)
         else:
-            out.messages.append(_text(_INFO, "Compass calibrated: ACCEPT to save"))
+            out.messages.append(statustext("Compass calibrated: ACCEPT to save", INFO))
             self._fire(Event.ALL_SUCCEEDED)
 
-    def _time_out(self, cal: _Calibration, now: float, out: MagCalOutput) -> None:
+    def _time_out(self, cal: _Calibration, now: float, out: Output) -> None:
         out.device.append(MagCalAction.CANCEL)
         for comp in cal.in_mask():
             if comp.report is None:
                 # Even a compass that had succeeded: the 0x02 above discards its result.
                 comp.result = _FAILED
                 self._report(cal, comp, _FAILED, now, out)
-        out.messages.append(_text(_ERROR, "Compass calibration failed: device silent"))
+        out.messages.append(statustext("Compass calibration failed: device silent", ERROR))
         self._fire(Event.TIMEOUT)
 
-    def _save(self, cal: _Calibration, out: MagCalOutput, announce: bool = True) -> None:
+    def _save(self, cal: _Calibration, out: Output, announce: bool = True) -> None:
         # The device has one accept for all compasses: it saves every successful one.
         out.device.append(MagCalAction.ACCEPT)
         for comp in cal.in_mask():
             if comp.succeeded:
                 comp.saved = True
         if announce:
-            out.messages.append(_text(_INFO, "Compass calibration saved"))
+            out.messages.append(statustext("Compass calibration saved", INFO))
 
     def _report(
-        self, cal: _Calibration, comp: _Compass, cal_status: int, now: float, out: MagCalOutput
+        self, cal: _Calibration, comp: _Compass, cal_status: int, now: float, out: Output
     ) -> None:
         autosaved = int(comp.saved)
         out.messages.append(_report(comp.index, cal.mask, cal_status, autosaved))
@@ -544,6 +557,9 @@ class MagCalMachine:
         assert cal.started_at is not None
         # Multiplied from the anchor rather than summed, so the rate does not drift.
         return cal.started_at + cal.poll_index * self._period
+
+    def snapshot(self) -> CalibrationState:
+        return CalibrationState(self._state.value, self.summary)
 
     @property
     def summary(self) -> dict[str, Any]:
@@ -634,11 +650,6 @@ def _report(compass_id: int, mask: int, cal_status: int, autosaved: int) -> MAVL
         new_orientation=0,
         scale_factor=_NAN,
     )
-
-
-def _text(severity: int, text: str) -> MAVLinkMessage:
-    assert len(text) <= _STATUSTEXT_MAX, text
-    return mavlink.MAVLink_statustext_message(severity, text.encode("ascii"))
 
 
 def _status_name(status: int) -> str | None:

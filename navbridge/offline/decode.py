@@ -1,0 +1,129 @@
+"""The rows of ``navbridge decode`` (cli/decode.py): a capture or raw dump as CSV or JSONL.
+
+CSV: one row per 0xD1 navigation frame, the columns the declared field names in layout order
+(``NAV_LAYOUT``), values in the declared SI units (angles in rad, latitude/longitude in deg,
+lengths in m, speeds in m/s) exactly as the daemon decodes them; fields a shorter frame does not
+carry are empty. A first column ``time`` (UNIX seconds at which the frame's last byte arrived)
+is there when the input has arrival times, i.e. is a capture and not a raw dump.
+
+JSONL: one object per frame, navigation and compass calibration status alike, in stream order:
+``{"type": "NavFrame", ["time": ...,] "counter": ..., ...}`` or
+``{"type": "MagCalStatus", ["time": ...,] "compasses": [...]}``; byte arrays as hex, values that
+are not finite as null. For a raw dump this is the form of ``tests/data/*.jsonl``.
+
+Several files are decoded as one stream, in the order given (the parts of a rotated capture).
+At the end, the figures of the run and the decoder's counters of what was dropped go to stderr.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Iterator
+from typing import IO, Any
+
+from navbridge.capture.navcap import Capture
+from navbridge.nav.decoder import FROM_DEVICE
+from navbridge.nav.frames import COMPASS_LAYOUT, MAGCAL_STATUS_ID, NAV_FRAME_ID, NAV_LAYOUT
+
+FORMATS = ("csv", "jsonl")
+
+
+def timed_chunks(captures: list[Capture]) -> Iterator[tuple[int | None, bytes]]:
+    """The chunks of several captures as one stream: (UNIX µs, or None if any is untimed)."""
+    timed = all(c.timed for c in captures)
+    for capture in captures:
+        start = capture.start_unix_us
+        for offset, chunk in capture.chunks:
+            if timed and start is not None and offset is not None:
+                yield start + offset, chunk
+            else:
+                yield None, chunk
+
+
+def _finite(value: Any) -> Any:
+    return value if not isinstance(value, float) or math.isfinite(value) else None
+
+
+def _hex(value: Any) -> Any:
+    return value.hex() if isinstance(value, bytes) else value
+
+
+def write_csv(out: IO[str], columns: dict[str, Any], times: Any) -> None:
+    names = list(NAV_LAYOUT.names)
+    lists = [columns[name].tolist() for name in names]
+    writer = csv.writer(out, lineterminator="\n")
+    if times is not None:
+        writer.writerow(["time", *names])
+        writer.writerows(zip(times.tolist(), *lists, strict=True))
+    else:
+        writer.writerow(names)
+        # csv writes None as an empty field and a float as repr(), which round-trips exactly.
+        writer.writerows(zip(*lists, strict=True))
+
+
+def jsonl_lines(located: Any, columns: dict[str, Any], times: Any) -> Iterator[str]:
+    names = NAV_LAYOUT.names
+    rows = zip(*(columns[name].tolist() for name in names), strict=True)
+    status = FROM_DEVICE[MAGCAL_STATUS_ID]
+    timed = times is not None
+    dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+    for fid, frame, t in zip(located.ids, located.frames, located.times_us, strict=True):
+        head: dict[str, Any] = {"type": "NavFrame" if fid == NAV_FRAME_ID else "MagCalStatus"}
+        if timed:
+            head["time"] = t / 1e6
+        if fid == NAV_FRAME_ID:
+            row = next(rows)
+            record = head | {k: _finite(v) for k, v in zip(names, row, strict=True)}
+        else:
+            decoded = status.decode(bytearray(frame), 4, len(frame))
+            record = head | {
+                "compasses": [
+                    {n: _finite(_hex(getattr(c, n))) for n in COMPASS_LAYOUT.names}
+                    for c in decoded.compasses  # type: ignore[union-attr]
+                ]
+            }
+        yield dumps(record)
+
+
+def summary(located: Any, captures: list[Capture], size: int, seconds: float) -> list[str]:
+    s = located.stats
+    nav = s.frames.get(NAV_FRAME_ID, 0)
+    total = s.frames_decoded
+    rate = total / seconds if seconds > 0 else math.inf
+    mbps = size / 1e6 / seconds if seconds > 0 else math.inf
+    lines = [
+        f"decoded {total} frames ({nav} navigation, {total - nav} calibration status) from "
+        f"{size} bytes in {seconds:.3f} s: {rate:,.0f} frames/s, {mbps:.1f} MB/s",
+        f"dropped {s.frames_dropped} frames (bad checksum {s.bad_checksum}, bad length "
+        f"{s.bad_length}, unknown id {s.unknown_id}); odd length {s.odd_length} (decoded); "
+        f"skipped {s.bytes_skipped} bytes; {located.incomplete} bytes of a frame cut short at "
+        "the end",
+    ]
+    truncated = sum(c.truncated for c in captures)
+    if truncated:
+        lines.append(f"{truncated} bytes of a capture record cut short at the end (ignored)")
+    return lines
+
+
+def write(located: Any, fmt: str, out: IO[str]) -> None:
+    """Write the frames ``located`` in one stream to ``out`` as ``fmt``."""
+    from navbridge.offline.framearray import nav_table
+
+    columns, times = nav_table(located)
+    if fmt == "csv":
+        write_csv(out, columns, times)
+    else:
+        for line in jsonl_lines(located, columns, times):
+            out.write(line)
+            out.write("\n")
+
+
+def decode(captures: list[Capture], fmt: str, out: IO[str]) -> Any:
+    """Decode ``captures`` as one stream into ``out``; returns the located frames."""
+    from navbridge.offline.framearray import locate
+
+    located = locate(timed_chunks(captures))
+    write(located, fmt, out)
+    return located
