@@ -45,6 +45,7 @@ from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
 from navbridge.nav.encoder import encode_nav_frame
 from navbridge.nav.frames import NAV_FRAME_ID, NAV_LENGTH_DEFAULT, NavFrame
+from navbridge.sim.device import hover_base
 from navbridge.sim.samples import LEVEL_FLIGHT
 
 REPO = Path(__file__).resolve().parent.parent
@@ -536,3 +537,22 @@ def command_long(cmd: int, *p: float):
 def ack_of(answer) -> int:
     assert answer.messages[0].get_type() == "COMMAND_ACK"
     return answer.messages[0].result
+
+
+# A tail-sitter in forward flight, banked: the unit's own base, and the hover base the unit
+# reports beside it in 134-byte frames (its axes pitched 90 degrees nose down, as the simulator
+# makes it). TAIL_SITTER: both, as NavFrame fields.
+PRIMARY = (0.3, 0.1, 1.0)
+VERTICAL = hover_base(*PRIMARY)
+RATES = (0.01, 0.02, 0.03)  # roll, pitch, yaw rate in the unit's base
+TAIL_SITTER = dict(
+    roll=PRIMARY[0],
+    pitch=PRIMARY[1],
+    yaw=PRIMARY[2],
+    roll_rate=RATES[0],
+    pitch_rate=RATES[1],
+    yaw_rate=RATES[2],
+    roll2=VERTICAL[0],
+    pitch2=VERTICAL[1],
+    yaw2=VERTICAL[2],
+)

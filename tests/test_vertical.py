@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import REPO, core, nav_frame, write_config
+from helpers import PRIMARY, RATES, REPO, TAIL_SITTER, VERTICAL, core, nav_frame, write_config
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -36,28 +36,12 @@ from navbridge.nav.decoder import DecoderStats, FrameDecoder
 from navbridge.nav.encoder import encode_nav_frame
 from navbridge.nav.frames import NAV_FRAME_ID, NAV_LENGTH_DEFAULT, NAV_LENGTH_FULL, NavFrame
 from navbridge.nav.framing import encode_frame
-from navbridge.sim.device import hover_base
 
 BOOT = 1000.0
 UNIX = 1.75e9
 EVERY = "frame"  # with every frame, as the configuration says it
 
-# A tail-sitter in forward flight, banked: the unit's own base, and the hover base the unit
-# reports beside it (its axes pitched 90 degrees nose down, as the simulator makes it).
-PRIMARY = (0.3, 0.1, 1.0)
-VERTICAL = hover_base(*PRIMARY)
-RATES = (0.01, 0.02, 0.03)  # roll, pitch, yaw rate in the unit's base
-BOTH = dict(
-    roll=PRIMARY[0],
-    pitch=PRIMARY[1],
-    yaw=PRIMARY[2],
-    roll_rate=RATES[0],
-    pitch_rate=RATES[1],
-    yaw_rate=RATES[2],
-    roll2=VERTICAL[0],
-    pitch2=VERTICAL[1],
-    yaw2=VERTICAL[2],
-)
+BOTH = TAIL_SITTER
 
 
 def translator(base: str = "primary", **rates: float | str) -> Translator:

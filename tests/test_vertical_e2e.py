@@ -9,26 +9,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import Streamer, wait_for, write_config
+from helpers import PRIMARY, RATES, TAIL_SITTER, VERTICAL, Streamer, wait_for, write_config
 
 from navbridge.mavlink.units import euler_to_quaternion
-from navbridge.sim.device import hover_base
 
-# A banked tail-sitter in forward flight and its hover base, as the simulator makes them.
-PRIMARY = (0.3, 0.1, 1.0)
-VERTICAL = hover_base(*PRIMARY)
-RATES = (0.01, 0.02, 0.03)
-FIELDS = dict(
-    roll=PRIMARY[0],
-    pitch=PRIMARY[1],
-    yaw=PRIMARY[2],
-    roll_rate=RATES[0],
-    pitch_rate=RATES[1],
-    yaw_rate=RATES[2],
-    roll2=VERTICAL[0],
-    pitch2=VERTICAL[1],
-    yaw2=VERTICAL[2],
-)
+FIELDS = TAIL_SITTER
 WANTED = ("ATTITUDE", "ATTITUDE_QUATERNION", "AHRS2", "VFR_HUD", "GLOBAL_POSITION_INT")
 
 
