@@ -87,11 +87,11 @@ logging.getLogger("navbridge").setLevel(logging.ERROR)
 
 # What fuzz/corpus_coverage.py reports on.
 COVERAGE_TARGETS = [
-    "navbridge/mavlink/commands.py",
+    "navbridge/core/commands.py",
     "navbridge/mavlink/request_limit.py",
-    "navbridge/mavlink/magcal.py",
-    "navbridge/mavlink/params.py",
-    "navbridge/mavlink/streams.py",
+    "navbridge/core/magcal.py",
+    "navbridge/core/params.py",
+    "navbridge/core/stream_control.py",
 ]
 
 

@@ -38,7 +38,10 @@ from navbridge.adapters.serial import SerialLink
 from navbridge.adapters.signing_files import SigningService
 from navbridge.adapters.udp import Address, UdpEndpoint
 from navbridge.config import Config, core_settings
+from navbridge.core.commands import CommandHandler
+from navbridge.core.magcal import MagCalMachine
 from navbridge.core.output import Output, Part
+from navbridge.core.params import bridge_params
 from navbridge.core.state import (
     DecoderCounts,
     EndpointState,
@@ -48,18 +51,15 @@ from navbridge.core.state import (
     Snapshot,
     StateTracker,
 )
+from navbridge.core.stream_control import StreamControl
+from navbridge.core.translate import Translator
 from navbridge.health import Health
 from navbridge.mavlink.authority import Authority
-from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.endpoint_limits import EndpointCaps, endpoint_caps
-from navbridge.mavlink.magcal import MagCalMachine
 from navbridge.mavlink.packer import Packer, datagrams
-from navbridge.mavlink.params import bridge_params
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
 from navbridge.mavlink.signing import SignedParser
-from navbridge.mavlink.streams import StreamControl
-from navbridge.mavlink.translate import Translator
 from navbridge.nav.baud import BaudHunter, LineNote, WrongBaudDetector
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command

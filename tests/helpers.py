@@ -33,15 +33,15 @@ from uart import misread
 
 from navbridge.bench.children import die_with_parent
 from navbridge.config import Config, DeviceConfig, MavlinkConfig, RatesConfig, core_settings
+from navbridge.core.commands import CommandHandler
+from navbridge.core.magcal import MagCalMachine
+from navbridge.core.params import bridge_params
 from navbridge.core.settings import CoreSettings
+from navbridge.core.stream_control import StreamControl
+from navbridge.core.translate import Translator
 from navbridge.mavlink.authority import Authority
-from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
-from navbridge.mavlink.magcal import MagCalMachine
-from navbridge.mavlink.params import bridge_params
 from navbridge.mavlink.signing import SignedParser, SigningState
-from navbridge.mavlink.streams import StreamControl
-from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
 from navbridge.nav.encoder import encode_nav_frame
 from navbridge.nav.frames import NAV_FRAME_ID, NAV_LENGTH_DEFAULT, NavFrame

@@ -18,9 +18,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from navbridge.config import MagcalConfig
+from navbridge.core.magcal import TRANSITIONS, MagCalMachine, State
 from navbridge.core.output import Output
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
-from navbridge.mavlink.magcal import TRANSITIONS, MagCalMachine, State
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_status
 from navbridge.nav.frames import CompassCalState, MagCalAction, MagCalStatus

@@ -11,8 +11,8 @@ import math
 import pytest
 from helpers import command_long, received, vehicle_parts
 
+from navbridge.core.params import REAL32
 from navbridge.mavlink.dialect import mavlink
-from navbridge.mavlink.params import REAL32
 
 NOW = 1000.0
 

@@ -18,9 +18,9 @@ from helpers import BOOT, UNIX, Line, nav, of_type, over_the_wire, stats, texts,
 from navbridge.adapters.notify import Notifier
 from navbridge.app import Bridge
 from navbridge.config import Config
+from navbridge.core.translate import PERIODIC_MIN_INTERVAL, Translator
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.rates import RateLimiter
-from navbridge.mavlink.translate import PERIODIC_MIN_INTERVAL, Translator
 from navbridge.nav.baud import (
     HUNT_INTERVAL,
     WATCH_INTERVAL,

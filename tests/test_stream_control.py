@@ -11,9 +11,9 @@ import math
 import pytest
 from helpers import ack_of, command_long, nav_frame, received, vehicle_parts
 
+from navbridge.core.params import REAL32
 from navbridge.core.streams import STREAMS
 from navbridge.mavlink.dialect import mavlink
-from navbridge.mavlink.params import REAL32
 
 NOW = 1000.0
 UNIX = 1_790_000_000.0  # 2026

@@ -33,10 +33,10 @@ from hypothesis import strategies as st
 
 from navbridge.config import MavlinkConfig, RatesConfig
 from navbridge.core.messages import SENSORS_PRESENT
+from navbridge.core.translate import Translator
 from navbridge.mavlink.dialect import mavlink
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.statustext import statustext
-from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
 from navbridge.nav.frames import (
     DEG,

@@ -33,8 +33,8 @@ from prometheus_client.registry import Collector
 
 from navbridge import __version__
 from navbridge.config import parse_listen
+from navbridge.core.magcal import State as MagCalState
 from navbridge.core.state import Snapshot, StateSource
-from navbridge.mavlink.magcal import State as MagCalState
 from navbridge.nav.frames import MAGCAL_COMMAND_ID, MAGCAL_STATUS_ID, NAV_FRAME_ID
 
 log = logging.getLogger("navbridge.metrics")

@@ -31,8 +31,8 @@ from typing import Any
 
 from navbridge.bench.stream import FrameStream
 from navbridge.config import Config, core_settings
+from navbridge.core.translate import Translator
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
-from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
 
 UNIX_START = 1_700_000_000.0

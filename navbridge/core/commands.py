@@ -9,16 +9,17 @@ treats 0 as us: otherwise a command for "any component" would get our UNSUPPORTE
 autopilot's answer, and a mission download our MISSION_COUNT 0.
 
 - COMMAND_LONG / COMMAND_INT that are ours get exactly one COMMAND_ACK, first: DENIED when the
-  sender may not command (authority.py), else the result of compass calibration (magcal.py),
-  stream control (streams.py), or UNSUPPORTED for every other command.
+  sender may not command (mavlink/authority.py), else the result of compass calibration
+  (magcal.py), stream control (stream_control.py), or UNSUPPORTED for every other command.
 - PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET: params.py. A PARAM_SET from a sender
   that may not command changes nothing and is answered with the unchanged PARAM_VALUE.
-- REQUEST_DATA_STREAM: streams.py; from a sender that may not command, ignored.
+- REQUEST_DATA_STREAM: stream_control.py; from a sender that may not command, ignored.
 - MISSION_REQUEST_LIST: MISSION_COUNT 0 of the type asked for (the bridge has no mission, fence
   or rally points), which ground stations ask for while connecting.
 - TIMESYNC requests (tc1 = 0): answered with tc1 = our clock in ns, ts1 echoed.
-- FILE_TRANSFER_PROTOCOL (MAVFTP): ftp.py, a NAK at once (the bridge keeps no files), so that
-  MAVProxy falls back to the parameter protocol instead of waiting for its FTP to time out.
+- FILE_TRANSFER_PROTOCOL (MAVFTP): mavlink/ftp.py, a NAK at once (the bridge keeps no files),
+  so that MAVProxy falls back to the parameter protocol instead of waiting for its FTP to time
+  out.
 - SETUP_SIGNING: ignored and counted. The key comes from the configuration only; a ground
   station cannot change it (MAVProxy's ``signing setup`` still works, since it also keeps the
   key locally).
@@ -28,15 +29,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from navbridge.core import stream_control as _stream_control
+from navbridge.core.magcal import MagCalMachine
 from navbridge.core.output import Output
+from navbridge.core.params import ParamSet
 from navbridge.core.state import CalibrationChanged, CalibrationCommand
+from navbridge.core.stream_control import StreamControl
 from navbridge.mavlink import ftp as _ftp
-from navbridge.mavlink import streams as _streams
 from navbridge.mavlink.authority import COMMAND_MESSAGES, Authority
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
-from navbridge.mavlink.magcal import MagCalMachine
-from navbridge.mavlink.params import ParamSet
-from navbridge.mavlink.streams import StreamControl
 
 _COMMAND_LONG = mavlink.MAVLINK_MSG_ID_COMMAND_LONG
 _COMMAND_INT = mavlink.MAVLINK_MSG_ID_COMMAND_INT
@@ -197,7 +198,7 @@ class CommandHandler:
         elif command in MagCalMachine.HANDLED:
             result, out = self.magcal.command(command, params, now)
             answer.extend(out)
-        elif command in _streams.HANDLED and self.streams is not None:
+        elif command in _stream_control.HANDLED and self.streams is not None:
             result, messages = self.streams.command(command, params, now, unix_now)
             answer.messages.extend(messages)
         else:

@@ -38,8 +38,8 @@ from collections.abc import Callable
 
 from navbridge import __version__
 from navbridge.core.streams import DATA_STREAMS, Stream
+from navbridge.core.translate import Translator
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
-from navbridge.mavlink.translate import Translator
 from navbridge.nav.decoder import DecoderStats
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED

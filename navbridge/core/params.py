@@ -42,11 +42,11 @@ import struct
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from navbridge.core.magcal import MagCalMachine
 from navbridge.core.streams import MAX_RATE_HZ, Stream
+from navbridge.core.translate import ATTITUDE_BASES, Translator
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.identity import Identity
-from navbridge.mavlink.magcal import MagCalMachine
-from navbridge.mavlink.translate import ATTITUDE_BASES, Translator
 
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 
