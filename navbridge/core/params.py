@@ -44,7 +44,8 @@ from dataclasses import dataclass
 
 from navbridge.core.magcal import MagCalMachine
 from navbridge.core.streams import MAX_RATE_HZ, Stream
-from navbridge.core.translate import ATTITUDE_BASES, Translator
+from navbridge.core.translate import Translator
+from navbridge.core.vertical import ATTITUDE_BASES
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.identity import Identity
 

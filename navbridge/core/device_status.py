@@ -1,0 +1,121 @@
+"""What the device's state byte, redundancy byte and fix say to MAVLink: HEARTBEAT's
+system_status, SYS_STATUS's sensor health, and the STATUSTEXTs their changes cause
+(docs/mavlink-mapping.md, "Out, at 1 Hz" and "STATUSTEXT")."""
+
+from __future__ import annotations
+
+from navbridge.mavlink.dialect import MAVLinkMessage
+from navbridge.mavlink.dialect import mavlink as _ml
+from navbridge.mavlink.statustext import CRITICAL, INFO, NOTICE, WARNING, statustext
+from navbridge.nav.names import (
+    FAULTS,
+    FIX_BY_STATUS,
+    REDUNDANCY,
+    STATE_ACCEL_FAULT,
+    STATE_AHRS_MASK,
+    STATE_BARO_FAULT,
+    STATE_COMPASS_FAULT,
+    STATE_COMPASS_NEEDS_CAL,
+    STATE_GYRO_FAULT,
+    AhrsState,
+)
+
+_SENSOR_GYRO = _ml.MAV_SYS_STATUS_SENSOR_3D_GYRO
+_SENSOR_ACCEL = _ml.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+_SENSOR_MAG = _ml.MAV_SYS_STATUS_SENSOR_3D_MAG
+_SENSOR_BARO = _ml.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+_SENSOR_GPS = _ml.MAV_SYS_STATUS_SENSOR_GPS
+_SENSOR_AHRS = _ml.MAV_SYS_STATUS_AHRS
+
+
+def ahrs_class(state: int) -> int:
+    """The AHRS state bits, undocumented values (3..7) counting as an error."""
+    ahrs = state & STATE_AHRS_MASK
+    return ahrs if ahrs <= AhrsState.NORMAL else AhrsState.ERROR
+
+
+def system_status(state: int) -> int:
+    """HEARTBEAT.system_status of a device that is talking, by its state byte."""
+    ahrs = ahrs_class(state)
+    if ahrs == AhrsState.INITIALISING:
+        return _ml.MAV_STATE_BOOT
+    if ahrs == AhrsState.NORMAL:
+        return _ml.MAV_STATE_ACTIVE
+    return _ml.MAV_STATE_CRITICAL
+
+
+def sensor_health(state: int, gps_healthy: bool) -> int:
+    """SYS_STATUS's healthy sensors of a device that is talking."""
+    health = 0
+    if not state & STATE_GYRO_FAULT:
+        health |= _SENSOR_GYRO
+    if not state & STATE_ACCEL_FAULT:
+        health |= _SENSOR_ACCEL
+    if not state & (STATE_COMPASS_FAULT | STATE_COMPASS_NEEDS_CAL):
+        health |= _SENSOR_MAG
+    if not state & STATE_BARO_FAULT:
+        health |= _SENSOR_BARO
+    if gps_healthy:
+        health |= _SENSOR_GPS
+    if ahrs_class(state) == AhrsState.NORMAL:
+        health |= _SENSOR_AHRS
+    return health
+
+
+def state_news(previous: int | None, state: int, out: list[MAVLinkMessage]) -> bool:
+    """The STATUSTEXTs of a new state byte (``previous`` None: the first frame's); True when
+    the AHRS is re-initialising."""
+    # Problems present in the first frame are news, so the baseline is "no problems".
+    changed = (previous or 0) ^ state
+    if changed & STATE_COMPASS_NEEDS_CAL:
+        if state & STATE_COMPASS_NEEDS_CAL:
+            out.append(statustext("NAV: compass needs calibration", WARNING))
+        else:
+            out.append(statustext("NAV: compass calibration OK", INFO))
+    for fault in FAULTS:
+        if changed & fault.bit:
+            if state & fault.bit:
+                out.append(statustext(f"NAV: {fault.label} fault", CRITICAL))
+            else:
+                out.append(statustext(f"NAV: {fault.label} fault cleared", NOTICE))
+    ahrs = ahrs_class(state)
+    before = None if previous is None else ahrs_class(previous)
+    if ahrs == before:
+        return False
+    if ahrs == AhrsState.ERROR:
+        out.append(statustext("NAV: AHRS error", CRITICAL))
+    elif before is None:
+        pass  # initialising or normal at start: nothing to report
+    elif ahrs == AhrsState.NORMAL:
+        if before == AhrsState.ERROR:
+            out.append(statustext("NAV: AHRS normal", NOTICE))
+        else:
+            out.append(statustext("NAV: AHRS ready", INFO))
+    else:
+        out.append(statustext("NAV: AHRS re-initialising", WARNING))
+        return True
+    return False
+
+
+def redundancy_news(previous: int | None, redundancy: int, out: list[MAVLinkMessage]) -> None:
+    """The STATUSTEXTs of a new redundancy byte; the first frame's (``previous`` None) is the
+    baseline."""
+    if previous is None:
+        return
+    for selection in REDUNDANCY:
+        value = selection.value(redundancy)
+        if value != selection.value(previous):
+            source = selection.source(redundancy)
+            name = f"source {value}" if source is None else source.label
+            out.append(statustext(f"NAV: {selection.label} now {name}", NOTICE))
+
+
+def fix_news(previous: bool | None, has_fix: bool, fix: int, out: list[MAVLinkMessage]) -> None:
+    """The STATUSTEXT of a fix gained or lost; the first frame's (``previous`` None) is the
+    baseline."""
+    if previous is None:
+        return
+    if has_fix:
+        out.append(statustext(f"NAV: GPS {FIX_BY_STATUS[fix].kind} fix", INFO))
+    else:
+        out.append(statustext("NAV: GPS fix lost", WARNING))
