@@ -1,116 +1,8 @@
-"""Compass calibration: MAVLink's MAG_CAL commands on one side, the device's 0xCC/0xA1 on the other.
-
-A sans-I/O state machine in the manner of h11: it is handed commands, 0xA1 frames and the time,
-and returns the MAVLink messages to send to the ground stations and the 0xCC actions to send to
-the device. It never reads a clock; the daemon calls :meth:`MagCalMachine.tick` at
-:meth:`MagCalMachine.next_due` (and whenever it wakes for something else) for the delayed
-start, the polls and the timeout. ::
-
-    machine = MagCalMachine(settings.magcal)  # core/settings.py
-    result, out = machine.command(MAV_CMD_DO_START_MAG_CAL, params, now)   # -> COMMAND_ACK
-    out = machine.on_status(status, now)                                   # each 0xA1 frame
-    out = machine.tick(now, unix_now, connected, stats)                    # periodically
-
-The states and what moves between them are the table ``TRANSITIONS`` below; the answer to an
-ACCEPT is the decision list in :meth:`MagCalMachine._accept`.
-
-What the contract (docs/mavlink-mapping.md, "Compass calibration") leaves open, decided here:
-
-Compasses and masks
-    Compass *i* is the i-th struct of the 0xA1 frame and bit *i* of every mask, 0-based as
-    MAVLink's compass_id is. The slot, not the struct's own compass_id byte, names the compass:
-    a ground station keys its per-compass display on compass_id and must see each compass once,
-    whatever an absent compass's zeroed struct says. START's p1 may name compasses 0-2; a mask
-    that is not an integer 0..255, or names compasses 3-7 (no NAV unit has them), is DENIED
-    with nothing sent. p1 = 0 means "every compass the device calibrates": the union of the
-    cal_mask bytes the device reports after the start, or compass 0 alone until it reports one.
-    The cal_mask sent in MAG_CAL_PROGRESS and MAG_CAL_REPORT is this mask, not the device's byte:
-    QGroundControl divides its progress bar by the number of bits in it, so it must match the
-    compasses that will be reported. Every other field is the device's value as received.
-
-Start, delay, restart
-    START answers ACCEPTED, never IN_PROGRESS: QGroundControl treats any other answer to START
-    as a failed start, and IN_PROGRESS promises a final COMMAND_ACK that nobody would send. With
-    p4 > 0 the 0x01 goes out at command time + p4 (a negative or non-finite delay is 0); nothing
-    is polled meanwhile, since the device is not calibrating yet, and 0xA1 frames that arrive in
-    that wait are ignored like any other outside a calibration. Polls are anchored at the 0x01
-    (the first one period after it) and never burst: a late tick sends one poll and skips the
-    missed ones. A START while one waits or runs restarts cleanly: 0x02 first if a 0x01 went out,
-    then the new calibration with all its counters reset. A START after a finished calibration
-    discards a result that was never accepted, as ArduPilot's does. p5 (autoreboot) is ignored.
-
-Stale answers, lost starts
-    After every 0x01 a compass's 4 (success) or 5 (failed) counts only once the device has shown
-    that compass at 1, 2 or 3 (waiting or running) in this attempt. A device answering a poll
-    with the result of the previous calibration therefore cannot end the new one at once. A
-    compass that goes from a final status back to 1-3 is taken to be retrying on the device.
-    The device does not acknowledge 0x01, so a lost one (written before the serial port was
-    open, or garbled on the line) shows only as a device that answers polls without starting:
-    when it has answered but shown no compass of the mask waiting or running for
-    START_RESEND_AFTER seconds since the latest 0x01, the 0x01 goes out again (not a new attempt).
-
-Progress and reports
-    Every 0xA1 while running gives one MAG_CAL_PROGRESS per compass in the mask whose report has
-    not gone out. The reports of one attempt go out together when every compass in the mask has
-    reached 4 or 5: the device has a single accept for all compasses, so only then is it known
-    whether autosave sends the 0x03, and autosaved in each report is the truth rather than a
-    promise. Exactly one report per compass per calibration. fitness, ofs, diag, offdiag,
-    orientation_confidence and scale_factor are NaN (the device does not provide them, and 0
-    would read as a perfect fit); old/new_orientation are 0. 6-10 (MAVLink's other failure
-    codes) count as failures too; any other byte as "not finished".
-
-Autosave (p3 = 1)
-    When every compass in the mask has succeeded, the bridge sends 0x03 once, then the reports
-    with autosaved = 1. If any compass failed (and there is no retry) nothing is sent and the
-    successful compasses' reports say autosaved = 0: a single accept cannot save only some.
-
-Retry (p2 = 1)
-    As ArduPilot: a failed attempt sends no FAILED report and starts again. Since the device's
-    0x01 restarts all its compasses, the retry waits until every compass in the mask has
-    finished (a STATUSTEXT names each one that failed), then sends 0x01 at once (without p4's
-    delay: the user is already waving the vehicle). Like ArduPilot, there is no retry limit;
-    CANCEL ends it.
-
-ACCEPT (p1 = mask, 0 = the calibration's mask)
-    In order: DENIED when no calibration is there to accept (idle, cancelled), when p1 is not a
-    valid mask or names a compass outside the calibration, or when a named compass failed for
-    good. ACCEPTED with nothing sent when every named compass is already saved (by autosave or an
-    earlier ACCEPT): ArduPilot's AP_Compass answers ACCEPTED for an already saved compass, and
-    MAVProxy, which sends ACCEPT after every report even with autosave on, then prints no error
-    and never causes a second 0x03. TEMPORARILY_REJECTED while waiting or running, since a 0x03
-    now would cut short the compasses still calibrating. Otherwise (finished, every named compass
-    succeeded, not saved yet) 0x03 and ACCEPTED; the single device accept saves every successful
-    compass, so they are all marked saved. After a mixed result (some failed) the successful
-    compasses can still be accepted by naming them.
-
-CANCEL
-    Always ACCEPTED and always sends 0x02, even when idle: QGroundControl probes with a CANCEL
-    before it starts and needs ACCEPTED, 0x02 is harmless to an idle device, and it stops a
-    calibration the bridge does not know about (one left running before the bridge restarted).
-    p1 is ignored, since the device cancels all its compasses at once. A STATUSTEXT and the
-    "cancelled" state follow only when something was cancelled: a calibration waiting or running,
-    or a successful result awaiting acceptance (which is discarded, so a later ACCEPT is DENIED).
-
-Bridge stopping
-    :meth:`MagCalMachine.stop` (SIGTERM, SIGINT): a calibration waiting or running gets 0x02
-    and a NOTICE, as a CANCEL would, since nothing would poll it or report its result. A
-    finished result awaiting ACCEPT is left alone: the device is no longer calibrating.
-
-Silent device
-    No 0xA1 for config.timeout seconds since the 0x01 or the last 0xA1 ends the calibration as
-    failed: polls stop, 0x02 goes out (a device whose answers are lost may still be calibrating
-    and must not keep a result nobody will see), a FAILED MAG_CAL_REPORT for every compass in the
-    mask, and an ERROR STATUSTEXT. Retry does not apply to a silent device.
-
-STATUSTEXT
-    At most 50 characters, none starting with "calibration" (QGroundControl's text-driven
-    calibration screens react to such prefixes). INFO for start and save, NOTICE for success and
-    cancel, WARNING for a compass that failed, ERROR for a silent device.
-
-Known limit: a compass named in START that the device never calibrates (it stays at 0 while
-answering every poll) keeps the calibration running until CANCEL, since the device gives no
-sign of which compasses it has beyond cal_mask.
-"""
+"""Compass calibration: MAVLink's MAG_CAL commands on one side, the device's 0xCC/0xA1 on the
+other. A sans-I/O state machine: it is handed commands, 0xA1 frames and the time, and returns
+the MAVLink messages and the 0xCC actions to send; the daemon ticks it at ``next_due``. The
+states and their moves are the one table ``TRANSITIONS``; what it answers and sends is
+docs/mavlink-mapping.md, "Compass calibration"."""
 
 from __future__ import annotations
 
@@ -120,10 +12,11 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
+from navbridge.core.magcal_messages import device_summary, progress, report, status_name
 from navbridge.core.output import Output
 from navbridge.core.settings import MagcalSettings
 from navbridge.core.state import CalibrationChanged, CalibrationCommand, CalibrationState
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.dialect import mavlink
 from navbridge.mavlink.statustext import ERROR, INFO, NOTICE, WARNING, statustext
 from navbridge.nav.frames import CompassCalState, MagCalAction, MagCalStatus
 
@@ -152,8 +45,6 @@ START = mavlink.MAV_CMD_DO_START_MAG_CAL
 ACCEPT = mavlink.MAV_CMD_DO_ACCEPT_MAG_CAL
 CANCEL = mavlink.MAV_CMD_DO_CANCEL_MAG_CAL
 
-
-_NAN = math.nan
 
 # A tick this close before a deadline counts as at it, so that float rounding of
 # start + k * period (1.2000000000000002 for 6 * 0.2) cannot push a poll to the next tick.
@@ -362,7 +253,7 @@ class MagCalMachine:
                 comp.result = None
             elif comp.armed and (struct.cal_status == _SUCCESS or struct.cal_status in _FAILURES):
                 comp.result = struct.cal_status
-            out.messages.append(_progress(comp.index, mask, struct))
+            out.messages.append(progress(comp.index, mask, struct))
         if not any(c.armed for c in cal.in_mask()):
             if now - cal.start_sent_at >= START_RESEND_AFTER - _EPSILON:
                 out.device.append(MagCalAction.START)
@@ -541,7 +432,7 @@ class MagCalMachine:
         self, cal: _Calibration, comp: _Compass, cal_status: int, now: float, out: Output
     ) -> None:
         autosaved = int(comp.saved)
-        out.messages.append(_report(comp.index, cal.mask, cal_status, autosaved))
+        out.messages.append(report(comp.index, cal.mask, cal_status, autosaved))
         comp.report = {"cal_status": cal_status, "autosaved": autosaved, "at": now}
         self._reports[comp.index] = {"compass_id": comp.index, **comp.report}
 
@@ -577,7 +468,7 @@ class MagCalMachine:
             "awaiting_accept": self._awaiting_accept(),
             "compasses": [],
             "reports": [self._reports[i] for i in sorted(self._reports)],
-            "device": _device_summary(self._device),
+            "device": device_summary(self._device),
             "device_at": self._device_at,
         }
         if cal is not None:
@@ -613,74 +504,15 @@ def _flag(value: float) -> bool:
     return math.isfinite(value) and value != 0
 
 
-def _progress(compass_id: int, mask: int, s: CompassCalState) -> MAVLinkMessage:
-    return mavlink.MAVLink_mag_cal_progress_message(
-        compass_id=compass_id,
-        cal_mask=mask,
-        cal_status=s.cal_status,
-        attempt=s.attempt,
-        completion_pct=s.completion_pct,
-        completion_mask=list(s.completion_mask),
-        direction_x=s.direction_x,
-        direction_y=s.direction_y,
-        direction_z=s.direction_z,
-    )
-
-
-def _report(compass_id: int, mask: int, cal_status: int, autosaved: int) -> MAVLinkMessage:
-    # The device computes offsets and a fit but does not tell: NaN is "not known", where 0
-    # would read as a perfect fit and zero offsets.
-    return mavlink.MAVLink_mag_cal_report_message(
-        compass_id=compass_id,
-        cal_mask=mask,
-        cal_status=cal_status,
-        autosaved=autosaved,
-        fitness=_NAN,
-        ofs_x=_NAN,
-        ofs_y=_NAN,
-        ofs_z=_NAN,
-        diag_x=_NAN,
-        diag_y=_NAN,
-        diag_z=_NAN,
-        offdiag_x=_NAN,
-        offdiag_y=_NAN,
-        offdiag_z=_NAN,
-        orientation_confidence=_NAN,
-        old_orientation=0,
-        new_orientation=0,
-        scale_factor=_NAN,
-    )
-
-
-def _status_name(status: int) -> str | None:
-    entry = mavlink.enums["MAG_CAL_STATUS"].get(status)
-    return entry.name.removeprefix("MAG_CAL_").lower() if entry else None
-
-
 def _compass_summary(comp: _Compass) -> dict[str, Any]:
     s = comp.status
     return {
         "id": comp.index,
         "status": None if s is None else s.cal_status,
-        "status_name": None if s is None else _status_name(s.cal_status),
+        "status_name": None if s is None else status_name(s.cal_status),
         "pct": None if s is None else s.completion_pct,
         "attempt": None if s is None else s.attempt,
         "result": None if comp.result is None else ("success" if comp.succeeded else "failed"),
         "saved": comp.saved,
         "report": comp.report,
     }
-
-
-def _device_summary(status: MagCalStatus | None) -> list[dict[str, int]] | None:
-    if status is None:
-        return None
-    return [
-        {
-            "compass_id": s.compass_id,
-            "cal_mask": s.cal_mask,
-            "cal_status": s.cal_status,
-            "attempt": s.attempt,
-            "pct": s.completion_pct,
-        }
-        for s in status.compasses
-    ]
