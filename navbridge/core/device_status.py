@@ -1,6 +1,6 @@
 """What the device's state byte, redundancy byte and fix say to MAVLink: HEARTBEAT's
 system_status, SYS_STATUS's sensor health, and the STATUSTEXTs their changes cause
-(docs/mavlink-mapping.md, "Out, at 1 Hz" and "STATUSTEXT")."""
+(docs/mavlink-mapping.md, "Out, at 1 Hz" and "STATUSTEXT, the link and silence")."""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
 """The link to the device as the translator sees it: the serial port opening and lost, the
-device's silence, and the frame rate. docs/mavlink-mapping.md, "Link and silence"."""
+device's silence, and the frame rate (docs/mavlink-mapping.md, "STATUSTEXT, the link and
+silence")."""
 
 from __future__ import annotations
 
