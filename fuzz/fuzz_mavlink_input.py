@@ -44,7 +44,7 @@ from _seeds import with_corpus
 with atheris.instrument_imports(include=["navbridge", "pymavlink"]):
     from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 
-    from navbridge.app import Bridge
+    from navbridge.daemon import Bridge
     from navbridge.config import Config
     from navbridge.core.streams import HEARTBEAT_MIN_HZ
     from navbridge.mavlink.dialect import mavlink

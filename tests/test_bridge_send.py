@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from navbridge.app import Bridge
+from navbridge.daemon import Bridge
 from navbridge.config import load_config
 from navbridge.mavlink.dialect import mavlink
 

@@ -38,7 +38,7 @@ def test_the_core_takes_plain_values(path: Path) -> None:
     bad = {
         name
         for name in imports(path)
-        if name in ("navbridge.config", "navbridge.app")
+        if name in ("navbridge.config", "navbridge.daemon")
         or name.split(".")[0] == "pydantic"
         or is_tool(name)
     }

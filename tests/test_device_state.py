@@ -91,7 +91,7 @@ def test_the_snapshot_and_its_events_follow_the_timeout_in_force() -> None:
     """In process: the Bridge's snapshot, and the events StateTracker draws from it."""
     from helpers import nav_bytes
 
-    from navbridge.app import Bridge
+    from navbridge.daemon import Bridge
     from navbridge.config import Config
     from navbridge.core.state import SILENT, STREAMING, ActivityChanged, StateTracker
 

@@ -192,7 +192,7 @@ def test_scrape_cost_benchmark():
     from prometheus_client.exposition import generate_latest
 
     from navbridge.adapters.metrics import registry_for
-    from navbridge.app import Bridge
+    from navbridge.daemon import Bridge
     from navbridge.config import Config
 
     bridge = Bridge(Config())

@@ -574,7 +574,7 @@ def test_the_outbox_drops_the_oldest_and_counts() -> None:
 
 def test_a_slow_broker_costs_the_serial_path_only_the_oldest_nav_messages(tmp_path) -> None:
     """The real Bridge fed real frames, its broker never reachable: the queue stays bounded."""
-    from navbridge.app import Bridge
+    from navbridge.daemon import Bridge
 
     config = load_config(
         None,

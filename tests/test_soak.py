@@ -32,7 +32,7 @@ from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from navbridge.app import Bridge
+from navbridge.daemon import Bridge
 from navbridge.config import EVERY_FRAME, Config
 from navbridge.mavlink.dialect import mavlink
 from navbridge.sim.device import SimulatedDevice

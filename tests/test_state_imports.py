@@ -46,7 +46,7 @@ def _imports() -> dict[str, set[str]]:
     }
 
 
-OBSERVERS = ("navbridge.app", "navbridge.health", "navbridge.adapters.metrics")
+OBSERVERS = ("navbridge.daemon", "navbridge.adapters.health", "navbridge.adapters.metrics")
 
 
 def _watched(module: str) -> bool:
@@ -83,21 +83,25 @@ def _cycle(graph: dict[str, set[str]], nodes: set[str]) -> list[str] | None:
 def test_no_import_cycle_among_the_daemon_and_the_observers_of_its_state() -> None:
     graph = _imports()
     watched = {m for m in graph if m.startswith("navbridge") and _watched(m)}
-    assert {"navbridge.app", "navbridge.health", "navbridge.core.state"} <= watched
+    assert {"navbridge.daemon", "navbridge.adapters.health", "navbridge.core.state"} <= watched
     assert _cycle(graph, watched) is None, " -> ".join(_cycle(graph, watched) or [])
 
 
 def test_the_observers_do_not_import_the_daemon() -> None:
     graph = _imports()
-    for module in ("navbridge.health", "navbridge.adapters.metrics", "navbridge.mqtt.service"):
-        assert "navbridge.app" not in graph[module], module
+    for module in (
+        "navbridge.adapters.health",
+        "navbridge.adapters.metrics",
+        "navbridge.mqtt.service",
+    ):
+        assert "navbridge.daemon" not in graph[module], module
 
 
 def test_the_core_imports_no_io_no_pydantic_and_no_adapter() -> None:
     graph = _imports()
     core = [m for m in graph if m.startswith("navbridge.core")]
     assert "navbridge.core.state" in core and "navbridge.core.output" in core
-    banned = ("asyncio", "pydantic", "socket", "navbridge.adapters", "navbridge.app")
+    banned = ("asyncio", "pydantic", "socket", "navbridge.adapters", "navbridge.daemon")
     for module in core:
         bad = sorted(i for i in graph[module] if i.startswith(banned))
         assert not bad, f"{module} imports {bad}"

@@ -155,7 +155,7 @@ def paced_bridge(rate: float, frames: int, ready: Callable[[], None] = lambda: N
     ``rate`` times a second, sleeping in between exactly as :func:`paced` does: µs of this
     thread's CPU per frame, wake-ups included. Beside :func:`paced`, it compares navbridge's
     work with pymavlink's when both find their caches cold."""
-    from navbridge.app import Bridge
+    from navbridge.daemon import Bridge
 
     stream = FrameStream(rate)
     data = stream.frames(0, frames)
@@ -219,7 +219,7 @@ def translating(stream: FrameStream, count: int, repeat: int) -> float:
 
 def bridging(stream: FrameStream, count: int, repeat: int) -> float:
     """µs per frame of Bridge.on_serial_data: everything but the sockets (none are open)."""
-    from navbridge.app import Bridge
+    from navbridge.daemon import Bridge
 
     frames = stream.frames(0, count)
 

@@ -266,7 +266,7 @@ def _run(args: argparse.Namespace, config: Config) -> int:
     check_at_start(config)  # before the simulator, the endpoints or anything else opens
     replay = _replay(args, config)
     recording = _recording(config)
-    from navbridge.app import StartupError, run_daemon
+    from navbridge.daemon import StartupError, run_daemon
     from navbridge.capture.recording import CannotRecord
 
     setup_logging(config.log_level)

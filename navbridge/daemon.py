@@ -48,7 +48,7 @@ from navbridge.core.state import (
     Snapshot,
     StateTracker,
 )
-from navbridge.health import Health
+from navbridge.adapters.health import Health
 from navbridge.mavlink.authority import Authority
 from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
