@@ -44,9 +44,9 @@ from _seeds import with_corpus
 with atheris.instrument_imports(include=["navbridge", "pymavlink"]):
     from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 
-    from navbridge.daemon import Bridge
     from navbridge.config import Config
     from navbridge.core.streams import HEARTBEAT_MIN_HZ
+    from navbridge.daemon import Bridge
     from navbridge.mavlink.dialect import mavlink
     from navbridge.mavlink.request_limit import MAX_SOURCES
     from navbridge.nav.encoder import encode_magcal_command, encode_magcal_status

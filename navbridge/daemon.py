@@ -1,38 +1,37 @@
-"""The daemon: builds the bridge from the configuration and runs its adapters in one TaskGroup.
+"""The Bridge: the daemon's wiring of the sans-I/O parts to the adapters, on one event loop.
 
 Everything with a clock, a socket or a file descriptor lives here or in ``adapters/``; the parts
-in ``nav/`` and ``mavlink/`` are handed bytes, messages and the time, and return the same.
+in ``nav/``, ``core/`` and ``mavlink/`` are handed bytes, messages and the time, and return the
+same. The process around it (signals, start-up, the simulator) is lifecycle.py's.
 
     serial bytes -> FrameDecoder -> NavFrame  -> Translator      -> MAVLink -> every endpoint
                                  -> 0xA1      -> MagCalMachine   -> MAVLink -> every endpoint
     endpoint datagrams -> MAVLink parser -> CommandHandler -> COMMAND_ACK, 0xCC -> serial
 
-The periodic work (1 Hz messages, silence, calibration polls, the line watch, housekeeping) has
-no fixed tick: each sans-I/O part says when it next has something to do, and the scheduler
-sleeps until the earliest of those deadlines. What can bring a deadline forward wakes it: the
-serial port opening or closing, a command or parameter from a ground station, an MQTT command.
-An idle daemon wakes about once a second (the heartbeat), with the rest riding on that wake.
+The periodic work (1 Hz messages, silence, calibration polls, the line watch, the state watch of
+state_watch.py) has no fixed tick: each sans-I/O part says when it next has something to do, and
+the scheduler sleeps until the earliest of those deadlines. What can bring a deadline forward
+wakes it: the serial port opening or closing, a command or parameter from a ground station, an
+MQTT command. An idle daemon wakes about once a second (the heartbeat), the rest riding on that.
 
 Every part returns one Output (core/output.py), applied in one place (``Bridge._apply``). The
-observers (health: the journal and STATUS=; MQTT; the metrics) are given the Bridge only as a
-StateSource: they read its snapshot (core/state.py) and are told the core's events, and reach
-into nothing else.
+observers (adapters/health.py: the journal and STATUS=; MQTT; the metrics) are given the Bridge
+only as a StateSource: they read its snapshot (core/state.py) and are told the core's events,
+and reach into nothing else.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import gc
 import logging
 import math
-import signal
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import TYPE_CHECKING, TypeVar
 
+from navbridge.adapters.health import Health
 from navbridge.adapters.notify import Notifier
 from navbridge.adapters.serial import SerialLink
 from navbridge.adapters.signing_files import SigningService
@@ -46,9 +45,7 @@ from navbridge.core.state import (
     MavlinkCounts,
     Observer,
     Snapshot,
-    StateTracker,
 )
-from navbridge.adapters.health import Health
 from navbridge.mavlink.authority import Authority
 from navbridge.mavlink.commands import CommandHandler
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
@@ -64,23 +61,16 @@ from navbridge.nav.baud import BaudHunter, LineNote, WrongBaudDetector
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalStatus, NavFrame
+from navbridge.state_watch import StateWatch
 
 if TYPE_CHECKING:
-    from navbridge.adapters.metrics import MetricsServer
-    from navbridge.capture.recording import Recording
     from navbridge.capture.replay import ReplaySource
     from navbridge.mqtt.service import MqttService
-    from navbridge.sim.serve import SimulatorOptions
 
 log = logging.getLogger("navbridge")
 
 T = TypeVar("T")
 
-# How often the state is looked at: STATUS= when it changed, a log line per change of state.
-HEALTH_INTERVAL = 1.0
-# ... or up to this much sooner, so that it rides on a wake-up that comes for other work (the
-# heartbeat's) instead of costing one of its own.
-HEALTH_EARLY = 0.25
 # A stop waits this long at most for the calibration's cancel to reach the device.
 STOP_DRAIN = 2.0
 # Sleeps end this much after the deadline: an event loop's timers may fire a little early
@@ -451,18 +441,25 @@ class Bridge:
             self.signing.save()
 
     async def _scheduler(self, notifier: Notifier) -> None:
-        """The periodic work and the housekeeping, each when it is due: asleep until the
+        """The periodic work and the state watch, each when it is due: asleep until the
         earliest deadline, or until :meth:`_wake`."""
         loop = asyncio.get_running_loop()
-        housekeeping = _Housekeeping(self, notifier, self.clock())
+        watch = StateWatch(
+            self.snapshot,
+            self._apply,
+            self.health,
+            notifier,
+            self.config.summary_interval,
+            self.clock(),
+        )
         while True:
             self.tick()
             now = self.clock()
-            housekeeping.run(now)
+            watch.run(now)
             waiter = loop.create_future()
             self._waiter = waiter
             due = self.next_due(now)
-            self._arm(housekeeping.due if due is None else min(due, housekeeping.due), now)
+            self._arm(watch.due if due is None else min(due, watch.due), now)
             try:
                 await waiter
             finally:
@@ -499,24 +496,8 @@ class Bridge:
         self._wake()
 
     def status_text(self) -> str:
-        """The live state in a few words, for systemd's STATUS= and the periodic summary."""
+        """The live state in a few words, for systemd's STATUS= with READY=1."""
         return self.health.status_text(self.snapshot())
-
-    def summary_line(self) -> str:
-        return self.health.summary_line(self.snapshot())
-
-    async def _watchdog(self, notifier: Notifier, interval: float) -> None:
-        """WATCHDOG=1 every ``interval`` (half of WatchdogSec), on a drift-free schedule.
-
-        From the event loop on purpose: a wedged loop stops the pings and systemd restarts us.
-        """
-        due = self.clock()
-        while True:
-            notifier.watchdog()
-            now = self.clock()
-            # After a stall: one ping at once, not a burst for every slot that was missed.
-            due = max(due + interval, now)
-            await asyncio.sleep(due - now)
 
     async def run(
         self,
@@ -533,8 +514,8 @@ class Bridge:
                 tg.create_task(self.serial.run()),
                 tg.create_task(self._scheduler(notifier)),
             ]
-            if notifier.watchdog_interval is not None:
-                tasks.append(tg.create_task(self._watchdog(notifier, notifier.watchdog_interval)))
+            if (interval := notifier.watchdog_interval) is not None:
+                tasks.append(tg.create_task(notifier.run_watchdog(interval, self.clock)))
             mqtt_task = None
             if self.mqtt is not None:
                 # Not cancelled with the others: stop() lets it publish status offline first.
@@ -574,39 +555,6 @@ class Bridge:
         return written
 
 
-class _Housekeeping:
-    """STATUS= when the state changed, a log line per change, the periodic summary: every
-    HEALTH_INTERVAL or so, at the scheduler's wake-ups."""
-
-    def __init__(self, bridge: Bridge, notifier: Notifier, now: float) -> None:
-        self.bridge = bridge
-        self.notifier = notifier
-        snapshot = bridge.snapshot()
-        self.last_status = bridge.health.status_text(snapshot)
-        self.last_summary = now
-        self.due = now + HEALTH_INTERVAL
-        bridge.health.start(snapshot)
-        self.tracker = StateTracker()
-        self.tracker.update(snapshot)  # the state to compare with; startup is logged elsewhere
-
-    def run(self, now: float) -> None:
-        if now < self.due - HEALTH_EARLY:
-            return
-        # From now, not from the slot: it follows the wake-ups it rides on.
-        self.due = now + HEALTH_INTERVAL
-        bridge = self.bridge
-        snapshot = bridge.snapshot()
-        bridge._apply(Output(events=self.tracker.update(snapshot)))
-        status = bridge.health.status_text(snapshot)
-        if status != self.last_status:
-            self.notifier.status(status)
-            self.last_status = status
-        summary_interval = bridge.config.summary_interval
-        if summary_interval and now - self.last_summary >= summary_interval:
-            log.info("%s", bridge.health.summary_line(snapshot))
-            self.last_summary = now
-
-
 async def _unless(hurry: asyncio.Event, aw: Awaitable[T]) -> T | None:
     """``aw``'s result, or None (``aw`` cancelled) as soon as ``hurry`` is set."""
     task = asyncio.ensure_future(aw)
@@ -633,163 +581,3 @@ def _reset(parser: mavlink.MAVLink) -> None:
     parser.buf_index = 0
     parser.expected_length = mavlink.HEADER_LEN_V1 + 2
     parser.have_prefix_error = False
-
-
-async def start_simulator(options: SimulatorOptions) -> tuple[asyncio.Task[None], str]:
-    """A simulated device on a new pty, served by a task of its own: (task, the pty's path)."""
-    from navbridge.sim.serve import serve_pty
-
-    loop = asyncio.get_running_loop()
-    ready: asyncio.Future[str] = loop.create_future()
-    device = options.device(time.time())
-    task = asyncio.create_task(serve_pty(device, ready.set_result, options.baud))
-    return task, await ready
-
-
-async def open_metrics(bridge: Bridge) -> MetricsServer | None:
-    """The Prometheus endpoint of ``[metrics] listen``, open; None when it is not set."""
-    listen = bridge.config.metrics.listen
-    if listen is None:
-        return None
-    # Imported here: prometheus_client is loaded only by those who asked for metrics.
-    from navbridge.adapters.metrics import MetricsServer, registry_for
-
-    server = MetricsServer(listen, registry_for(bridge))  # the snapshot, not the bridge
-    try:
-        await server.open()
-    except OSError as exc:
-        reason = exc.strerror or exc
-        raise StartupError(f"metrics.listen: {listen}: cannot open: {reason}") from None
-    log.info("metrics on http://%s:%d/metrics", *(server.address or (server.host, server.port)))
-    return server
-
-
-async def run_daemon(
-    config: Config,
-    simulate: SimulatorOptions | None = None,
-    recording: Recording | None = None,
-    replay: ReplaySource | None = None,
-) -> int:
-    """The whole daemon until SIGTERM/SIGINT; returns the exit status: 0, or 128 + the
-    signal when a second one cut the stop short. SIGHUP reloads (:func:`_reload`).
-
-    ``simulate``: options for a built-in simulated device (navbridge.sim.serve), which then
-    takes the place of the serial port, on a real pseudo-terminal. ``recording``: the capture
-    and tlog to write (navbridge.capture.recording). ``replay``: a capture as the serial source
-    (navbridge.capture.replay), which stops the daemon when it ends.
-    """
-    loop = asyncio.get_running_loop()
-    stop = asyncio.Event()
-    hurry = asyncio.Event()
-    status = 0
-
-    def on_stop(sig: signal.Signals) -> None:
-        nonlocal status
-        if not stop.is_set():
-            log.info("%s: stopping", sig.name)
-            stop.set()
-        elif not hurry.is_set():
-            # An impatient second Ctrl-C: the stop's waits are cut short, and the status
-            # (128 + the signal, as a shell reports one) says the stop was.
-            log.warning("%s again: stopping at once", sig.name)
-            hurry.set()
-            status = 128 + sig
-
-    def on_hangup() -> None:
-        if stop.is_set():
-            log.info("SIGHUP: stopping: nothing is reloaded")
-            return  # the files are being closed, none are to be opened
-        notifier.notify("RELOADING=1")
-        _reload(recording)
-        notifier.ready(bridge.status_text())
-
-    notifier = Notifier()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        _on_signal(loop, sig, on_stop, sig)
-    # Until the bridge is built there is nothing to reload: a SIGHUP is said and ignored.
-    _on_signal(loop, signal.SIGHUP, log.info, "SIGHUP: starting: nothing to reload yet")
-
-    sim_task: asyncio.Task | None = None
-    if simulate is not None:
-        sim_task, port = await start_simulator(simulate)
-        config = config.model_copy(
-            update={"serial": config.serial.model_copy(update={"port": port})}
-        )
-        log.info("simulated NAV device on %s", port)
-
-    if replay is not None:
-        replay.on_end = stop.set
-    bridge = Bridge(config, source=replay)
-    if recording is not None:
-        recording.attach(bridge)
-    _on_signal(loop, signal.SIGHUP, on_hangup)
-    metrics: MetricsServer | None = None
-    try:
-        await bridge.open_endpoints()
-        metrics = await open_metrics(bridge)
-        log.info(
-            "navbridge up: %s at %d baud -> %d endpoint(s), system %d component %d (%s)",
-            bridge.serial.port,
-            bridge.serial.baud,
-            len(bridge.endpoints),
-            bridge.system_id,
-            bridge.component_id,
-            config.mavlink.identity,
-        )
-        log.info("%s", bridge.authority.describe())
-        if config.device.attitude_base != "primary":
-            log.info(
-                "attitude: ATTITUDE reports the %s base, AHRS2 the primary (134-byte frames)",
-                config.device.attitude_base,
-            )
-        if bridge.signing is not None:
-            log.info("%s", bridge.signing.describe(config.mavlink))
-        # What start-up built (pymavlink's dialect, pydantic's models: ~40k objects) lives as
-        # long as the daemon: out of the collector's sight, a full collection takes microseconds
-        # instead of stalling a frame for milliseconds.
-        gc.freeze()
-        notifier.ready(bridge.status_text())
-        await bridge.run(stop, notifier, hurry)
-    finally:
-        # Stopped: a signal from now on has nothing left to do.
-        for sig in _SIGNALS:
-            signal.signal(sig, signal.SIG_IGN)
-        if metrics is not None:
-            metrics.close()
-        bridge.close()
-        if recording is not None:
-            recording.close()
-        notifier.close()
-        if sim_task is not None:
-            sim_task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await sim_task
-    log.info("navbridge stopped")
-    return status
-
-
-_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
-
-
-def _on_signal(
-    loop: asyncio.AbstractEventLoop, sig: int, callback: Callable[..., object], *args: object
-) -> None:
-    """``callback(*args)`` on the loop when ``sig`` comes, until run_daemon ignores it.
-
-    Not loop.add_signal_handler: closing the loop closes its wake-up pipe before it puts the
-    default actions back, so a signal in between prints a traceback, and one after kills the
-    process (SIGTERM, SIGHUP) or raises KeyboardInterrupt wherever it lands (SIGINT)."""
-
-    def handler(_signum: int, _frame: object) -> None:
-        if not loop.is_closed():  # a start-up that failed: nothing left to tell
-            loop.call_soon_threadsafe(callback, *args)
-
-    signal.signal(sig, handler)
-
-
-def _reload(recording: Recording | None) -> None:
-    """SIGHUP (``systemctl reload``): what can change without a stop, which is the recording
-    files; the configuration is read at start only."""
-    reopened = recording.reopen() if recording is not None else False
-    what = "new recording files" if reopened else "nothing to reload (no [record])"
-    log.info("SIGHUP: %s; a changed configuration needs a restart", what)

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from navbridge.daemon import Bridge
 from navbridge.config import load_config
+from navbridge.daemon import Bridge
 from navbridge.mavlink.dialect import mavlink
 
 

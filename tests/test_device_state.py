@@ -91,9 +91,9 @@ def test_the_snapshot_and_its_events_follow_the_timeout_in_force() -> None:
     """In process: the Bridge's snapshot, and the events StateTracker draws from it."""
     from helpers import nav_bytes
 
-    from navbridge.daemon import Bridge
     from navbridge.config import Config
     from navbridge.core.state import SILENT, STREAMING, ActivityChanged, StateTracker
+    from navbridge.daemon import Bridge
 
     now = [100.0]
     bridge = Bridge(Config(), clock=lambda: now[0], wall_clock=lambda: 1.7e9 + now[0])

@@ -192,8 +192,8 @@ def test_scrape_cost_benchmark():
     from prometheus_client.exposition import generate_latest
 
     from navbridge.adapters.metrics import registry_for
-    from navbridge.daemon import Bridge
     from navbridge.config import Config
+    from navbridge.daemon import Bridge
 
     bridge = Bridge(Config())
     bridge.on_serial_data(nav_bytes() * 50)

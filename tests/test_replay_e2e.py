@@ -240,10 +240,10 @@ async def test_the_replay_link_runs_the_bridge_on_the_captures_time_line() -> No
 
 async def test_a_bridge_handed_a_replay_reads_it_and_runs_on_its_clocks() -> None:
     """The replay is the Bridge's byte source from construction, not a link swapped in after."""
-    from navbridge.daemon import Bridge
     from navbridge.capture.navcap import pack_header, pack_records
     from navbridge.capture.replay import ReplaySource
     from navbridge.config import Config
+    from navbridge.daemon import Bridge
 
     start_us = 1_500_000_000_000_000
     offsets = [0, 200_000, 400_000]  # µs: 5 Hz, slower than every default rate

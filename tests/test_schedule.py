@@ -16,8 +16,8 @@ import pytest
 from helpers import BOOT, UNIX, Line, nav, of_type, over_the_wire, stats, texts, translator, wire
 
 from navbridge.adapters.notify import Notifier
-from navbridge.daemon import Bridge
 from navbridge.config import Config
+from navbridge.daemon import Bridge
 from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.translate import PERIODIC_MIN_INTERVAL, Translator

@@ -32,8 +32,8 @@ from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from navbridge.daemon import Bridge
 from navbridge.config import EVERY_FRAME, Config
+from navbridge.daemon import Bridge
 from navbridge.mavlink.dialect import mavlink
 from navbridge.sim.device import SimulatedDevice
 

@@ -46,12 +46,14 @@ def _imports() -> dict[str, set[str]]:
     }
 
 
-OBSERVERS = ("navbridge.daemon", "navbridge.adapters.health", "navbridge.adapters.metrics")
+DAEMON = ("navbridge.daemon", "navbridge.state_watch", "navbridge.lifecycle")
+OBSERVERS = ("navbridge.adapters.health", "navbridge.adapters.metrics")
 
 
 def _watched(module: str) -> bool:
     return (
-        module in OBSERVERS
+        module in DAEMON
+        or module in OBSERVERS
         or module.startswith(("navbridge.mqtt", "navbridge.core"))
         or module == "navbridge.adapters.mqtt"
     )
@@ -89,19 +91,15 @@ def test_no_import_cycle_among_the_daemon_and_the_observers_of_its_state() -> No
 
 def test_the_observers_do_not_import_the_daemon() -> None:
     graph = _imports()
-    for module in (
-        "navbridge.adapters.health",
-        "navbridge.adapters.metrics",
-        "navbridge.mqtt.service",
-    ):
-        assert "navbridge.daemon" not in graph[module], module
+    for module in (*OBSERVERS, "navbridge.state_watch", "navbridge.mqtt.service"):
+        assert not graph[module] & {"navbridge.daemon", "navbridge.lifecycle"}, module
 
 
 def test_the_core_imports_no_io_no_pydantic_and_no_adapter() -> None:
     graph = _imports()
     core = [m for m in graph if m.startswith("navbridge.core")]
     assert "navbridge.core.state" in core and "navbridge.core.output" in core
-    banned = ("asyncio", "pydantic", "socket", "navbridge.adapters", "navbridge.daemon")
+    banned = ("asyncio", "pydantic", "socket", "navbridge.adapters", *DAEMON)
     for module in core:
         bad = sorted(i for i in graph[module] if i.startswith(banned))
         assert not bad, f"{module} imports {bad}"

@@ -8,10 +8,11 @@ does nothing.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import os
 import socket
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 
 log = logging.getLogger("navbridge.notify")
 
@@ -49,6 +50,19 @@ class Notifier:
 
     def watchdog(self) -> None:
         self.notify("WATCHDOG=1")
+
+    async def run_watchdog(self, interval: float, clock: Callable[[], float]) -> None:
+        """WATCHDOG=1 every ``interval`` (half of WatchdogSec), on a drift-free schedule.
+
+        From the event loop on purpose: a wedged loop stops the pings and systemd restarts us.
+        """
+        due = clock()
+        while True:
+            self.watchdog()
+            now = clock()
+            # After a stall: one ping at once, not a burst for every slot that was missed.
+            due = max(due + interval, now)
+            await asyncio.sleep(due - now)
 
     def stopping(self) -> None:
         self.notify("STOPPING=1\nSTATUS=stopping")

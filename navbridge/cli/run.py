@@ -1,4 +1,4 @@
-"""``navbridge run``: the configuration and the flags -> the daemon (app.run_daemon).
+"""``navbridge run``: the configuration and the flags -> the daemon (lifecycle.run_daemon).
 
 The flags ``--record``, ``--tlog``, ``--record-max-size`` and ``--tlog-max-size`` override the
 configuration's [record] section; ``--replay FILE`` makes a capture the serial source.
@@ -224,7 +224,7 @@ def check_at_start(config: Config) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    # SIGHUP reloads once the daemon runs (app.run_daemon); until then it must not kill it.
+    # SIGHUP reloads once the daemon runs (lifecycle.run_daemon); until then it must not kill it.
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
     config = _config_for_run(args)
     try:
@@ -266,8 +266,9 @@ def _run(args: argparse.Namespace, config: Config) -> int:
     check_at_start(config)  # before the simulator, the endpoints or anything else opens
     replay = _replay(args, config)
     recording = _recording(config)
-    from navbridge.daemon import StartupError, run_daemon
     from navbridge.capture.recording import CannotRecord
+    from navbridge.daemon import StartupError
+    from navbridge.lifecycle import run_daemon
 
     setup_logging(config.log_level)
     simulate = None

@@ -1,0 +1,187 @@
+"""The daemon's process: the simulator and the metrics endpoint opened around the Bridge
+(daemon.py), what start-up says, SIGTERM/SIGINT (a stop, a second one hurries it) and SIGHUP
+(reopen the recording files), and what is closed at the end (docs/service.md).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import gc
+import logging
+import signal
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+from navbridge.adapters.notify import Notifier
+from navbridge.config import Config
+from navbridge.daemon import Bridge, StartupError
+
+if TYPE_CHECKING:
+    from navbridge.adapters.metrics import MetricsServer
+    from navbridge.capture.recording import Recording
+    from navbridge.capture.replay import ReplaySource
+    from navbridge.sim.serve import SimulatorOptions
+
+log = logging.getLogger("navbridge")
+
+
+async def start_simulator(options: SimulatorOptions) -> tuple[asyncio.Task[None], str]:
+    """A simulated device on a new pty, served by a task of its own: (task, the pty's path)."""
+    from navbridge.sim.serve import serve_pty
+
+    loop = asyncio.get_running_loop()
+    ready: asyncio.Future[str] = loop.create_future()
+    device = options.device(time.time())
+    task = asyncio.create_task(serve_pty(device, ready.set_result, options.baud))
+    return task, await ready
+
+
+async def open_metrics(bridge: Bridge) -> MetricsServer | None:
+    """The Prometheus endpoint of ``[metrics] listen``, open; None when it is not set."""
+    listen = bridge.config.metrics.listen
+    if listen is None:
+        return None
+    # Imported here: prometheus_client is loaded only by those who asked for metrics.
+    from navbridge.adapters.metrics import MetricsServer, registry_for
+
+    server = MetricsServer(listen, registry_for(bridge))  # the snapshot, not the bridge
+    try:
+        await server.open()
+    except OSError as exc:
+        reason = exc.strerror or exc
+        raise StartupError(f"metrics.listen: {listen}: cannot open: {reason}") from None
+    log.info("metrics on http://%s:%d/metrics", *(server.address or (server.host, server.port)))
+    return server
+
+
+async def run_daemon(
+    config: Config,
+    simulate: SimulatorOptions | None = None,
+    recording: Recording | None = None,
+    replay: ReplaySource | None = None,
+) -> int:
+    """The whole daemon until SIGTERM/SIGINT; returns the exit status: 0, or 128 + the
+    signal when a second one cut the stop short. SIGHUP reloads (:func:`_reload`).
+
+    ``simulate``: options for a built-in simulated device (navbridge.sim.serve), which then
+    takes the place of the serial port, on a real pseudo-terminal. ``recording``: the capture
+    and tlog to write (navbridge.capture.recording). ``replay``: a capture as the serial source
+    (navbridge.capture.replay), which stops the daemon when it ends.
+    """
+    loop = asyncio.get_running_loop()
+    stop = asyncio.Event()
+    hurry = asyncio.Event()
+    status = 0
+
+    def on_stop(sig: signal.Signals) -> None:
+        nonlocal status
+        if not stop.is_set():
+            log.info("%s: stopping", sig.name)
+            stop.set()
+        elif not hurry.is_set():
+            # An impatient second Ctrl-C: the stop's waits are cut short, and the status
+            # (128 + the signal, as a shell reports one) says the stop was.
+            log.warning("%s again: stopping at once", sig.name)
+            hurry.set()
+            status = 128 + sig
+
+    def on_hangup() -> None:
+        if stop.is_set():
+            log.info("SIGHUP: stopping: nothing is reloaded")
+            return  # the files are being closed, none are to be opened
+        notifier.notify("RELOADING=1")
+        _reload(recording)
+        notifier.ready(bridge.status_text())
+
+    notifier = Notifier()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        _on_signal(loop, sig, on_stop, sig)
+    # Until the bridge is built there is nothing to reload: a SIGHUP is said and ignored.
+    _on_signal(loop, signal.SIGHUP, log.info, "SIGHUP: starting: nothing to reload yet")
+
+    sim_task: asyncio.Task | None = None
+    if simulate is not None:
+        sim_task, port = await start_simulator(simulate)
+        config = config.model_copy(
+            update={"serial": config.serial.model_copy(update={"port": port})}
+        )
+        log.info("simulated NAV device on %s", port)
+
+    if replay is not None:
+        replay.on_end = stop.set
+    bridge = Bridge(config, source=replay)
+    if recording is not None:
+        recording.attach(bridge)
+    _on_signal(loop, signal.SIGHUP, on_hangup)
+    metrics: MetricsServer | None = None
+    try:
+        await bridge.open_endpoints()
+        metrics = await open_metrics(bridge)
+        log.info(
+            "navbridge up: %s at %d baud -> %d endpoint(s), system %d component %d (%s)",
+            bridge.serial.port,
+            bridge.serial.baud,
+            len(bridge.endpoints),
+            bridge.system_id,
+            bridge.component_id,
+            config.mavlink.identity,
+        )
+        log.info("%s", bridge.authority.describe())
+        if config.device.attitude_base != "primary":
+            log.info(
+                "attitude: ATTITUDE reports the %s base, AHRS2 the primary (134-byte frames)",
+                config.device.attitude_base,
+            )
+        if bridge.signing is not None:
+            log.info("%s", bridge.signing.describe(config.mavlink))
+        # What start-up built (pymavlink's dialect, pydantic's models: ~40k objects) lives as
+        # long as the daemon: out of the collector's sight, a full collection takes microseconds
+        # instead of stalling a frame for milliseconds.
+        gc.freeze()
+        notifier.ready(bridge.status_text())
+        await bridge.run(stop, notifier, hurry)
+    finally:
+        # Stopped: a signal from now on has nothing left to do.
+        for sig in _SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
+        if metrics is not None:
+            metrics.close()
+        bridge.close()
+        if recording is not None:
+            recording.close()
+        notifier.close()
+        if sim_task is not None:
+            sim_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await sim_task
+    log.info("navbridge stopped")
+    return status
+
+
+_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+
+
+def _on_signal(
+    loop: asyncio.AbstractEventLoop, sig: int, callback: Callable[..., object], *args: object
+) -> None:
+    """``callback(*args)`` on the loop when ``sig`` comes, until run_daemon ignores it.
+
+    Not loop.add_signal_handler: closing the loop closes its wake-up pipe before it puts the
+    default actions back, so a signal in between prints a traceback, and one after kills the
+    process (SIGTERM, SIGHUP) or raises KeyboardInterrupt wherever it lands (SIGINT)."""
+
+    def handler(_signum: int, _frame: object) -> None:
+        if not loop.is_closed():  # a start-up that failed: nothing left to tell
+            loop.call_soon_threadsafe(callback, *args)
+
+    signal.signal(sig, handler)
+
+
+def _reload(recording: Recording | None) -> None:
+    """SIGHUP (``systemctl reload``): what can change without a stop, which is the recording
+    files; the configuration is read at start only."""
+    reopened = recording.reopen() if recording is not None else False
+    what = "new recording files" if reopened else "nothing to reload (no [record])"
+    log.info("SIGHUP: %s; a changed configuration needs a restart", what)
