@@ -3,21 +3,17 @@
 Every setting has a default, so an empty file (or none) is a valid configuration. Command-line
 flags are merged into the file's table before validation, so a bad flag is reported by the key it
 sets, exactly like a bad file. Any problem raises :class:`ConfigError` with one line that names
-the key; the CLI prints it and exits with EX_CONFIG (navbridge/exits.py).
+the key (config_errors.py); the CLI prints it and exits with EX_CONFIG (navbridge/exits.py). The
+addresses the file names are read by addresses.py.
 """
 
 from __future__ import annotations
 
-import importlib
 import ipaddress
-import math
 import re
 import socket
 import tomllib
-import typing
-import urllib.parse
-from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -35,6 +31,8 @@ from pydantic import (
     model_validator,
 )
 
+from navbridge.addresses import Endpoint, check_serial_port, parse_endpoint, parse_listen
+from navbridge.config_errors import ConfigError, blame, config_origin, format_error, shown
 from navbridge.core.settings import CoreSettings, MagcalSettings, TranslatorSettings
 from navbridge.core.streams import EVERY_FRAME, MAX_RATE_HZ, STREAMS, Stream
 from navbridge.mavlink.identity import Identity
@@ -42,67 +40,9 @@ from navbridge.nav.baud import FACTORY_BAUD
 from navbridge.sizes import DEFAULT_MAX_BYTES, check_size, parse_size
 
 
-class ConfigError(Exception):
-    """A configuration problem, with a one-line message naming the key."""
-
-
-def shown(value: Any) -> str:
-    """``value`` as an error message shows it: a huge number cut short, so it stays one line."""
-    text = repr(value)
-    return text if len(text) <= 64 else f"{text[:40]}... ({len(text)} characters)"
-
-
 class _Model(BaseModel):
     # Every number is finite: TOML's inf and nan (and 1e400, which reads as inf) are errors.
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-# ---------------------------------------------------------------------------------------------
-# Endpoints
-
-
-@dataclass(frozen=True, slots=True)
-class Endpoint:
-    """A MAVLink UDP endpoint.
-
-    ``udp:HOST:PORT`` sends to a ground station listening at HOST:PORT and takes its replies on
-    the same socket (MAVProxy's ``--out udp:``, mavlink-router's Normal mode).
-    ``udpin:HOST:PORT`` listens at HOST:PORT and sends to every peer heard from recently
-    (mavlink-router's Server mode, pymavlink's ``udpin:``).
-    """
-
-    kind: Literal["udp", "udpin"]
-    host: str
-    port: int
-
-    def __str__(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"{self.kind}:{host}:{self.port}"
-
-    def describe(self) -> str:
-        if self.kind == "udp":
-            return f"{self}: sending to a ground station listening on {self.host}:{self.port}"
-        return f"{self}: listening on {self.host}:{self.port}, answering every peer heard"
-
-
-_ENDPOINT_RE = re.compile(r"^(udp|udpout|udpin):(\[[^\]]+\]|[^:\[\]]+):(\d+)$")
-
-
-def parse_endpoint(text: str) -> Endpoint:
-    m = _ENDPOINT_RE.match(text.strip())
-    if not m:
-        raise ValueError(f"{text!r} is not udp:HOST:PORT or udpin:HOST:PORT")
-    kind, host, port_text = m.groups()
-    port = _port(port_text, text)
-    return Endpoint("udpin" if kind == "udpin" else "udp", host.strip("[]"), port)
-
-
-def _port(digits: str, text: str) -> int:
-    """The port ``digits`` of ``text``, 1..65535; else a ValueError."""
-    if len(digits) > 5 or not 1 <= int(digits) <= 65535:
-        cut = digits if len(digits) <= 8 else digits[:8] + "..."
-        raise ValueError(f"port {cut} in {shown(text)} is not 1..65535")
-    return int(digits)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -167,61 +107,6 @@ def _parse_baud(value: Any) -> int | str:
 
 # A baud rate, or "auto": search the usual rates until frames decode (navbridge/nav/baud.py).
 Baud = Annotated[int | Literal["auto"], BeforeValidator(_parse_baud)]
-
-# The URLs whose handler takes HOST:PORT (pyserial's protocol_socket and rfc2217), with the
-# ?options each knows. Checked here rather than by pyserial's from_url, which with ?logging=
-# calls logging.basicConfig() and would take the daemon's log format before it is set.
-_NETWORK_SCHEMES = {
-    "socket": {"logging"},
-    "rfc2217": {"logging", "ign_set_control", "poll_modem", "timeout"},
-}
-_LOG_LEVELS = ("debug", "info", "warning", "error")
-
-
-def _is_seconds(text: str) -> bool:
-    try:
-        return 0 < float(text) < math.inf
-    except ValueError:
-        return False
-
-
-def check_serial_port(text: str) -> str:
-    """``text`` if it is a device path or a pyserial URL that can open; else a ValueError.
-
-    A path is never checked for existence: a port that is not there yet is waited for. A URL
-    that can never open (a scheme pyserial does not know, no host or port) would be retried
-    forever instead, so it is an error here.
-    """
-    if "://" not in text:  # how pyserial's serial_for_url tells a URL from a path
-        return text
-    scheme = text.split("://", 1)[0].lower()
-    try:
-        importlib.import_module(f"serial.urlhandler.protocol_{scheme}")
-    except ImportError:
-        raise ValueError(
-            f"{text!r}: pyserial opens no {scheme}:// URLs (a device path, "
-            "socket://HOST:PORT or rfc2217://HOST:PORT)"
-        ) from None
-    if scheme in _NETWORK_SCHEMES:
-        form = f"{scheme}://HOST:PORT"
-        try:
-            url = urllib.parse.urlsplit(text)
-        except ValueError:  # a bracket left open
-            raise ValueError(f"{text!r} is not {form}") from None
-        if not url.hostname:
-            raise ValueError(f"{text!r} names no host ({form})")
-        _, _, port = url.netloc.rpartition(":")
-        if not port.isdigit() or not 1 <= int(port) <= 65535:
-            raise ValueError(f"{text!r} names no port 1..65535 ({form})")
-        for option, values in urllib.parse.parse_qs(url.query, keep_blank_values=True).items():
-            if option not in _NETWORK_SCHEMES[scheme]:
-                known = ", ".join(sorted(_NETWORK_SCHEMES[scheme]))
-                raise ValueError(f"{text!r}: {scheme}:// has no option {option!r} ({known})")
-            if option == "logging" and values[0] not in _LOG_LEVELS:
-                raise ValueError(f"{text!r}: logging is one of {', '.join(_LOG_LEVELS)}")
-            if option == "timeout" and not _is_seconds(values[0]):
-                raise ValueError(f"{text!r}: timeout is seconds, a number more than 0")
-    return text
 
 
 class SerialConfig(_Model):
@@ -432,17 +317,6 @@ class MagcalConfig(_Model):
     """A calibration whose device has not answered a poll for this long ends as failed."""
 
 
-_LISTEN_RE = re.compile(r"^(\[[^\]]+\]|[^:\[\]]+):(\d+)$")
-
-
-def parse_listen(text: str) -> tuple[str, int]:
-    """HOST:PORT (or [IPv6]:PORT) to listen on: (host, port)."""
-    m = _LISTEN_RE.match(text.strip())
-    if not m:
-        raise ValueError(f"{text!r} is not HOST:PORT (e.g. 127.0.0.1:9108)")
-    return m.group(1).strip("[]"), _port(m.group(2), text)
-
-
 class MetricsConfig(_Model):
     listen: str | None = None
     """HOST:PORT of the Prometheus endpoint (/metrics); unset = no endpoint."""
@@ -538,81 +412,6 @@ def mav_type_number(value: str | int) -> int:
 # Loading
 
 
-# pydantic's errors of a number that is not one, not finite or out of range: they are told
-# with the key's whole range instead ("inf is not a number more than 0 and at most 60").
-_NUMBER_ERRORS = frozenset(
-    {
-        "finite_number",
-        "float_parsing",
-        "float_type",
-        "int_parsing",
-        "int_parsing_size",
-        "int_type",
-        "int_from_float",
-        "greater_than",
-        "greater_than_equal",
-        "less_than",
-        "less_than_equal",
-    }
-)
-_BOUND_WORDS = {"gt": "more than", "ge": "at least", "lt": "less than", "le": "at most"}
-
-
-def _model_in(annotation: Any) -> type[BaseModel] | None:
-    """The model a field holds: itself, in a list or optional."""
-    for t in (annotation, *typing.get_args(annotation)):
-        if isinstance(t, type) and issubclass(t, BaseModel):
-            return t
-    return None
-
-
-def _constraints(annotation: Any, metadata: list[Any]) -> Iterator[Any]:
-    for item in metadata:
-        yield from getattr(item, "metadata", [item])  # a Field() inside Annotated[...]
-    for arg in typing.get_args(annotation):  # Annotated[int, Field(...)] | None
-        if typing.get_origin(arg) is Annotated:
-            yield from _constraints(arg.__origin__, list(arg.__metadata__))
-
-
-def stated_range(loc: tuple[int | str, ...]) -> str | None:
-    """The range of the numeric key at ``loc`` in words ("more than 0 and at most 60"), or
-    None where it has no bounds."""
-    model: type[BaseModel] | None = Config
-    field = None
-    for part in loc:
-        if isinstance(part, int):  # an item of a list
-            continue
-        if model is None or part not in model.model_fields:
-            return None
-        field = model.model_fields[part]
-        model = _model_in(field.annotation)
-    if field is None:
-        return None
-    bounds = [
-        f"{word} {value:g}" if isinstance(value, float) else f"{word} {value}"
-        for item in _constraints(field.annotation, field.metadata)
-        for attr, word in _BOUND_WORDS.items()
-        if (value := getattr(item, attr, None)) is not None
-    ]
-    return " and ".join(bounds) or None
-
-
-def _format_error(err: ValidationError) -> str:
-    first = err.errors()[0]
-    key = ".".join(str(p) for p in first["loc"]) or "(top level)"
-    msg = first["msg"]
-    if first["type"] == "extra_forbidden":
-        msg = "unknown key"
-    elif msg.startswith("Value error, "):
-        msg = msg.removeprefix("Value error, ")
-    elif first["type"] in _NUMBER_ERRORS and (bounds := stated_range(first["loc"])):
-        whole = first["type"].startswith("int")
-        msg = f"{shown(first['input'])} is not a {'whole ' if whole else ''}number {bounds}"
-    more = len(err.errors()) - 1
-    tail = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
-    return f"{key}: {msg}{tail}"
-
-
 # tomllib's time grows with the square of a dotted key's parts (a key of 50,000 parts takes
 # minutes); navbridge's keys have at most 4, so a line that starts with a key of many more is
 # refused before it is read.
@@ -654,26 +453,6 @@ def _merge(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def config_origin(path: Path | None, overrides: dict[str, Any] | None = None) -> str:
-    """Where a configuration came from, as its errors begin: FILE, "command line", ..."""
-    if not overrides:
-        return str(path) if path is not None else "configuration"
-    return "command line" if path is None else f"{path} with the command line"
-
-
-def blame(problem: str, origin: str, flags: Mapping[str, str] | None = None) -> ConfigError:
-    """``problem`` ("KEY: what is wrong") as the one line a user gets: ``ORIGIN: KEY: ...``,
-    with the flag that set KEY beside it: ``command line: serial.port (--serial): ...``.
-
-    ``flags``: the keys set by command-line flags, each with its flag.
-    """
-    key, sep, rest = problem.partition(": ")
-    for given, flag in (flags or {}).items():
-        if key == given or key.startswith(given + "."):
-            return ConfigError(f"{origin}: {key} ({flag}){sep}{rest}")
-    return ConfigError(f"{origin}: {problem}")
-
-
 def load_config(
     path: Path | None = None,
     overrides: dict[str, Any] | None = None,
@@ -697,7 +476,7 @@ def _validate(raw: dict[str, Any], origin: str, flags: Mapping[str, str] | None)
     try:
         return Config.model_validate(raw)
     except ValidationError as err:
-        raise blame(_format_error(err), origin, flags) from None
+        raise blame(format_error(err, Config), origin, flags) from None
 
 
 # ---------------------------------------------------------------------------------------------

@@ -8,7 +8,8 @@ import pytest
 from helpers import REPO, navbridge, write_config
 
 from navbridge import __version__
-from navbridge.config import EVERY_FRAME, ConfigError, load_config, parse_endpoint
+from navbridge.addresses import parse_endpoint
+from navbridge.config import EVERY_FRAME, ConfigError, load_config
 from navbridge.exits import EX_CONFIG
 
 

@@ -38,12 +38,13 @@ def test_the_core_takes_plain_values(path: Path) -> None:
     bad = {
         name
         for name in imports(path)
-        if name in ("navbridge.config", "navbridge.daemon")
+        if name in ("navbridge.config", "navbridge.config_errors", "navbridge.daemon")
         or name.split(".")[0] == "pydantic"
         or is_tool(name)
     }
     assert not bad
 
 
-def test_the_configuration_imports_no_tool() -> None:
-    assert not {n for n in imports(PACKAGE / "config.py") if is_tool(n)}
+@pytest.mark.parametrize("module", ["config.py", "config_errors.py", "addresses.py"])
+def test_the_configuration_imports_no_tool(module: str) -> None:
+    assert not {n for n in imports(PACKAGE / module) if is_tool(n)}

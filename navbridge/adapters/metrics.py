@@ -32,7 +32,7 @@ from prometheus_client.process_collector import ProcessCollector
 from prometheus_client.registry import Collector
 
 from navbridge import __version__
-from navbridge.config import parse_listen
+from navbridge.addresses import parse_listen
 from navbridge.core.state import Snapshot, StateSource
 from navbridge.mavlink.magcal import State as MagCalState
 from navbridge.nav.frames import MAGCAL_COMMAND_ID, MAGCAL_STATUS_ID, NAV_FRAME_ID

@@ -23,7 +23,7 @@ from collections import OrderedDict
 from collections.abc import Callable
 
 from navbridge.adapters.log_summary import LogSummary
-from navbridge.config import Endpoint
+from navbridge.addresses import Endpoint
 
 log = logging.getLogger("navbridge.udp")
 

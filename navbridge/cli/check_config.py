@@ -7,7 +7,8 @@ from pathlib import Path
 
 from navbridge.cli.common import Command
 from navbridge.cli.run import check_at_start
-from navbridge.config import ConfigError, blame, load_config
+from navbridge.config import load_config
+from navbridge.config_errors import ConfigError, blame
 from navbridge.exits import EX_CONFIG, EX_OK, exit_help
 
 EXIT_HELP = exit_help(

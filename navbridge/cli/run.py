@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from navbridge.cli.common import Command, add_rotation_argument, setup_logging
-from navbridge.config import Config, ConfigError, blame, config_origin, load_config
+from navbridge.config import Config, load_config
+from navbridge.config_errors import ConfigError, blame, config_origin
 from navbridge.exits import (
     EX_CANTCREAT,
     EX_CONFIG,
@@ -194,7 +195,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _flags(args: argparse.Namespace) -> dict[str, str]:
-    """The configuration keys the flags given set, each with its flag (config.blame)."""
+    """The configuration keys the flags given set, each with its flag (config_errors.blame)."""
     return {key: flag for attr, key, flag in FLAG_KEYS if getattr(args, attr) is not None}
 
 
