@@ -1,4 +1,4 @@
-"""``navbridge run``: the configuration and the flags -> the daemon (app.run_daemon).
+"""``navbridge run``: the configuration and the flags -> the daemon (lifecycle.run_daemon).
 
 The flags ``--record``, ``--tlog``, ``--record-max-size`` and ``--tlog-max-size`` override the
 configuration's [record] section; ``--replay FILE`` makes a capture the serial source.
@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from navbridge.cli.common import Command, add_rotation_argument, setup_logging
-from navbridge.config import Config, ConfigError, blame, config_origin, load_config
+from navbridge.config import Config, load_config
+from navbridge.config_errors import ConfigError, blame, config_origin
 from navbridge.exits import (
     EX_CANTCREAT,
     EX_CONFIG,
@@ -194,7 +195,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _flags(args: argparse.Namespace) -> dict[str, str]:
-    """The configuration keys the flags given set, each with its flag (config.blame)."""
+    """The configuration keys the flags given set, each with its flag (config_errors.blame)."""
     return {key: flag for attr, key, flag in FLAG_KEYS if getattr(args, attr) is not None}
 
 
@@ -224,7 +225,7 @@ def check_at_start(config: Config) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    # SIGHUP reloads once the daemon runs (app.run_daemon); until then it must not kill it.
+    # SIGHUP reloads once the daemon runs (lifecycle.run_daemon); until then it must not kill it.
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
     config = _config_for_run(args)
     try:
@@ -266,8 +267,9 @@ def _run(args: argparse.Namespace, config: Config) -> int:
     check_at_start(config)  # before the simulator, the endpoints or anything else opens
     replay = _replay(args, config)
     recording = _recording(config)
-    from navbridge.app import StartupError, run_daemon
     from navbridge.capture.recording import CannotRecord
+    from navbridge.daemon import StartupError
+    from navbridge.lifecycle import run_daemon
 
     setup_logging(config.log_level)
     simulate = None
