@@ -51,7 +51,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 DAEMON = ("navbridge.daemon", "navbridge.app")
 # The sans-I/O layers: the protocol and the core.
 PURE = ("nav", "core", "mavlink")
-# What a sans-I/O module never imports: I/O, the configuration's models, and any layer above.
+# What a sans-I/O module never imports besides the layers above it: I/O and pydantic.
 NO_IO = ("asyncio", "pydantic", "socket", "serial", "aiomqtt", "aiohttp")
 ABOVE_THE_CORE = tuple(f"navbridge.{part}" for layer in LAYERS[2:] for part in layer)
 # The tools that never need the daemon.
@@ -301,7 +301,7 @@ def _namings(path: Path, strings: set[str], ident: re.Pattern[str]) -> list[int]
     """The lines of ``path`` whose code (not docstrings or comments) names the stream."""
     tree = _tree(path)
     skip = _docstrings(tree)
-    lines = set()
+    lines: set[int] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Constant):
             hit = node.value in strings and id(node) not in skip
