@@ -33,10 +33,10 @@ from pydantic import (
 
 from navbridge.addresses import Endpoint, check_serial_port, parse_endpoint, parse_listen
 from navbridge.config_errors import ConfigError, blame, config_origin, format_error, shown
+from navbridge.core.baud import FACTORY_BAUD
 from navbridge.core.settings import CoreSettings, MagcalSettings, TranslatorSettings
 from navbridge.core.streams import EVERY_FRAME, MAX_RATE_HZ, STREAMS, Stream
 from navbridge.mavlink.identity import Identity
-from navbridge.nav.baud import FACTORY_BAUD
 from navbridge.sizes import DEFAULT_MAX_BYTES, check_size, parse_size
 
 
@@ -105,7 +105,7 @@ def _parse_baud(value: Any) -> int | str:
     )
 
 
-# A baud rate, or "auto": search the usual rates until frames decode (navbridge/nav/baud.py).
+# A baud rate, or "auto": search the usual rates until frames decode (navbridge/core/baud.py).
 Baud = Annotated[int | Literal["auto"], BeforeValidator(_parse_baud)]
 
 

@@ -37,6 +37,7 @@ from navbridge.adapters.serial import SerialLink
 from navbridge.adapters.signing_files import SigningService
 from navbridge.adapters.udp import Address, UdpEndpoint
 from navbridge.config import Config, core_settings
+from navbridge.core.baud import BaudHunter, LineNote, WrongBaudDetector
 from navbridge.core.commands import CommandHandler
 from navbridge.core.magcal import MagCalMachine
 from navbridge.core.output import Output, Part
@@ -57,7 +58,6 @@ from navbridge.mavlink.endpoint_limits import EndpointCaps, endpoint_caps
 from navbridge.mavlink.packer import Packer, datagrams
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
 from navbridge.mavlink.signing import SignedParser
-from navbridge.nav.baud import BaudHunter, LineNote, WrongBaudDetector
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalStatus, NavFrame
@@ -140,7 +140,7 @@ class Bridge:
                 mav, self.system_id, self.component_id, clock(), wall_clock()
             )
             self.signing.state.attach(self.encoder)
-        # A fixed rate is watched for garbage; "auto" is searched for (navbridge/nav/baud.py).
+        # A fixed rate is watched for garbage; "auto" is searched for (navbridge/core/baud.py).
         self.line: BaudHunter | WrongBaudDetector = (
             BaudHunter()
             if config.serial.baud == "auto"

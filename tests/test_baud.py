@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 from helpers import Line
 
-from navbridge.nav.baud import (
+from navbridge.core.baud import (
     BAUD_RATES,
     DWELL,
     FACTORY_BAUD,

@@ -43,9 +43,9 @@ MAX_LINES = 600
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("nav", "sizes", "exits"),
     ("core", "mavlink"),
-    ("config",),
+    ("config", "config_errors", "addresses"),
     ("adapters", "observers", "health", "capture", "mqtt", "sim"),
-    ("daemon", "app"),
+    ("daemon", "app", "state_watch", "lifecycle"),
     ("cli", "clients", "offline", "bench", "__main__"),
 )
 DAEMON = ("navbridge.daemon", "navbridge.app")

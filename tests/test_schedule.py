@@ -17,17 +17,17 @@ from helpers import BOOT, UNIX, Line, nav, of_type, over_the_wire, stats, texts,
 
 from navbridge.adapters.notify import Notifier
 from navbridge.config import Config
-from navbridge.core.translate import PERIODIC_MIN_INTERVAL, Translator
-from navbridge.daemon import Bridge
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
-from navbridge.mavlink.rates import RateLimiter
-from navbridge.nav.baud import (
+from navbridge.core.baud import (
     HUNT_INTERVAL,
     WATCH_INTERVAL,
     WRONG_BAUD_WINDOW,
     BaudHunter,
     WrongBaudDetector,
 )
+from navbridge.core.translate import PERIODIC_MIN_INTERVAL, Translator
+from navbridge.daemon import Bridge
+from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.rates import RateLimiter
 from navbridge.nav.decoder import FrameDecoder
 
 # -- RateLimiter.next_due ---------------------------------------------------------------------

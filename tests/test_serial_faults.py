@@ -26,7 +26,7 @@ from helpers import PtyDevice, Streamer, drain, isclose, nav_bytes, until_flowin
 from uart import misread
 
 from navbridge.adapters.serial import MAX_PENDING_WRITE, SerialLink
-from navbridge.nav.baud import BAUD_RATES
+from navbridge.core.baud import BAUD_RATES
 
 MAV_STATE_ACTIVE = 4
 MAV_STATE_CRITICAL = 5

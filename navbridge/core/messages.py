@@ -46,11 +46,14 @@ from typing import TYPE_CHECKING, Protocol
 from navbridge.mavlink.dialect import MAVLinkMessage
 from navbridge.mavlink.dialect import mavlink as _ml
 from navbridge.mavlink.units import (
+    FLT_MAX,
     INT16_MAX,
     INT16_MIN,
     INT32_MAX,
     INT32_MIN,
     NAN,
+    RAD_TO_CDEG,
+    RAD_TO_DEG,
     UINT8_MAX,
     UINT16_MAX,
     UINT64_MAX,
@@ -61,6 +64,9 @@ from navbridge.mavlink.units import (
     wrap_deg,
     wrap_pi,
 )
+
+_INF = math.inf
+_PI = math.pi
 
 if TYPE_CHECKING:
     from navbridge.mavlink.gpstime import GpsTime
@@ -116,44 +122,69 @@ class Source(Protocol):
 # -- per frame ----------------------------------------------------------------------------------
 
 
+# The three messages of every frame spell out the usual case of units.py's conversions (a value
+# in range, passed on or rounded) and call the helper only for the rest: the same values, without
+# a call per field (docs/performance.md has what that saves).
+
+
 def attitude(frame: NavFrame, s: Source) -> MAVLinkMessage:
+    roll = frame.roll
+    pitch = frame.pitch
+    yaw = frame.yaw
+    roll_rate = frame.roll_rate
+    pitch_rate = frame.pitch_rate
+    yaw_rate = frame.yaw_rate
     return _Attitude(
         s.boot_ms,
-        f32(frame.roll),
-        f32(frame.pitch),
-        wrap_pi(frame.yaw),
-        f32(frame.roll_rate),
-        f32(frame.pitch_rate),
-        f32(frame.yaw_rate),
+        roll if -FLT_MAX <= roll <= FLT_MAX else NAN,
+        pitch if -FLT_MAX <= pitch <= FLT_MAX else NAN,
+        yaw if -_PI <= yaw <= _PI else wrap_pi(yaw),
+        roll_rate if -FLT_MAX <= roll_rate <= FLT_MAX else NAN,
+        pitch_rate if -FLT_MAX <= pitch_rate <= FLT_MAX else NAN,
+        yaw_rate if -FLT_MAX <= yaw_rate <= FLT_MAX else NAN,
     )
 
 
 def global_position_int(frame: NavFrame, s: Source) -> MAVLinkMessage:
+    alt = frame.alt * 1000.0
     home = s.home_alt
     relative = 0
     if home is not None:
-        relative = clamp_int((frame.alt - home) * 1000.0, INT32_MIN, INT32_MAX, 0)
+        relative = (frame.alt - home) * 1000.0
+        relative = (
+            round(relative)
+            if INT32_MIN <= relative <= INT32_MAX
+            else clamp_int(relative, INT32_MIN, INT32_MAX, 0)
+        )
+    vx = frame.velocity_n * 100.0
+    vy = frame.velocity_e * 100.0
+    vz = frame.velocity_d * 100.0
+    hdg = frame.yaw * RAD_TO_CDEG
     return _GlobalPositionInt(
         s.boot_ms,
         s.lat_e7,
         s.lon_e7,
-        clamp_int(frame.alt * 1000.0, INT32_MIN, INT32_MAX, 0),
+        round(alt) if INT32_MIN <= alt <= INT32_MAX else clamp_int(alt, INT32_MIN, INT32_MAX, 0),
         relative,
-        clamp_int(frame.velocity_n * 100.0, INT16_MIN, INT16_MAX, 0),
-        clamp_int(frame.velocity_e * 100.0, INT16_MIN, INT16_MAX, 0),
-        clamp_int(frame.velocity_d * 100.0, INT16_MIN, INT16_MAX, 0),
-        wrap_cdeg(frame.yaw),
+        round(vx) if INT16_MIN <= vx <= INT16_MAX else clamp_int(vx, INT16_MIN, INT16_MAX, 0),
+        round(vy) if INT16_MIN <= vy <= INT16_MAX else clamp_int(vy, INT16_MIN, INT16_MAX, 0),
+        round(vz) if INT16_MIN <= vz <= INT16_MAX else clamp_int(vz, INT16_MIN, INT16_MAX, 0),
+        round(hdg) % 36000 if -_INF < hdg < _INF else wrap_cdeg(frame.yaw),
     )
 
 
 def vfr_hud(frame: NavFrame, s: Source) -> MAVLinkMessage:
+    groundspeed = math.hypot(frame.velocity_n, frame.velocity_e)
+    heading = frame.yaw * RAD_TO_DEG
+    alt = frame.alt
+    climb = -frame.velocity_d
     return _VfrHud(
         0.0,  # airspeed: the device's velocity_air is marked invalid by the vendor
-        f32(math.hypot(frame.velocity_n, frame.velocity_e)),
-        wrap_deg(frame.yaw),
+        groundspeed if groundspeed <= FLT_MAX else NAN,  # never negative
+        round(heading) % 360 if -_INF < heading < _INF else wrap_deg(frame.yaw),
         0,  # throttle
-        f32(frame.alt),
-        f32(-frame.velocity_d),
+        alt if -FLT_MAX <= alt <= FLT_MAX else NAN,
+        climb if -FLT_MAX <= climb <= FLT_MAX else NAN,
     )
 
 

@@ -7,6 +7,8 @@ The checksum is the sum of bytes 0 .. N-3 (header through payload), low 16 bits,
 
 from __future__ import annotations
 
+import zlib
+
 HEADER = b"\xeb\x90"
 MIN_FRAME_LENGTH = 6  # header, length, id, checksum: an empty payload
 MAX_FRAME_LENGTH = 255  # N is one byte
@@ -14,6 +16,10 @@ MAX_FRAME_LENGTH = 255  # N is one byte
 
 def checksum(data: bytes | bytearray | memoryview) -> int:
     """The 16-bit additive checksum of ``data`` (header through payload)."""
+    if len(data) <= MAX_FRAME_LENGTH:
+        # The sum in C: Adler-32's first half is 1 + the bytes' sum modulo 65521, and 255
+        # bytes sum to at most 65025, so it is never reduced.
+        return (zlib.adler32(data) & 0xFFFF) - 1
     return sum(data) & 0xFFFF
 
 
