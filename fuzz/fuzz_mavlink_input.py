@@ -41,9 +41,11 @@ os.environ.setdefault("MAVLINK20", "1")
 import atheris
 from _seeds import with_corpus
 
-with atheris.instrument_imports(include=["navbridge", "pymavlink"]):
-    from pymavlink.dialects.v10 import ardupilotmega as mavlink1
+# The MAVLink 1 dialect only packs a seed (the bridge parses MAVLink 1 with its own v2 dialect):
+# instrumenting its 30000 lines would cost seconds at every start and guide nothing.
+from pymavlink.dialects.v10 import ardupilotmega as mavlink1
 
+with atheris.instrument_imports(include=["navbridge", "pymavlink"]):
     from navbridge.app import Bridge
     from navbridge.config import Config
     from navbridge.core.streams import HEARTBEAT_MIN_HZ

@@ -8,15 +8,16 @@ instead of exploring: two runs of the same code agree to within an edge or two o
 (an input or two in the thousands takes another path, and the mutations after it differ).
 Exploring new inputs is the job of the long runs in docs/reliability.md, whose finds are
 fixed and then kept under fuzz/regressions/FUZZER/. The number of mutations per fuzzer is
-NAVBRIDGE_FUZZ_RUNS (default 20000) and the seed NAVBRIDGE_FUZZ_SEED (default 1). Each run
-prints its figures (executions, libFuzzer's edge coverage, and the navbridge lines the final
-corpus executes, from fuzz/corpus_coverage.py); see them with ``pytest -s``. Each mutation
-run takes a minute or so on 2 cores, and says so on the terminal when it starts, since pytest
-shows nothing else until it ends.
+NAVBRIDGE_FUZZ_RUNS (default 5000: the decoder's features stop growing by then; 20000 or more
+for a deeper run) and the seed NAVBRIDGE_FUZZ_SEED (default 1). Each run prints its figures
+(executions, libFuzzer's edge coverage, and the navbridge lines the final corpus executes, from
+fuzz/corpus_coverage.py); see them with ``pytest -s``. Each mutation run says on the terminal
+when it starts, since pytest shows nothing else until it ends.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import subprocess
@@ -28,7 +29,7 @@ import pytest
 pytest.importorskip("atheris", reason="atheris has wheels for Linux x86_64 only")
 
 REPO = Path(__file__).resolve().parent.parent
-RUNS = int(os.environ.get("NAVBRIDGE_FUZZ_RUNS", "20000"))
+RUNS = int(os.environ.get("NAVBRIDGE_FUZZ_RUNS", "5000"))
 SEED = int(os.environ.get("NAVBRIDGE_FUZZ_SEED", "1"))
 FUZZERS = ["fuzz_decoder", "fuzz_mavlink_input"]
 # Python's hash seed decides set and dict-of-str orders, which the coverage feedback sees.
@@ -48,21 +49,28 @@ def regressions(fuzzer: str) -> list[Path]:
     return sorted((REPO / "fuzz" / "regressions" / fuzzer).glob("*"))
 
 
+@functools.cache
+def replay(fuzzer: str) -> subprocess.CompletedProcess[str]:
+    """libFuzzer run on every kept input of ``fuzzer`` at once: a fuzzer's start (instrumenting
+    pymavlink) costs seconds, the inputs milliseconds. It stops at the first that fails."""
+    return subprocess.run(
+        [sys.executable, str(REPO / "fuzz" / f"{fuzzer}.py"), *map(str, regressions(fuzzer))],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=ENV,
+    )
+
+
 @pytest.mark.parametrize(
     "fuzzer, found",
     [(f, path) for f in FUZZERS for path in regressions(f)],
     ids=lambda v: v.name if isinstance(v, Path) else v,
 )
 def test_an_input_that_once_found_a_bug_passes(fuzzer: str, found: Path) -> None:
-    run = subprocess.run(
-        [sys.executable, str(REPO / "fuzz" / f"{fuzzer}.py"), str(found)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env=ENV,
-    )
+    run = replay(fuzzer)
     assert run.returncode == 0, run.stderr[-3000:]
-    assert "Executed" in run.stderr  # libFuzzer really ran the input
+    assert f"Executed {found} in " in run.stderr  # libFuzzer really ran this input
 
 
 @pytest.mark.parametrize("fuzzer", FUZZERS)
@@ -72,7 +80,7 @@ def test_fuzzer_finds_nothing(fuzzer: str, tmp_path: Path, pytestconfig: pytest.
     announce(
         pytestconfig,
         f"{fuzzer}: {RUNS} mutations from seed {SEED}, then the lines its corpus runs:"
-        " about a minute on 2 cores (NAVBRIDGE_FUZZ_RUNS sets the number)",
+        " half a minute or so on 2 cores (NAVBRIDGE_FUZZ_RUNS sets the number)",
     )
     run = subprocess.run(
         [
