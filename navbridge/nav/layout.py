@@ -145,16 +145,16 @@ class Layout:
         """
         plan = self._plan(frame_length)
         raw: list[Any] = []
-        for f in plan.fields:
-            value = getattr(obj, f.name)
-            code = f.spec.struct_code
-            if code.endswith("s"):
+        for name, kind, factor in plan.encoding:
+            value = getattr(obj, name)
+            if kind == _BYTES:
                 raw.append(bytes(value))
-            elif code == "f":
-                raw.append(float(value) / f.spec.scale)
+            elif kind == _FLOAT:
+                raw.append(float(value) / factor)
+            elif kind == _TIMES:
+                raw.append(round(value * factor))
             else:
-                divisor = f.spec.divisor
-                raw.append(round(value * divisor if divisor else value / f.spec.scale))
+                raw.append(round(value / factor))
         return plan.struct.pack(*raw)
 
     def _plan(self, frame_length: int) -> _Plan:
@@ -181,10 +181,15 @@ class Layout:
         return "\n".join(rows)
 
 
-class _Plan:
-    """Precomputed decoding for one frame length: the fields present and their struct."""
+# How ``Layout.pack`` turns a field's value into its raw wire value (see _Plan.encoding).
+_BYTES, _FLOAT, _TIMES, _OVER = range(4)
 
-    __slots__ = ("divided", "fields", "multiplied", "size", "struct")
+
+class _Plan:
+    """Precomputed decoding and encoding for one frame length: the fields present and their
+    struct."""
+
+    __slots__ = ("divided", "encoding", "fields", "multiplied", "size", "struct")
 
     def __init__(self, fields: Sequence[LayoutField]) -> None:
         self.fields = tuple(fields)
@@ -202,3 +207,17 @@ class _Plan:
                 multiplied.append((i, f.spec.scale))
         self.multiplied = tuple(multiplied)
         self.divided = tuple(divided)
+        # Per field (name, kind, factor), worked out once: the simulator packs 200 frames a
+        # second, and deriving each field's code and divisor per frame was most of its cost.
+        encoding: list[tuple[str, int, float]] = []
+        for f in fields:
+            code, divisor = f.spec.struct_code, f.spec.divisor
+            if code.endswith("s"):
+                encoding.append((f.name, _BYTES, 1.0))
+            elif code == "f":
+                encoding.append((f.name, _FLOAT, f.spec.scale))
+            elif divisor:
+                encoding.append((f.name, _TIMES, divisor))
+            else:
+                encoding.append((f.name, _OVER, f.spec.scale))
+        self.encoding = tuple(encoding)
