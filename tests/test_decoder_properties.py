@@ -32,6 +32,7 @@ header), not a decoder fault. So two cases are tested:
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -86,6 +87,9 @@ def false_header() -> st.SearchStrategy[bytes]:
     )
 
 
+# Built once, not at each gap of each example: making the strategies anew was most of the
+# false-header test's time.
+@functools.cache
 def noise(with_headers: bool) -> st.SearchStrategy[bytes]:
     plain = st.binary(max_size=40).map(no_header)
     if not with_headers:
