@@ -381,6 +381,17 @@ def value(samples: dict, name: str, **labels: str) -> float:
     return samples[(name, tuple(sorted(labels.items())))]
 
 
+def scrape_until(port: int, condition: Callable[[dict], bool], timeout: float = 10.0) -> dict:
+    """Scrapes every 0.1 s until ``condition(samples)`` holds, or ``timeout`` s have gone by:
+    the last samples either way, for the test's own assertions to judge."""
+    deadline = time.monotonic() + timeout
+    while True:
+        samples = scrape(port)
+        if condition(samples) or time.monotonic() > deadline:
+            return samples
+        time.sleep(0.1)
+
+
 def wait_for_metrics(port: int, daemon: Any, timeout: float = 20.0) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

@@ -19,6 +19,7 @@ from helpers import (
     http_get,
     nav_bytes,
     scrape,
+    scrape_until,
     until_flowing,
     value,
     wait_for,
@@ -50,22 +51,32 @@ def test_counters_move_while_frames_flow(bridge, device):
     assert value(before, "navbridge_device_silent") == 1.0  # nothing heard yet
     assert value(before, "navbridge_frames_decoded_total", frame="nav") == 0
 
+    nav = "navbridge_frames_decoded_total"
+    sent = "navbridge_mavlink_messages_sent_total"
+    received = "navbridge_serial_bytes_received_total"
     until_flowing(conn, device)
     with Streamer(device, rate=50.0):
         wait_for(conn, "ATTITUDE")
-        time.sleep(1.0)
-        first = scrape(port)
-        time.sleep(1.0)
-        second = scrape(port)
+        # Once the counters have moved, and again once they have moved on from there with the
+        # device's rate measured: as fast as the daemon, rather than a fixed second each.
+        first = scrape_until(
+            port,
+            lambda s: value(s, nav, frame="nav") > 0 and value(s, sent, type="ATTITUDE") > 0,
+        )
+        second = scrape_until(
+            port,
+            lambda s: (
+                value(s, nav, frame="nav") > value(first, nav, frame="nav")
+                and value(s, sent, type="ATTITUDE") > value(first, sent, type="ATTITUDE")
+                and value(s, received) > value(first, received)
+                and value(s, "navbridge_device_frame_rate_hz") > 0
+            ),
+        )
 
-    nav = "navbridge_frames_decoded_total"
     assert 0 < value(first, nav, frame="nav") < value(second, nav, frame="nav")
-    sent = "navbridge_mavlink_messages_sent_total"
     assert 0 < value(first, sent, type="ATTITUDE") < value(second, sent, type="ATTITUDE")
     assert value(second, sent, type="HEARTBEAT") >= 1
-    assert value(first, "navbridge_serial_bytes_received_total") < value(
-        second, "navbridge_serial_bytes_received_total"
-    )
+    assert value(first, received) < value(second, received)
     assert value(second, "navbridge_serial_connected") == 1.0
     assert value(second, "navbridge_device_silent") == 0.0
     assert value(second, "navbridge_device_last_frame_age_seconds") < 1.0
@@ -78,8 +89,13 @@ def test_counters_move_while_frames_flow(bridge, device):
     assert value(second, "process_resident_memory_bytes") > 0
 
     # Once the frames stop, the age grows and the device goes silent.
-    time.sleep(1.5)
-    after = scrape(port)
+    after = scrape_until(
+        port,
+        lambda s: (
+            value(s, "navbridge_device_last_frame_age_seconds") > 1.0
+            and value(s, "navbridge_device_silent") == 1.0
+        ),
+    )
     assert value(after, "navbridge_device_last_frame_age_seconds") > 1.0
     assert value(after, "navbridge_device_silent") == 1.0
 
@@ -99,14 +115,15 @@ def test_drops_by_reason_and_mavlink_in(bridge, device):
     packet = bytearray(conn.mav.heartbeat_encode(6, 8, 0, 0, 0).pack(conn.mav))
     packet[-1] ^= 0xFF
     conn.write(bytes(packet))  # to every client heard: the daemon
-    deadline = time.monotonic() + 10
-    while True:
-        samples = scrape(port)
-        dropped = value(samples, "navbridge_frames_dropped_total", reason="checksum")
-        bad = value(samples, "navbridge_mavlink_bad_total")
-        if (dropped >= 3 and bad >= 1) or time.monotonic() > deadline:
-            break
-        time.sleep(0.2)
+    samples = scrape_until(
+        port,
+        lambda s: (
+            value(s, "navbridge_frames_dropped_total", reason="checksum") >= 3
+            and value(s, "navbridge_mavlink_bad_total") >= 1
+        ),
+    )
+    dropped = value(samples, "navbridge_frames_dropped_total", reason="checksum")
+    bad = value(samples, "navbridge_mavlink_bad_total")
     assert dropped == 3
     assert value(samples, "navbridge_frames_dropped_total", reason="length") == 0
     assert bad >= 1
@@ -225,13 +242,10 @@ def test_mqtt_counters_with_a_real_broker(start_daemon, device, gcs, tmp_path):
         wait_for_metrics(port, daemon)
         until_flowing(conn, device)
         with Streamer(device, rate=50.0):
-            deadline = time.monotonic() + 20
-            while True:
-                samples = scrape(port)
-                published = value(samples, "navbridge_mqtt_published_total")
-                if published >= 5 or time.monotonic() > deadline:
-                    break
-                time.sleep(0.2)
+            samples = scrape_until(
+                port, lambda s: value(s, "navbridge_mqtt_published_total") >= 5, timeout=20
+            )
+            published = value(samples, "navbridge_mqtt_published_total")
         assert value(samples, "navbridge_mqtt_connected") == 1.0
         assert value(samples, "navbridge_mqtt_connects_total") == 1
         assert published >= 5
@@ -254,13 +268,10 @@ def test_mqtt_drops_while_the_broker_is_away(start_daemon, device, gcs, tmp_path
     wait_for_metrics(port, daemon)
     until_flowing(conn, device)
     with Streamer(device, rate=50.0):
-        deadline = time.monotonic() + 20
-        while True:
-            samples = scrape(port)
-            dropped = value(samples, "navbridge_mqtt_dropped_total")
-            if dropped > 0 or time.monotonic() > deadline:
-                break
-            time.sleep(0.2)
+        samples = scrape_until(
+            port, lambda s: value(s, "navbridge_mqtt_dropped_total") > 0, timeout=20
+        )
+        dropped = value(samples, "navbridge_mqtt_dropped_total")
     assert dropped > 0
     assert value(samples, "navbridge_mqtt_connected") == 0.0
     assert value(samples, "navbridge_mqtt_queued") == 2
