@@ -20,6 +20,13 @@ def log_lines(daemon, pattern: str, timeout: float = 10.0) -> list[str]:
     raise AssertionError(f"no log line matching {pattern!r}; log:\n{daemon.log}")
 
 
+def summarised_frames(lines: list[str]) -> int:
+    """The frames the periodic summaries among ``lines`` count, all together."""
+    return sum(
+        int(m.group(1)) for line in lines if (m := re.search(r"; last [^:]*: (\d+) frames", line))
+    )
+
+
 def test_events_and_summary_not_frames(start_daemon, device, gcs, tmp_path):
     conn, port = gcs
     config = write_config(tmp_path, "summary_interval = 1.0\n")
@@ -27,9 +34,14 @@ def test_events_and_summary_not_frames(start_daemon, device, gcs, tmp_path):
         "run", "--config", str(config), "--serial", device.path, "--out", f"udp:127.0.0.1:{port}"
     )
     until_flowing(conn, device)
-    with Streamer(device, rate=50.0):
+    with Streamer(device, rate=200.0):
         lines = log_lines(daemon, r"INFO navbridge: .*; last 1 s: [1-9]\d* frames, 0 dropped")
-        time.sleep(2.0)  # about 100 frames more
+        # Until the summaries count 100 frames more than the first did (not a fixed time).
+        first = summarised_frames(lines)
+        deadline = time.monotonic() + 10
+        while summarised_frames(daemon.log.splitlines()) < first + 100:
+            assert time.monotonic() < deadline, daemon.log
+            time.sleep(0.1)
     lines = log_lines(daemon, r"WARNING navbridge: device silent: no frame for 1 s")
 
     assert any(
