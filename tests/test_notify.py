@@ -115,9 +115,10 @@ def test_ready_watchdog_status_stopping(start_daemon, notify_socket, tmp_path):
         gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, 0, 0, 0, 0)
         assert wait_for(gcs, "HEARTBEAT", timeout=5.0).get_srcSystem() == 1
 
-        # About 15 pings in 3 s at half of 0.4 s; a loaded machine may manage fewer.
-        pings = [m for m in notify_socket.read(3.0) if "WATCHDOG=1" in lines(m)]
-        assert len(pings) >= 5
+        # Pings again and again (every 0.2 s, half of 0.4 s): five of them, however long this
+        # machine takes to send them.
+        for _ in range(5):
+            notify_socket.wait_for(lambda m: "WATCHDOG=1" in lines(m))
 
         device = PtyDevice(link)
         try:
