@@ -10,11 +10,14 @@ apart); who may command is checked by the ACKs a ground station gets.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from helpers import (
+    Daemon,
+    PtyDevice,
     Streamer,
     drain,
     ground_station,
@@ -218,13 +221,31 @@ def test_message_intervals_take_effect(start_daemon, device, gcs, tmp_path):
         assert command(conn, SET_INTERVAL, raw_imu, 100_000).result == UNSUPPORTED
 
 
+@pytest.fixture(scope="module")
+def silent_device_bridge(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    """One daemon (its device never sends) for the heartbeat cases: each asks what the others
+    do and must leave it as it was, so they share it rather than start one each. The ground
+    station's connection."""
+    tmp = tmp_path_factory.mktemp("heartbeat")
+    device = PtyDevice(tmp / "nav0")
+    conn, port = ground_station()
+    daemon = Daemon(["run", "--config", str(daemon_config(tmp, device, port))], tmp / "log")
+    try:
+        wait_for(conn, "HEARTBEAT")
+        yield conn
+    finally:
+        daemon.stop()
+        conn.close()
+        device.close()
+
+
 @pytest.mark.parametrize("interval", [2147483647, 3.4e38, -1, 6_000_000])
-def test_nobody_can_silence_the_heartbeat(start_daemon, device, gcs, tmp_path, interval):
+def test_nobody_can_silence_the_heartbeat(silent_device_bridge, interval):
     # Off (-1), off in disguise (35 min, 3.4e38 µs) or slower than 0.2 Hz: DENIED, and the
     # HEARTBEATs keep coming, CRITICAL once the device is silent (it never sends here).
-    conn, port = gcs
-    start(start_daemon, tmp_path, device, port)
-    wait_for(conn, "HEARTBEAT")
+    conn = silent_device_bridge
+    while conn.recv_match(blocking=False) is not None:
+        pass  # what the cases before sent: only this case's answers count
     hb = mavlink.MAVLINK_MSG_ID_HEARTBEAT
     assert command(conn, SET_INTERVAL, hb, interval).result == DENIED
     conn.mav.param_set_send(1, 1, b"RATE_HEARTBEAT", 1e6 / interval if interval > 0 else 0, REAL32)
