@@ -53,7 +53,7 @@ from navbridge.core.state import (
 from navbridge.core.stream_control import StreamControl
 from navbridge.core.translate import Translator
 from navbridge.mavlink.authority import Authority
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.dialect import MAVLinkMessage, Message, mavlink
 from navbridge.mavlink.endpoint_limits import EndpointCaps, endpoint_caps
 from navbridge.mavlink.packer import Packer, datagrams
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
@@ -177,7 +177,8 @@ class Bridge:
         self.messages_out: dict[str, int] = {}
         self.pack_errors = 0  # messages dropped because a value did not fit its field
         # Extra consumers of every packed message (tlog writers, tests): (bytes, message).
-        self.sinks: list[Callable[[bytes, MAVLinkMessage], None]] = []
+        # Told (packet, message name) of every packet sent: the telemetry log, tests.
+        self.sinks: list[Callable[[bytes, str], None]] = []
         # Extra consumers of the serial bytes as they arrive (the capture recorder).
         self.serial_taps: list[Callable[[bytes], None]] = []
         # Those told of the core's events (core/state.py), each of which reads the snapshot.
@@ -215,7 +216,7 @@ class Bridge:
         mqtt = self.mqtt
         translate = self.translator.on_frame
         # The messages of every frame of one read go out together (few datagrams), in order.
-        pending: list[MAVLinkMessage] = []
+        pending: list[Message] = []
         for frame in frames:
             if isinstance(frame, NavFrame):
                 out = translate(frame, now, unix_now)
@@ -235,7 +236,7 @@ class Bridge:
         if pending:
             self.send(pending)
 
-    def send(self, messages: list[MAVLinkMessage]) -> None:
+    def send(self, messages: list[Message]) -> None:
         """Pack each message once and send the same bytes to every endpoint: together, in as
         few datagrams as DATAGRAM_LIMIT allows (one packet each without batch_datagrams)."""
         if not messages:
@@ -244,14 +245,14 @@ class Bridge:
         # as lost packets.
         packets, sent = self.packer.pack_all(messages, self._pack_failed)
         counts = self.messages_out
-        for msg in sent:
-            name = type(msg).msgname  # what get_type() returns, without the call
+        for cls in sent:
+            name = cls.msgname
             counts[name] = counts.get(name, 0) + 1
         sinks = self.sinks
         if sinks:
-            for buf, msg in zip(packets, sent, strict=True):
+            for buf, cls in zip(packets, sent, strict=True):
                 for sink in sinks:
-                    sink(buf, msg)
+                    sink(buf, cls.msgname)
         batch = self._batch
         uncapped = self._uncapped
         if uncapped:
@@ -264,16 +265,16 @@ class Bridge:
             for ep, limits in capped:
                 mine = [
                     buf
-                    for buf, msg in zip(packets, sent, strict=True)
-                    if limits.passes(msg.id, now)
+                    for buf, cls in zip(packets, sent, strict=True)
+                    if limits.passes(cls.id, now)
                 ]
                 for datagram in datagrams(mine) if batch else mine:
                     ep.send(datagram)
 
-    def _pack_failed(self, msg: MAVLinkMessage, exc: Exception) -> None:
+    def _pack_failed(self, cls: type[MAVLinkMessage], exc: Exception) -> None:
         # A value no field can hold: a bug to fix, but never a reason to stop sending.
         self.pack_errors += 1
-        log.error("cannot pack %s: %s", msg.get_type(), exc)
+        log.error("cannot pack %s: %s", cls.msgname, exc)
 
     def calibrate(self, command: int, params: list[float], source: str) -> int:
         """A MAG_CAL command from elsewhere than MAVLink (MQTT): its MAV_RESULT, its output

@@ -40,7 +40,7 @@ from navbridge.core.settings import CoreSettings
 from navbridge.core.stream_control import StreamControl
 from navbridge.core.translate import Translator
 from navbridge.mavlink.authority import Authority
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.dialect import MAVLinkMessage, mavlink, message_of
 from navbridge.mavlink.signing import SignedParser, SigningState
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
 from navbridge.nav.encoder import encode_nav_frame
@@ -461,14 +461,15 @@ def translator(identity: str = "vehicle", dual_antenna: bool = False, **rates: f
 def over_the_wire(msgs: Iterable[MAVLinkMessage], system: int = 1, component: int = 1) -> list:
     """``msgs`` packed as MAVLink 2 and parsed back, as a ground station receives them."""
     encoder = mavlink.MAVLink(None, system, component)
-    data = b"".join(m.pack(encoder) for m in msgs)
+    data = b"".join(message_of(m).pack(encoder) for m in msgs)
     parsed = mavlink.MAVLink(None).parse_buffer(data) or []
     assert all(p.get_header().mlen and p.get_srcSystem() == system for p in parsed)
     return parsed
 
 
 def of_type(msgs: Sequence, name: str) -> list:
-    return [m for m in msgs if m.get_type() == name]
+    """The messages named ``name``, as pymavlink messages (the builders' Fields built)."""
+    return [m for m in map(message_of, msgs) if m.get_type() == name]
 
 
 def texts(msgs: Sequence) -> list[str]:

@@ -3,6 +3,7 @@ dialect, over many values, header fields and truncations; pymavlink's path when 
 
 from __future__ import annotations
 
+import inspect
 import math
 import random
 import struct
@@ -70,9 +71,19 @@ def test_same_bytes_as_pymavlink_for_every_message(seed: int) -> None:
             # Some all-zero payloads (truncated to one byte), some with zero tails, some dense.
             zeros = rng.choice([0.0, 0.5, 1.0])
             args = arguments(cls, rng, zeros)
-            ours = Packer(mav).pack(cls(*args))
             theirs = cls(*args).pack(mav)
-            assert ours == theirs, (cls.__name__, args)
+            assert Packer(mav).pack(cls(*args)) == theirs, (cls.__name__, args)
+            # The same message as Fields (what the stream builders return), every argument
+            # given, and with the extension fields left to their defaults.
+            assert Packer(mav).pack((cls, tuple(args))) == theirs, (cls.__name__, args)
+            required = [
+                p
+                for p in list(inspect.signature(cls.__init__).parameters.values())[1:]
+                if p.default is inspect.Parameter.empty
+            ]
+            if len(required) < len(args):
+                short = (cls, tuple(args[: len(required)]))
+                assert Packer(mav).pack(short) == cls(*short[1]).pack(mav), cls.__name__
             checked += 1
     assert checked == 6 * len(CLASSES)
 
@@ -167,14 +178,12 @@ def test_pack_all_numbers_as_pymavlinks_send_and_leaves_out_what_cannot_pack() -
     bad = mavlink.MAVLink_heartbeat_message(300, 2, 3, 4, 5, 3)
     failed: list[tuple[Any, Exception]] = []
     packets, packed = Packer(mav).pack_all(
-        [ok[0], bad, ok[1], ok[2]], lambda m, e: failed.append((m, e))
+        [ok[0], bad, ok[1], ok[2]], lambda cls, e: failed.append((cls, e))
     )
     expected = []
     for msg in ok:
         expected.append(msg.pack(ref))
         ref.seq = (ref.seq + 1) % 256
     assert packets == expected
-    assert packed == ok and mav.seq == ref.seq == 1
-    assert [m for m, _ in failed] == [bad] and isinstance(failed[0][1], struct.error)
-    everything = [ok[0], ok[1]]
-    assert Packer(mav).pack_all(everything, failed.append)[1] is everything
+    assert packed == [type(m) for m in ok] and mav.seq == ref.seq == 1
+    assert [cls for cls, _ in failed] == [type(bad)] and isinstance(failed[0][1], struct.error)

@@ -254,7 +254,7 @@ async def test_a_bridge_handed_a_replay_reads_it_and_runs_on_its_clocks() -> Non
     bridge = Bridge(Config(), source=replay)
     assert bridge.serial is replay
     sent: list[tuple[str, float]] = []
-    bridge.sinks.append(lambda _buf, msg: sent.append((msg.get_type(), bridge.wall_clock())))
+    bridge.sinks.append(lambda _buf, name: sent.append((name, bridge.wall_clock())))
     await replay.run()
     assert bridge.decoder.stats.frames_decoded == 3
     times = [round(t * 1e6) for name, t in sent if name == "ATTITUDE"]

@@ -253,7 +253,7 @@ def test_an_idle_bridge_at_its_deadlines_wakes_about_once_a_second() -> None:
     bridge = Bridge(Config(), clock=lambda: now[0], wall_clock=lambda: UNIX + now[0] - BOOT)
     bridge.serial.connected = True  # never run: no port
     sent: list[tuple[float, str]] = []
-    bridge.sinks.append(lambda _buf, msg: sent.append((now[0], msg.get_type())))
+    bridge.sinks.append(lambda _buf, name: sent.append((now[0], name)))
     wakes = 0
     while now[0] < BOOT + 60.0:
         bridge.tick()
@@ -293,7 +293,7 @@ async def _asleep(bridge: Bridge) -> asyncio.Task[None]:
 async def test_a_rate_change_without_an_answer_brings_the_wake_up_forward() -> None:
     bridge = Bridge(Config())
     sent: list[str] = []
-    bridge.sinks.append(lambda _buf, msg: sent.append(msg.get_type()))
+    bridge.sinks.append(lambda _buf, name: sent.append(name))
     task = await _asleep(bridge)
     try:
         assert bridge._armed_for > bridge.clock() + 0.5  # the heartbeat, a second away
@@ -313,9 +313,10 @@ async def test_a_rate_change_without_an_answer_brings_the_wake_up_forward() -> N
 
 async def test_the_serial_port_opening_wakes_the_scheduler_at_once() -> None:
     bridge = Bridge(Config())
-    sent: list[bytes] = []
+    sent: list[str] = []
+    parser = mavlink.MAVLink(None)
     bridge.sinks.append(
-        lambda _buf, msg: sent.append(msg.text) if msg.get_type() == "STATUSTEXT" else None
+        lambda buf, name: sent.append(parser.parse_char(buf).text) if name == "STATUSTEXT" else None
     )
     task = await _asleep(bridge)
     try:

@@ -78,12 +78,12 @@ def soak(minutes: float) -> Soak:
     parser = mavlink.MAVLink(None)
     checked = [0]
 
-    def check_some(buf: bytes, msg: Any) -> None:
+    def check_some(buf: bytes, name: str) -> None:
         # Every 1000th packed message is parsed back, as a ground station would.
         checked[0] += 1
         if checked[0] % 1000 == 0:
             (back,) = parser.parse_buffer(buf)
-            assert back.get_type() == msg.get_type()
+            assert back.get_type() == name
 
     bridge.sinks.append(check_some)
     result = Soak(bridge=bridge)

@@ -34,7 +34,7 @@ from hypothesis import strategies as st
 from navbridge.config import MavlinkConfig, RatesConfig
 from navbridge.core.messages import SENSORS_PRESENT
 from navbridge.core.translate import Translator
-from navbridge.mavlink.dialect import mavlink
+from navbridge.mavlink.dialect import mavlink, message_of
 from navbridge.mavlink.identity import Identity
 from navbridge.mavlink.statustext import statustext
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
@@ -69,7 +69,9 @@ NO_BREACH = M.MAV_SYS_STATUS_GEOFENCE  # healthy: there is no fence to breach
 
 def one(msgs: Sequence, name: str) -> Any:
     found = of_type(msgs, name)
-    assert len(found) == 1, f"{len(found)} {name} in {[m.get_type() for m in msgs]}"
+    assert len(found) == 1, (
+        f"{len(found)} {name} in {[m.get_type() for m in map(message_of, msgs)]}"
+    )
     return found[0]
 
 
@@ -534,7 +536,7 @@ def test_200hz_frames_decimated_to_10hz() -> None:
     frame = wire(nav())
     counts = {"ATTITUDE": 0, "GLOBAL_POSITION_INT": 0, "VFR_HUD": 0}
     for i in range(200 * 20):  # twenty seconds
-        for m in t.on_frame(frame, BOOT + 1 + i / 200, UNIX):
+        for m in map(message_of, t.on_frame(frame, BOOT + 1 + i / 200, UNIX)):
             if m.get_type() in counts:
                 counts[m.get_type()] += 1
     assert counts == {"ATTITUDE": 200, "GLOBAL_POSITION_INT": 200, "VFR_HUD": 200}
@@ -553,7 +555,7 @@ def test_default_rates() -> None:
     frame = wire(nav())
     counts: dict[str, int] = {}
     for i in range(100):  # ten seconds of 10 Hz frames, nothing changing
-        for m in t.on_frame(frame, BOOT + 1 + i / 10, UNIX):
+        for m in map(message_of, t.on_frame(frame, BOOT + 1 + i / 10, UNIX)):
             counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
     assert counts == {
         "ATTITUDE": 100,
@@ -573,7 +575,7 @@ def test_tick_messages_at_1hz() -> None:
     for i in range(100):  # ten seconds of ~100 ms ticks, frames flowing
         now = BOOT + 0.1 + i / 10 + (0.013 if i % 3 else 0.0)
         t.on_frame(wire(nav()), now - 0.01, UNIX)
-        for m in t.tick(now, UNIX, True, stats()).messages:
+        for m in map(message_of, t.tick(now, UNIX, True, stats()).messages):
             counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
     assert counts == {"HEARTBEAT": 10, "SYS_STATUS": 10, "SYSTEM_TIME": 10}
 

@@ -14,7 +14,17 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import PRIMARY, RATES, REPO, TAIL_SITTER, VERTICAL, core, nav_frame, write_config
+from helpers import (
+    PRIMARY,
+    RATES,
+    REPO,
+    TAIL_SITTER,
+    VERTICAL,
+    core,
+    nav_frame,
+    over_the_wire,
+    write_config,
+)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -65,8 +75,7 @@ def feed(t: Translator, length: int = NAV_LENGTH_FULL, now: float = BOOT + 1, **
 
 
 def parse(out: list) -> dict[str, list]:
-    encoder = mavlink.MAVLink(None, 1, 1)
-    parsed = mavlink.MAVLink(None).parse_buffer(b"".join(m.pack(encoder) for m in out)) or []
+    parsed = over_the_wire(out)
     assert len(parsed) == len(out)
     by_type: dict[str, list] = {}
     for m in parsed:

@@ -32,7 +32,7 @@ from typing import Any
 from navbridge.bench.stream import FrameStream
 from navbridge.config import Config, core_settings
 from navbridge.core.translate import Translator
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.dialect import Message, mavlink, message_of
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
 
 UNIX_START = 1_700_000_000.0
@@ -74,13 +74,13 @@ def _best(fn: Callable[[], int], repeat: int) -> float:
     return best
 
 
-def sent_messages(stream: FrameStream, count: int) -> list[list[MAVLinkMessage]]:
+def sent_messages(stream: FrameStream, count: int) -> list[list[Message]]:
     """For each of ``count`` frames, what the bridge sends for it at default rates, ticks
     included (each tick's messages counted with the frame before it)."""
     config = Config()
     translator = Translator(core_settings(config).translator, boot_time=0.0)
     stats = DecoderStats()
-    per_frame: list[list[MAVLinkMessage]] = []
+    per_frame: list[list[Message]] = []
     tick_at = 0.0
     for k in range(count):
         now = k / stream.rate
@@ -92,14 +92,16 @@ def sent_messages(stream: FrameStream, count: int) -> list[list[MAVLinkMessage]]
     return per_frame
 
 
-def _arguments(msg: MAVLinkMessage) -> tuple[type, list[Any]]:
+def _arguments(msg: Message) -> tuple[type, list[Any]]:
+    if type(msg) is tuple:  # Fields
+        return msg[0], list(msg[1])
     return type(msg), [getattr(msg, name) for name in msg.fieldnames]
 
 
-def baselines(per_frame: list[list[MAVLinkMessage]], repeat: int) -> tuple[float, float]:
+def baselines(per_frame: list[list[Message]], repeat: int) -> tuple[float, float]:
     """pymavlink per frame in µs, tight loops: (pack, encode + pack)."""
     mav = mavlink.MAVLink(None, 1, 1)
-    flat = [m for frame in per_frame for m in frame]
+    flat = [message_of(m) for frame in per_frame for m in frame]
     built = [[_arguments(m) for m in frame] for frame in per_frame]
     n = len(per_frame)
 

@@ -23,7 +23,6 @@ import struct
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from navbridge.capture.rotation import open_new
 from navbridge.sizes import DEFAULT_MAX_BYTES
@@ -61,8 +60,8 @@ class TlogWriter:
         self.files.append(self.path)
         log.info("telemetry log to %s", self.path)
 
-    def __call__(self, packet: bytes, message: Any = None) -> None:
-        """The Bridge sink: (packed bytes, the message)."""
+    def __call__(self, packet: bytes, name: str = "") -> None:
+        """The Bridge sink: (packed bytes, the message name)."""
         if self.failed or self._file.closed:
             return
         record = _TIMESTAMP.pack(round(self.wall_clock() * 1e6)) + packet

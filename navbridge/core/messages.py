@@ -43,8 +43,9 @@ import math
 from operator import attrgetter
 from typing import TYPE_CHECKING, Protocol
 
-from navbridge.mavlink.dialect import MAVLinkMessage
+from navbridge.mavlink.dialect import Fields
 from navbridge.mavlink.dialect import mavlink as _ml
+from navbridge.mavlink.identity import MAVLINK_VERSION
 from navbridge.mavlink.units import (
     FLT_MAX,
     INT16_MAX,
@@ -84,6 +85,7 @@ _Ahrs2 = _ml.MAVLink_ahrs2_message
 _ScaledPressure = _ml.MAVLink_scaled_pressure_message
 _SysStatus = _ml.MAVLink_sys_status_message
 _SystemTime = _ml.MAVLink_system_time_message
+_Heartbeat = _ml.MAVLink_heartbeat_message
 
 SENSORS_PRESENT = (
     _ml.MAV_SYS_STATUS_SENSOR_3D_GYRO
@@ -127,14 +129,14 @@ class Source(Protocol):
 # a call per field (docs/performance.md has what that saves).
 
 
-def attitude(frame: NavFrame, s: Source) -> MAVLinkMessage:
+def attitude(frame: NavFrame, s: Source) -> Fields:
     roll = frame.roll
     pitch = frame.pitch
     yaw = frame.yaw
     roll_rate = frame.roll_rate
     pitch_rate = frame.pitch_rate
     yaw_rate = frame.yaw_rate
-    return _Attitude(
+    return _Attitude, (
         s.boot_ms,
         roll if -FLT_MAX <= roll <= FLT_MAX else NAN,
         pitch if -FLT_MAX <= pitch <= FLT_MAX else NAN,
@@ -145,7 +147,7 @@ def attitude(frame: NavFrame, s: Source) -> MAVLinkMessage:
     )
 
 
-def global_position_int(frame: NavFrame, s: Source) -> MAVLinkMessage:
+def global_position_int(frame: NavFrame, s: Source) -> Fields:
     alt = frame.alt * 1000.0
     home = s.home_alt
     relative = 0
@@ -160,7 +162,7 @@ def global_position_int(frame: NavFrame, s: Source) -> MAVLinkMessage:
     vy = frame.velocity_e * 100.0
     vz = frame.velocity_d * 100.0
     hdg = frame.yaw * RAD_TO_CDEG
-    return _GlobalPositionInt(
+    return _GlobalPositionInt, (
         s.boot_ms,
         s.lat_e7,
         s.lon_e7,
@@ -173,12 +175,12 @@ def global_position_int(frame: NavFrame, s: Source) -> MAVLinkMessage:
     )
 
 
-def vfr_hud(frame: NavFrame, s: Source) -> MAVLinkMessage:
+def vfr_hud(frame: NavFrame, s: Source) -> Fields:
     groundspeed = math.hypot(frame.velocity_n, frame.velocity_e)
     heading = frame.yaw * RAD_TO_DEG
     alt = frame.alt
     climb = -frame.velocity_d
-    return _VfrHud(
+    return _VfrHud, (
         0.0,  # airspeed: the device's velocity_air is marked invalid by the vendor
         groundspeed if groundspeed <= FLT_MAX else NAN,  # never negative
         round(heading) % 360 if -_INF < heading < _INF else wrap_deg(frame.yaw),
@@ -188,11 +190,11 @@ def vfr_hud(frame: NavFrame, s: Source) -> MAVLinkMessage:
     )
 
 
-def gps_raw_int(frame: NavFrame, s: Source) -> MAVLinkMessage:
+def gps_raw_int(frame: NavFrame, s: Source) -> Fields:
     t = s.gps_time(frame)
     time_usec = t.unix_usec if t is not None and 0 <= t.unix_usec <= UINT64_MAX else 0
     yaw, hdg_acc = s.gps_heading(frame)
-    return _GpsRawInt(
+    return _GpsRawInt, (
         time_usec,
         s.fix,
         s.lat_e7,
@@ -233,18 +235,22 @@ gps_part = attrgetter(
 )
 
 
-def altitude(frame: NavFrame, s: Source) -> MAVLinkMessage:
+def altitude(frame: NavFrame, s: Source) -> Fields:
     alt = frame.alt
     home = s.home_alt
     rel = alt - home if home is not None else NAN
-    return _Altitude(s.boot_usec(), f32(frame.alt_baro), f32(alt), NAN, f32(rel), NAN, NAN)
+    return _Altitude, (s.boot_usec(), f32(frame.alt_baro), f32(alt), NAN, f32(rel), NAN, NAN)
 
 
-def attitude_quaternion(frame: NavFrame, s: Source) -> MAVLinkMessage:
+def attitude_quaternion(frame: NavFrame, s: Source) -> Fields:
     q = euler_to_quaternion(frame.roll, frame.pitch, frame.yaw)
     # repr_offset_q stays 0: QGroundControl would show the attitude turned by it.
-    return _AttitudeQuaternion(
-        s.boot_ms, *q, f32(frame.roll_rate), f32(frame.pitch_rate), f32(frame.yaw_rate)
+    return _AttitudeQuaternion, (
+        s.boot_ms,
+        *q,
+        f32(frame.roll_rate),
+        f32(frame.pitch_rate),
+        f32(frame.yaw_rate),
     )
 
 
@@ -252,32 +258,41 @@ def has_second_attitude(frame: NavFrame) -> bool:
     return frame.roll2 is not None
 
 
-def ahrs2(frame: NavFrame, s: Source) -> MAVLinkMessage | None:
+def ahrs2(frame: NavFrame, s: Source) -> Fields | None:
     """The other base's attitude (roll2..yaw2 as the translator sees the frame) at the INS
     position and altitude; None while the frames carry one attitude."""
     roll2, pitch2, yaw2 = frame.roll2, frame.pitch2, frame.yaw2
     if roll2 is None or pitch2 is None or yaw2 is None:
         return None
-    return _Ahrs2(f32(roll2), f32(pitch2), wrap_pi(yaw2), f32(frame.alt), s.lat_e7, s.lon_e7)
+    return _Ahrs2, (f32(roll2), f32(pitch2), wrap_pi(yaw2), f32(frame.alt), s.lat_e7, s.lon_e7)
 
 
-def scaled_pressure(frame: NavFrame, s: Source) -> MAVLinkMessage:
+def scaled_pressure(frame: NavFrame, s: Source) -> Fields:
     # No pressure reported: NaN, since 0 hPa would read as a vacuum.
     temperature = clamp_int(frame.temperature * 100, INT16_MIN, INT16_MAX, 0)
-    return _ScaledPressure(s.boot_ms, NAN, NAN, temperature, 0)
+    return _ScaledPressure, (s.boot_ms, NAN, NAN, temperature, 0)
 
 
 # -- periodic -----------------------------------------------------------------------------------
 
 
-def heartbeat(frame: NavFrame | None, s: Source) -> MAVLinkMessage:
-    return s.identity.heartbeat(s.system_status())
+def heartbeat(frame: NavFrame | None, s: Source) -> Fields:
+    identity = s.identity
+    # No modes: base_mode 0, custom_mode 0.
+    return _Heartbeat, (
+        identity.mav_type,
+        identity.autopilot,
+        0,
+        0,
+        s.system_status(),
+        MAVLINK_VERSION,
+    )
 
 
-def sys_status(frame: NavFrame | None, s: Source) -> MAVLinkMessage:
+def sys_status(frame: NavFrame | None, s: Source) -> Fields:
     present = SENSORS_PRESENT if frame is not None else 0
     stats = s.stats
-    return _SysStatus(
+    return _SysStatus, (
         present,
         present,
         s.sensor_health() & present | _GEOFENCE_NOT_BREACHED,
@@ -294,5 +309,5 @@ def sys_status(frame: NavFrame | None, s: Source) -> MAVLinkMessage:
     )
 
 
-def system_time(frame: NavFrame | None, s: Source) -> MAVLinkMessage:
-    return _SystemTime(s.unix_usec(), s.boot_ms)
+def system_time(frame: NavFrame | None, s: Source) -> Fields:
+    return _SystemTime, (s.unix_usec(), s.boot_ms)

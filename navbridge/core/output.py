@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
-    from navbridge.mavlink.dialect import MAVLinkMessage
+    from navbridge.mavlink.dialect import Message
     from navbridge.nav.decoder import DecoderStats
     from navbridge.nav.frames import MagCalAction
 
@@ -21,8 +21,8 @@ if TYPE_CHECKING:
 class Output:
     """What one call produced, each list in order."""
 
-    messages: list[MAVLinkMessage] = field(default_factory=list)
-    """MAVLink for every endpoint."""
+    messages: list[Message] = field(default_factory=list)
+    """MAVLink for every endpoint: pymavlink messages, or Fields (mavlink/dialect.py)."""
     device: list[MagCalAction] = field(default_factory=list)
     """0xCC actions for the device."""
     events: list[Any] = field(default_factory=list)

@@ -20,7 +20,7 @@ from typing import Any
 
 from navbridge.core import messages as m
 from navbridge.mavlink import gps_input
-from navbridge.mavlink.dialect import MAVLinkMessage
+from navbridge.mavlink.dialect import Fields
 from navbridge.mavlink.dialect import mavlink as _ml
 from navbridge.nav.frames import NavFrame
 
@@ -40,7 +40,7 @@ class Stream:
     msg_id: int
     param: str  # the RATE_* parameter
     default: float  # Hz; EVERY_FRAME: with every device frame; 0: off
-    build: Callable[[Any, m.Source], MAVLinkMessage | None]  # (frame, translator)
+    build: Callable[[Any, m.Source], Fields | None]  # (frame, translator)
     per_frame: bool = True  # made for each device frame; else periodic, from the ticks
     group: int | None = None  # the REQUEST_DATA_STREAM group, as ArduPilot fills them
     min_hz: float = 0.0  # never off, never slower than this

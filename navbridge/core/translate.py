@@ -38,7 +38,7 @@ from navbridge.core.vertical import (
     ATTITUDE_BASES,
     VerticalBase,
 )
-from navbridge.mavlink.dialect import MAVLinkMessage
+from navbridge.mavlink.dialect import Fields, MAVLinkMessage, Message, message_of
 from navbridge.mavlink.dialect import mavlink as _ml
 from navbridge.mavlink.gpstime import GpsTime, nav_gps_time
 from navbridge.mavlink.rates import RateLimiter
@@ -91,7 +91,7 @@ class _Scheduled:
 # A per-frame stream as on_frame goes through them: its builder, its limiter, what a frame
 # needs to have for it, and for one sent on change what decides instead of the limiter alone.
 _PerFrame = tuple[
-    Callable[..., MAVLinkMessage | None],
+    Callable[..., Fields | None],
     RateLimiter,
     Callable[[NavFrame], bool] | None,
     Callable[[NavFrame, float], bool] | None,
@@ -240,9 +240,9 @@ class Translator:
     # -----------------------------------------------------------------------------------------
     # Per frame
 
-    def on_frame(self, frame: NavFrame, now: float, unix_now: float) -> list[MAVLinkMessage]:
+    def on_frame(self, frame: NavFrame, now: float, unix_now: float) -> list[Message]:
         """The messages ``frame``, received at ``now``, causes."""
-        out: list[MAVLinkMessage] = []
+        out: list[Message] = []
         if self._vertical:
             frame = self._vertical.see(frame, out)
         self._now = now
@@ -301,7 +301,7 @@ class Translator:
         return out
 
     def _set_home(
-        self, lat_e7: int, lon_e7: int, alt: float, now: float, out: list[MAVLinkMessage]
+        self, lat_e7: int, lon_e7: int, alt: float, now: float, out: list[Message]
     ) -> float:
         """Home is here: kept for the run, and announced (as the vehicle) at once, so that a
         ground station need not ask."""
@@ -330,7 +330,8 @@ class Translator:
         frame = self._frame
         if scheduled.stream.per_frame and frame is None:
             return None
-        return scheduled.stream.build(frame, self)
+        fields = scheduled.stream.build(frame, self)
+        return None if fields is None else message_of(fields)
 
     def gps_time(self, frame: NavFrame) -> GpsTime | None:
         """The frame's GPS time, once its clock fields are trusted (a fix since silence)."""
@@ -343,21 +344,21 @@ class Translator:
     # -----------------------------------------------------------------------------------------
     # Changes worth a STATUSTEXT (core/device_status.py)
 
-    def _on_state_change(self, state: int, out: list[MAVLinkMessage]) -> None:
+    def _on_state_change(self, state: int, out: list[Message]) -> None:
         previous, self._state = self._state, state
         if state_news(previous, state, out):
             # Re-initialising: the filter's position is not one until the next fix.
             self._position_valid = False
 
-    def _on_redundancy_change(self, redundancy: int, out: list[MAVLinkMessage]) -> None:
+    def _on_redundancy_change(self, redundancy: int, out: list[Message]) -> None:
         previous, self._redundancy = self._redundancy, redundancy
         redundancy_news(previous, redundancy, out)
 
-    def _on_fix_change(self, has_fix: bool, fix: int, out: list[MAVLinkMessage]) -> None:
+    def _on_fix_change(self, has_fix: bool, fix: int, out: list[Message]) -> None:
         previous, self._has_fix = self._has_fix, has_fix
         fix_news(previous, has_fix, fix, out)
 
-    def _resume(self, out: list[MAVLinkMessage]) -> None:
+    def _resume(self, out: list[Message]) -> None:
         """The first frame after a silence (or after a reconnection)."""
         self._silent = False
         self._link.resume(out)
@@ -377,7 +378,7 @@ class Translator:
 
         Any moment will do: a tick that comes for something else (a calibration poll, a change
         of the serial port) sends no periodic message before its slot."""
-        out: list[MAVLinkMessage] = []
+        out: list[Message] = []
         self._now = now
         last = self._last_frame_at
         if last is not None and now - last >= RATE_IDLE:

@@ -7,9 +7,18 @@ environment.
 
 from __future__ import annotations
 
+from typing import Any
+
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 MAVLinkMessage = mavlink.MAVLink_message
+
+# A message as its class and its field values in the order of the class's arguments: what the
+# stream builders return (core/messages.py). Packing one needs no pymavlink object, and building
+# one costs pymavlink's two-level __init__, more than the rest of a frame's translation
+# (docs/performance.md); the packer takes either.
+Fields = tuple[type[MAVLinkMessage], tuple[Any, ...]]
+Message = MAVLinkMessage | Fields
 
 # STATUSTEXT severities as people read them: 4 -> "WARNING".
 SEVERITY_NAMES: dict[int, str] = {
@@ -18,4 +27,13 @@ SEVERITY_NAMES: dict[int, str] = {
     if entry.name.startswith("MAV_SEVERITY_") and not entry.name.endswith("_ENUM_END")
 }
 
-__all__ = ["SEVERITY_NAMES", "MAVLinkMessage", "mavlink"]
+
+def message_of(msg: Message) -> MAVLinkMessage:
+    """The pymavlink message ``msg`` is (built, when it is :data:`Fields`)."""
+    if type(msg) is tuple:
+        cls, values = msg
+        return cls(*values)
+    return msg  # type: ignore[return-value]
+
+
+__all__ = ["SEVERITY_NAMES", "Fields", "MAVLinkMessage", "Message", "mavlink", "message_of"]

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.dialect import mavlink
 
 MAVLINK_VERSION = 3  # HEARTBEAT.mavlink_version: always 3 for MAVLink 1 and 2 alike
 
@@ -58,10 +58,4 @@ class Identity:
             mav_type=mav_type,
             autopilot=mavlink.MAV_AUTOPILOT_INVALID,
             role="component",
-        )
-
-    def heartbeat(self, system_status: int) -> MAVLinkMessage:
-        """This identity's HEARTBEAT: no modes (base_mode 0, custom_mode 0)."""
-        return mavlink.MAVLink_heartbeat_message(
-            self.mav_type, self.autopilot, 0, 0, system_status, MAVLINK_VERSION
         )

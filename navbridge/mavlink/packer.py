@@ -24,13 +24,14 @@ message it sent. ``tests/test_packer.py`` proves the bytes equal over every mess
 
 from __future__ import annotations
 
+import inspect
 import re
 import struct
 from collections.abc import Callable
-from operator import attrgetter
+from operator import attrgetter, itemgetter
 from typing import Any
 
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.dialect import MAVLinkMessage, Message, mavlink
 
 _crc: Callable[[Any, int], int] | None = getattr(mavlink, "mcrf4xx", None)
 
@@ -45,11 +46,20 @@ _TOKEN = re.compile(r"(\d*)([a-zA-Z?])")
 class _Plan:
     """What packing one message class needs, computed once."""
 
-    __slots__ = ("extra", "id_hi", "id_lo", "pack_payload", "values")
+    __slots__ = ("defaults", "extra", "id_hi", "id_lo", "pack_payload", "values", "wire_order")
 
-    def __init__(self, cls: type[MAVLinkMessage], values: Callable[[Any], tuple[Any, ...]]) -> None:
+    def __init__(
+        self,
+        cls: type[MAVLinkMessage],
+        values: Callable[[Any], tuple[Any, ...]],
+        wire_order: Callable[[tuple[Any, ...]], tuple[Any, ...]] | None = None,
+    ) -> None:
         self.pack_payload = cls.unpacker.pack
-        self.values = values
+        self.values = values  # a message's field values in wire order
+        self.wire_order = wire_order  # Fields' values (argument order) in wire order
+        # The arguments' defaults (extension fields have them), for Fields that leave them out.
+        parameters = list(inspect.signature(cls.__init__).parameters.values())[1:]
+        self.defaults = tuple(p.default for p in parameters)
         self.extra = bytes((cls.crc_extra,))
         self.id_lo = cls.id & 0xFFFF
         self.id_hi = cls.id >> 16
@@ -79,8 +89,9 @@ def _plan(cls: type[MAVLinkMessage]) -> _Plan | None:
     if not arrays and not chars:
         if len(names) == 1:
             single = attrgetter(names[0])
-            return _Plan(cls, lambda msg: (single(msg),))
-        return _Plan(cls, attrgetter(*names))
+            return _Plan(cls, lambda msg: (single(msg),), lambda values: values)
+        positions = [cls.fieldnames.index(name) for name in names]
+        return _Plan(cls, attrgetter(*names), itemgetter(*positions))
 
     def values(msg: Any) -> tuple[Any, ...]:
         out: list[Any] = []
@@ -104,7 +115,7 @@ def _plan(cls: type[MAVLinkMessage]) -> _Plan | None:
 PACK_ERRORS = (struct.error, OverflowError, ValueError)
 
 
-def _reraise(msg: MAVLinkMessage, exc: Exception) -> None:
+def _reraise(cls: type[MAVLinkMessage], exc: Exception) -> None:
     raise exc
 
 
@@ -115,7 +126,7 @@ class Packer:
         self.mav = mav
         self._plans: dict[type, _Plan | None] = {}
 
-    def pack(self, msg: MAVLinkMessage) -> bytes:
+    def pack(self, msg: Message) -> bytes:
         """``msg.pack(mav)``'s bytes; ``seq`` stays where it is, as pymavlink's pack leaves it."""
         mav = self.mav
         seq = mav.seq
@@ -127,13 +138,13 @@ class Packer:
 
     def pack_all(
         self,
-        messages: list[MAVLinkMessage],
-        failed: Callable[[MAVLinkMessage, Exception], None],
-    ) -> tuple[list[bytes], list[MAVLinkMessage]]:
-        """Each message packed with the next ``seq``, which advances by one per packet, as
-        pymavlink's ``send`` numbers them: (the packets, the messages they are, which is
-        ``messages`` itself unless one failed). A message with a value its field cannot hold
-        (PACK_ERRORS) is handed to ``failed`` with the error, takes no ``seq`` and is left out.
+        messages: list[Message],
+        failed: Callable[[type[MAVLinkMessage], Exception], None],
+    ) -> tuple[list[bytes], list[type[MAVLinkMessage]]]:
+        """Each message (a pymavlink message or :data:`Fields`) packed with the next ``seq``,
+        which advances by one per packet, as pymavlink's ``send`` numbers them: (the packets,
+        the class of each). A message with a value its field cannot hold (PACK_ERRORS) is
+        handed to ``failed`` (its class, the error), takes no ``seq`` and is left out.
         """
         mav = self.mav
         crc = _crc
@@ -143,20 +154,31 @@ class Packer:
         system = mav.srcSystem
         component = mav.srcComponent
         packets: list[bytes] = []
-        packed = messages
+        classes: list[type[MAVLinkMessage]] = []
         try:
             for msg in messages:
-                cls = type(msg)
+                if type(msg) is tuple:
+                    cls, values = msg
+                else:
+                    cls = type(msg)
+                    values = None
                 try:
                     plan = plans[cls]
                 except KeyError:
                     plan = plans[cls] = _plan(cls)
                 try:
-                    if plan is None or not shortcut:
+                    if plan is None or not shortcut or (values is not None and not plan.wire_order):
+                        if values is not None:
+                            msg = cls(*values)
                         mav.seq = seq
                         packet = msg.pack(mav)
                     else:
-                        payload = plan.pack_payload(*plan.values(msg))
+                        if values is None:
+                            payload = plan.pack_payload(*plan.values(msg))
+                        else:
+                            if len(values) < len(plan.defaults):
+                                values += plan.defaults[len(values) :]
+                            payload = plan.pack_payload(*plan.wire_order(values))
                         # MAVLink 2 drops trailing zeros; pymavlink keeps at least one byte.
                         body = payload.rstrip(b"\0") or payload[:1]
                         tail = _HEADER.pack(
@@ -166,17 +188,14 @@ class Packer:
                         # The checksum covers header and payload, then crc_extra.
                         packet = _MAGIC_V2 + tail + _CRC.pack(crc(plan.extra, crc(tail, 0xFFFF)))
                 except PACK_ERRORS as exc:
-                    if packed is messages:
-                        packed = messages[: len(packets)]
-                    failed(msg, exc)
+                    failed(cls, exc)
                     continue
                 seq = (seq + 1) & 0xFF
                 packets.append(packet)
-                if packed is not messages:
-                    packed.append(msg)
+                classes.append(cls)
         finally:
             mav.seq = seq  # also for the packets made before an error
-        return packets, packed
+        return packets, classes
 
 
 # The most bytes of MAVLink put in one UDP datagram. mavlink-router reads a datagram into a
