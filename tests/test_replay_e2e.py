@@ -12,11 +12,22 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
-from helpers import REPO, drain, nav_bytes, read_tlog, until_flowing, write_config
+from helpers import (
+    REPO,
+    Daemon,
+    PtyDevice,
+    drain,
+    ground_station,
+    nav_bytes,
+    read_tlog,
+    until_flowing,
+    write_config,
+)
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -40,22 +51,31 @@ def wait_exit(daemon: Any, timeout: float = 60.0) -> int:
     return daemon.proc.wait(timeout)
 
 
-@pytest.fixture
-def live_run(start_daemon, device, gcs, tmp_path) -> dict[str, Any]:
-    """A live run fed 40 distinct frames at 20 Hz, recorded and logged."""
-    conn, port = gcs
-    capture, tlog = tmp_path / "live.navcap", tmp_path / "live.tlog"
-    daemon = start_daemon(
-        "run", "--serial", device.path, "--out", f"udp:127.0.0.1:{port}",
-        "--record", str(capture), "--tlog", str(tlog),
+@pytest.fixture(scope="module")
+def live_run(tmp_path_factory) -> Iterator[dict[str, Any]]:
+    """A live run fed 40 distinct frames at 20 Hz, recorded and logged. Made once for the
+    module: the tests only read its files and what the ground station got."""
+    tmp = tmp_path_factory.mktemp("live")
+    device = PtyDevice(tmp / "nav0")
+    conn, port = ground_station()
+    capture, tlog = tmp / "live.navcap", tmp / "live.tlog"
+    daemon = Daemon(
+        ["run", "--serial", device.path, "--out", f"udp:127.0.0.1:{port}",
+         "--record", str(capture), "--tlog", str(tlog)],
+        tmp / "daemon.log",
     )  # fmt: skip
-    until_flowing(conn, device)
-    for i in range(40):
-        device.write(nav_bytes(counter=100 + i, roll=0.01 * i, lat=47.39 + 1e-5 * i, gps_ss=i))
-        time.sleep(0.05)
-    received = drain(conn, 1.0)
-    assert daemon.stop() == 0
-    return {"capture": capture, "tlog": tlog, "received": received, "log": daemon.log}
+    try:
+        until_flowing(conn, device)
+        for i in range(40):
+            device.write(nav_bytes(counter=100 + i, roll=0.01 * i, lat=47.39 + 1e-5 * i, gps_ss=i))
+            time.sleep(0.05)
+        received = drain(conn, 1.0)
+        assert daemon.stop() == 0, daemon.log
+        yield {"capture": capture, "tlog": tlog, "received": received, "log": daemon.log}
+    finally:
+        daemon.stop()
+        conn.close()
+        device.close()
 
 
 def test_the_tlog_is_what_the_ground_station_received(live_run) -> None:
