@@ -2,6 +2,10 @@
 this checkout (dependencies from the package index or pip's cache), the unit, the rule and the
 configuration, then an upgrade and the removal. With DESTDIR set the script touches no service
 and nothing outside tmp_path; what it would do with systemctl cannot run here (no systemd).
+
+The script runs pip three times, into one venv: only the first fetches the dependencies; the
+other two find them installed and fetch only the build backend. Where the index sends no cache
+headers (this machine's), pip's cache stays empty, so a shared cache dir would save nothing.
 """
 
 from __future__ import annotations
@@ -30,6 +34,8 @@ def install(dest: Path, *args: str, **env: str) -> subprocess.CompletedProcess[s
 
 def test_install_upgrade_uninstall(tmp_path):
     dest = tmp_path / "root"
+    # The first install, as a user runs it on a fresh machine: a new venv and every dependency
+    # resolved from the package index; it proves this checkout installs and runs.
     result = install(dest, PREFIX="/opt/nb")
     assert result.returncode == 0, result.stdout + result.stderr
     venv = dest / "opt" / "nb"
@@ -56,7 +62,8 @@ def test_install_upgrade_uninstall(tmp_path):
         )
         assert (verify.returncode, verify.stderr) == (0, "")
 
-    # An upgrade keeps what the user changed: the configuration and the rule.
+    # The second, an upgrade over it: pip reinstalls the checkout, and what the user changed
+    # (the configuration and the rule) is kept.
     config.write_text('[serial]\nport = "/dev/navbridge"\n')
     rules.write_text('SUBSYSTEM=="tty", ATTRS{idVendor}=="0403", SYMLINK+="navbridge"\n')
     unit.write_text("edited\n")
@@ -67,7 +74,8 @@ def test_install_upgrade_uninstall(tmp_path):
     assert unit.read_text() == text  # the unit is ours: replaced
     assert "/dev/navbridge at 115200 baud" in result.stdout  # the kept file was checked
 
-    # A configuration the new version rejects stops the install before any (re)start.
+    # The third: a kept configuration the new version rejects stops the install before any
+    # (re)start.
     config.write_text("[serial]\nspeed = 1\n")
     result = install(dest, PREFIX="/opt/nb")
     assert result.returncode == 1
