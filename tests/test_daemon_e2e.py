@@ -203,9 +203,13 @@ def test_every_intact_frame_passes_and_no_damaged_one(start_daemon, device, gcs)
     # Write from a thread while reading, so the ground station's socket never overflows.
     writer = threading.Thread(target=write_in_pieces)
     writer.start()
+    # Until every byte is written and every intact frame is back: a damaged frame comes before
+    # the intact one after it, so one passed in error is back by then too.
     got: set[int] = set()
-    for msg in drain(conn, 4.0):
-        if msg.get_type() == "ATTITUDE":
+    deadline = time.monotonic() + 20
+    while (writer.is_alive() or not sent <= got) and time.monotonic() < deadline:
+        msg = conn.recv_match(type="ATTITUDE", blocking=True, timeout=0.2)
+        if msg is not None:
             got.add(round(msg.roll * 1000))
     writer.join()
     got.discard(500)  # the frames that showed the port open
