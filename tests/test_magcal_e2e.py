@@ -2,7 +2,7 @@
 
 The device is a thread on the pty's master side: it streams NAV frames and answers the daemon's
 0xCC commands with the simulator's calibration (navbridge.sim.calibration) on a short timing,
-so each 0x04 gets an 0xA1 and a calibration reaches success in a second or two. The ground
+so each 0x04 gets an 0xA1 and a calibration reaches success in about a second. The ground
 stations are MAVProxy itself under pexpect (as ArduPilot's autotest drives it), QGroundControl's
 command sequence replayed with pymavlink, and ``navbridge magcal`` as a user runs it.
 
@@ -38,7 +38,7 @@ MAG_CAL_SUCCESS, MAG_CAL_FAILED = 4, 5
 ACCEPT_FRAME = bytes.fromhex("eb9007cc035102")  # 0xCC accept, as the device sees it
 assert encode_magcal_command(MagCalAction.ACCEPT) == ACCEPT_FRAME
 
-FAST = CalibrationTiming(duration=1.5, waiting=0.2)
+FAST = CalibrationTiming(duration=0.8, waiting=0.2)
 SLOW = CalibrationTiming(duration=60.0, waiting=0.2)  # still running when the test acts
 MAVPROXY = Path(sys.executable).with_name("mavproxy.py")
 NAVBRIDGE = (sys.executable, "-m", "navbridge")
