@@ -142,6 +142,11 @@ def station() -> Iterator[tuple[Any, int]]:
     conn.close()
 
 
+def quick_polls(directory: Path) -> Path:
+    """A configuration polling at 20 Hz: a check that the polls stopped needs a shorter look."""
+    return write_config(directory, "[magcal]\npoll_rate = 20.0\n")
+
+
 def port_open(conn: Any) -> None:
     # SerialLink drops writes until the port is open; an ATTITUDE proves it is.
     wait_for(conn, "ATTITUDE", timeout=15)
@@ -247,10 +252,10 @@ def test_qgroundcontrol_sequence(start_daemon, device, station):
 # -- the calibration's other ends -------------------------------------------------------------
 
 
-def test_cancel_mid_way_sends_0x02_and_stops_the_polls(start_daemon, device, station):
+def test_cancel_mid_way_sends_0x02_and_stops_the_polls(start_daemon, device, station, tmp_path):
     conn, port = station
     with ScriptedDevice(device, timing=SLOW) as dev:
-        bridge(start_daemon, device, port)
+        bridge(start_daemon, device, port, config=quick_polls(tmp_path))
         port_open(conn)
         assert command(conn, START, 0, 0, 1) == ACCEPTED
         wait_for(conn, "MAG_CAL_PROGRESS", condition=lambda m: m.completion_pct > 0)
@@ -258,24 +263,24 @@ def test_cancel_mid_way_sends_0x02_and_stops_the_polls(start_daemon, device, sta
         text(conn, "cancelled")
         dev.wait(lambda: MagCalAction.CANCEL in dev.actions, "0x02")
         at_cancel = len(dev.actions)
-        later = drain(conn, 1.5)  # 7 poll periods
+        later = drain(conn, 0.5)  # 10 poll periods
     assert dev.actions[at_cancel - 1] == MagCalAction.CANCEL
     assert dev.actions[at_cancel:] == []
     assert not [m for m in later if m.get_type() in ("MAG_CAL_PROGRESS", "MAG_CAL_REPORT")]
     assert MagCalAction.ACCEPT not in dev.actions
 
 
-def test_failure_without_retry_reports_failed(start_daemon, device, station):
+def test_failure_without_retry_reports_failed(start_daemon, device, station, tmp_path):
     conn, port = station
     with ScriptedDevice(device, fail_pct=30, fail_attempts=1) as dev:
-        bridge(start_daemon, device, port)
+        bridge(start_daemon, device, port, config=quick_polls(tmp_path))
         port_open(conn)
         assert command(conn, START, 0, 0, 1) == ACCEPTED
         (report,) = reports(conn, 1)
         assert (report.cal_status, report.autosaved) == (MAG_CAL_FAILED, 0)
         text(conn, "Compass 0 calibration failed")
         at_report = len(dev.actions)
-        drain(conn, 1.5)
+        drain(conn, 0.5)  # 10 poll periods
     assert dev.count(MagCalAction.START) == 1
     assert MagCalAction.ACCEPT not in dev.actions
     assert MagCalAction.QUERY not in dev.actions[at_report:]  # polls stopped
