@@ -378,7 +378,7 @@ def simulated_bridge(start_daemon: Callable[..., Daemon], *extra: str) -> int:
 
 
 def test_navbridge_magcal_start_against_the_simulator(start_daemon):
-    port = simulated_bridge(start_daemon, "--sim-cal-duration", "2")
+    port = simulated_bridge(start_daemon, "--sim-cal-duration", "1.5")
     done = navbridge_magcal("start", "--connect", f"udpin:127.0.0.1:{port}", "--timeout", "30")
     assert done.returncode == 0, done.stdout + done.stderr
     out = done.stdout
@@ -393,7 +393,7 @@ def test_navbridge_magcal_start_against_the_simulator(start_daemon):
 
 def test_navbridge_magcal_start_against_a_failing_simulator(start_daemon):
     port = simulated_bridge(
-        start_daemon, "--sim-cal-duration", "2", "--sim-fault", "magcal-fail=50"
+        start_daemon, "--sim-cal-duration", "1.5", "--sim-fault", "magcal-fail=50"
     )
     done = navbridge_magcal("start", "--connect", f"udpin:127.0.0.1:{port}", "--timeout", "30")
     assert done.returncode == 1, done.stdout + done.stderr
