@@ -65,14 +65,16 @@ def test_only_the_signing_ground_station_can_start_a_calibration(start_daemon, d
         # What the daemon sends is signed with the key.
         assert wait_for(signed, "HEARTBEAT").get_signed()
 
-        # Unsigned, and signed with the wrong key: no answer, nothing to the device.
+        # Unsigned, and signed with the wrong key: no answer, nothing to the device. Not even a
+        # read-only request from them: allow_unsigned is off with a key. All sent at once and
+        # watched over the same 2 s: what came to the forger meanwhile waits in its socket.
         start_calibration(unsigned)
         start_calibration(forger)
-        assert no_ack(unsigned) and no_ack(forger)
-        assert START_FRAME not in device.read_available()
-        # Not even a read-only request from them: allow_unsigned is off with a key.
         unsigned.mav.param_request_list_send(1, 0)
-        assert not any(m.get_type() == "PARAM_VALUE" for m in drain(unsigned, 1.5))
+        heard = {m.get_type() for m in drain(unsigned, 2.0)}
+        assert "COMMAND_ACK" not in heard and "PARAM_VALUE" not in heard
+        assert no_ack(forger, 0.5)
+        assert START_FRAME not in device.read_available()
 
         # Signed with the key: acted on.
         start_calibration(signed)
