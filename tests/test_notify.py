@@ -98,8 +98,14 @@ def lines(message: str) -> set[str]:
 def test_ready_watchdog_status_stopping(start_daemon, notify_socket, tmp_path):
     link = tmp_path / "nav0"  # no device yet: the daemon waits for it
     port = free_udp_port()
+    # Shorter than the defaults (1 s each): the device is found and declared silent sooner.
+    config = write_config(
+        tmp_path, "[serial]\nreconnect_interval = 0.2\n[device]\nsilent_timeout = 0.5\n"
+    )
     daemon = start_daemon(
         "run",
+        "--config",
+        str(config),
         "--serial",
         str(link),
         "--out",
@@ -142,8 +148,8 @@ def test_ready_watchdog_status_stopping(start_daemon, notify_socket, tmp_path):
     assert kinds[:4] == ["waiting", f"{link} open", "device connected", "device silent"]
 
     assert daemon.stop(signal.SIGTERM) == 0
-    notify_socket.read(0.5)
-    assert any("STOPPING=1" in lines(m) for m in notify_socket.received)
+    # Sent before the daemon exited: waiting in the socket (an AssertionError if it never came).
+    notify_socket.wait_for(lambda m: "STOPPING=1" in lines(m), timeout=2.0)
     assert "navbridge stopped" in daemon.log
 
 
