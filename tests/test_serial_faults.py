@@ -22,7 +22,16 @@ from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 
 import pytest
-from helpers import PtyDevice, Streamer, drain, isclose, nav_bytes, until_flowing, wait_for
+from helpers import (
+    PtyDevice,
+    Streamer,
+    drain,
+    isclose,
+    nav_bytes,
+    until_flowing,
+    wait_for,
+    write_config,
+)
 from uart import misread
 
 from navbridge.adapters.serial import MAX_PENDING_WRITE, SerialLink
@@ -37,6 +46,13 @@ TIOCVHANGUP = 0x5437  # Linux's; Python's termios lacks the name
 
 def run(start_daemon, device, port, *extra):
     return start_daemon("run", "--serial", device.path, "--out", f"udp:127.0.0.1:{port}", *extra)
+
+
+def quick(tmp_path: Path) -> tuple[str, str]:
+    """``--config`` of a configuration whose waits are shorter than the defaults' (reconnect and
+    silence 1 s, HEARTBEAT 1 Hz): the same behaviour, sooner."""
+    text = "[serial]\nreconnect_interval = 0.2\n[device]\nsilent_timeout = 0.5\n"
+    return "--config", str(write_config(tmp_path, text + "[mavlink.rates]\nheartbeat = 5\n"))
 
 
 def wait_log(daemon, text: str, timeout: float = 15.0) -> str:
@@ -108,11 +124,11 @@ def test_the_master_reports_the_speed_the_daemon_set(tmp_path: Path) -> None:
         dev.close()
 
 
-def test_the_device_vanishing_mid_frame(start_daemon, device, gcs):
+def test_the_device_vanishing_mid_frame(start_daemon, device, gcs, tmp_path):
     """The master closes with half a frame sent: reads fail with EIO. The daemon reconnects, the
     half frame is never delivered, and the next whole frame is."""
     conn, port = gcs
-    d = run(start_daemon, device, port)
+    d = run(start_daemon, device, port, *quick(tmp_path))
     until_flowing(conn, device)
     half = nav_bytes(roll=0.25)
     device.write(half[: len(half) // 2])
@@ -137,9 +153,9 @@ def test_the_device_vanishing_mid_frame(start_daemon, device, gcs):
     assert d.proc.poll() is None
 
 
-def test_a_device_that_goes_silent_and_comes_back(start_daemon, device, gcs):
+def test_a_device_that_goes_silent_and_comes_back(start_daemon, device, gcs, tmp_path):
     conn, port = gcs
-    d = run(start_daemon, device, port)
+    d = run(start_daemon, device, port, *quick(tmp_path))
     until_flowing(conn, device)
     with Streamer(device):
         wait_for(conn, "HEARTBEAT", condition=lambda m: m.system_status == MAV_STATE_ACTIVE)
@@ -169,10 +185,10 @@ def test_a_device_at_another_baud_rate_is_reported_once(start_daemon, device, gc
     assert conn.recv_match(type="ATTITUDE", blocking=False) is None  # garbage never became data
 
 
-def test_baud_auto_finds_the_rate_and_keeps_it_across_a_replug(start_daemon, device, gcs):
+def test_baud_auto_finds_the_rate_and_keeps_it_across_a_replug(start_daemon, device, gcs, tmp_path):
     conn, port = gcs
     BaudDevice.park(device)
-    d = run(start_daemon, device, port, "--baud", "auto")
+    d = run(start_daemon, device, port, "--baud", "auto", *quick(tmp_path))
     with BaudDevice(device, 460800, roll=0.123) as unit:
         att = wait_for(conn, "ATTITUDE", timeout=30)
         assert isclose(att.roll, 0.123)
