@@ -11,6 +11,7 @@ import sys
 import pexpect
 import pytest
 from helpers import REPO
+from pymavlink import mavutil
 
 from navbridge.clients.monitor_state import RATE_WINDOW, MonitorState
 from navbridge.mavlink.dialect import mavlink
@@ -55,8 +56,14 @@ def test_the_monitor_shows_the_simulated_vehicle(start_daemon) -> None:
 def test_on_a_pipe_the_monitor_prints_a_line_a_second(start_daemon) -> None:
     port = free_udp_port()
     start_daemon("run", "--simulate", "--out", f"udp:127.0.0.1:{port}")
+    # The daemon heard on the port before the monitor takes it: its seconds are all the daemon's.
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
+    try:
+        assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=20) is not None
+    finally:
+        conn.close()
     proc = subprocess.run(
-        monitor_command(port, "--duration", "6"),
+        monitor_command(port, "--duration", "3"),
         capture_output=True, text=True, timeout=60, cwd=REPO,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
