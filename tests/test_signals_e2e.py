@@ -31,6 +31,8 @@ assert encode_magcal_command(MagCalAction.CANCEL) == CANCEL_FRAME
 def config(tmp_path):
     # A device that never answers a poll does not end the calibration before the test acts.
     path = write_config(tmp_path, "[magcal]\ntimeout = 60\n")  # the longest there is
+    # HEARTBEAT at 5 Hz rather than 1: a test waiting for one waits less.
+    path.write_text(path.read_text() + "[mavlink.rates]\nheartbeat = 5\n")
     return path
 
 
