@@ -34,8 +34,10 @@ async def test_a_silent_timeout_set_by_a_ground_station_holds_for_heartbeat_metr
         conn, udp_port = gcs
         port = free_port()
         config = write_config(
-            tmp_path, f'[mqtt]\ndevice_id = "{DEVICE_ID}"\n'
-        )  # device.silent_timeout 1 s
+            tmp_path,
+            f'[mqtt]\ndevice_id = "{DEVICE_ID}"\n[device]\nsilent_timeout = 0.5\n'
+            "[mavlink.rates]\nheartbeat = 5\n",  # a HEARTBEAT waited for comes sooner
+        )
         daemon = start_daemon(
             "run", "--config", str(config), "--serial", device.path,
             "--out", f"udp:127.0.0.1:{udp_port}",
@@ -49,13 +51,13 @@ async def test_a_silent_timeout_set_by_a_ground_station_holds_for_heartbeat_metr
                     wait_for, conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == "DEV_SILENT_TMO"
                 )
                 assert got.param_value == pytest.approx(10.0)
-            # No frame from here; 2 s is more than the file's 1 s, less than the 10 s now set.
+            # No frame from here; 1 s is more than the file's 0.5 s, less than the 10 s now set.
             stopped = time.monotonic()
-            await asyncio.sleep(2.0)
+            await asyncio.sleep(1.0)
             mark = watcher.mark()
             status = await watcher.wait_for(
                 STATUS,
-                lambda r: r.json()["online"] and r.json()["device"]["last_frame_age"] >= 2.0,
+                lambda r: r.json()["online"] and r.json()["device"]["last_frame_age"] >= 1.0,
                 since=mark,
             )
         _drain_queued(conn)  # a HEARTBEAT from before may be waiting
