@@ -49,7 +49,8 @@ def test_gps_input_carries_the_frame_to_the_autopilot_only(start_daemon, device,
         until_flowing(autopilot, device, HDT=HDT)
         with Streamer(device, rate=50.0, HDT=HDT):
             got = [m for m in drain(autopilot, 2.5) if m.get_type() == "GPS_INPUT"]
-            seen_by_gcs = counts(gcs, 1.5)
+            # The ground station's socket holds what it got over those 2.5 s, and 0.5 s more.
+            seen_by_gcs = counts(gcs, 0.5)
     finally:
         autopilot.close()
         gcs.close()
