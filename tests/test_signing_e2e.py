@@ -33,7 +33,8 @@ def signed_daemon(start_daemon: Any, tmp_path: Path, device: Any, *ports: int, e
     config = write_config(
         tmp_path,
         f'[serial]\nport = "{device.path}"\n\n[mavlink]\nendpoints = [{endpoints}]\n'
-        f'signing_passphrase_file = "{secret}"\nstate_dir = "{tmp_path / "state"}"\n{extra}',
+        f'signing_passphrase_file = "{secret}"\nstate_dir = "{tmp_path / "state"}"\n{extra}'
+        "[mavlink.rates]\nheartbeat = 5\n",  # a HEARTBEAT waited for comes sooner
     )
     return start_daemon("run", "--config", str(config))
 
