@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 from helpers import Daemon, PtyDevice, ground_station
 from hypothesis import settings
+from mqtt_broker import Broker, mosquitto_binary
 
 # The suite gives the same answer for the same code: hypothesis draws its examples from a seed
 # fixed by each test (as the fuzzers in CI run from a fixed seed). Exploring with fresh random
@@ -54,3 +55,15 @@ def start_daemon(tmp_path: Path) -> Iterator[Callable[..., Daemon]]:
     yield start
     for d in started:
         d.stop()
+
+
+@pytest.fixture
+def broker(tmp_path: Path) -> Iterator[Broker]:
+    """A real mosquitto broker, running; the test is skipped where mosquitto is not installed."""
+    binary = mosquitto_binary()
+    if binary is None:
+        pytest.skip("mosquitto is not installed (apt-get install mosquitto): no broker to test")
+    b = Broker(binary, tmp_path)
+    b.start()
+    yield b
+    b.stop()

@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 from helpers import Streamer, until_flowing, wait_for, write_config
-from mqtt_broker import Broker, Subscriber, free_port, mosquitto_binary
+from mqtt_broker import Subscriber, free_port
 from prometheus_client.parser import text_string_to_metric_families
 from pymavlink.dialects.v20 import common as mav
 
@@ -23,55 +23,47 @@ REAL32 = mav.MAV_PARAM_TYPE_REAL32
 
 
 async def test_a_silent_timeout_set_by_a_ground_station_holds_for_heartbeat_metrics_and_mqtt(
-    start_daemon, device, gcs, tmp_path
+    start_daemon, device, gcs, broker, tmp_path
 ) -> None:
-    binary = mosquitto_binary()
-    if binary is None:
-        pytest.skip("mosquitto is not installed (apt-get install mosquitto): no broker to test")
-    broker = Broker(binary, tmp_path)
-    broker.start()
-    try:
-        conn, udp_port = gcs
-        port = free_port()
-        config = write_config(
-            tmp_path,
-            f'[mqtt]\ndevice_id = "{DEVICE_ID}"\n[device]\nsilent_timeout = 0.5\n'
-            "[mavlink.rates]\nheartbeat = 5\n",  # a HEARTBEAT waited for comes sooner
-        )
-        daemon = start_daemon(
-            "run", "--config", str(config), "--serial", device.path,
-            "--out", f"udp:127.0.0.1:{udp_port}",
-            "--mqtt", broker.url, "--metrics", f"127.0.0.1:{port}",
-        )  # fmt: skip
-        await asyncio.to_thread(until_flowing, conn, device, 20.0)
-        async with Subscriber(broker.port, STATUS) as watcher:
-            with Streamer(device, rate=50.0):
-                conn.mav.param_set_send(1, 1, b"DEV_SILENT_TMO", 10.0, REAL32)
-                got = await asyncio.to_thread(
-                    wait_for, conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == "DEV_SILENT_TMO"
-                )
-                assert got.param_value == pytest.approx(10.0)
-            # No frame from here; 1 s is more than the file's 0.5 s, less than the 10 s now set.
-            stopped = time.monotonic()
-            await asyncio.sleep(1.0)
-            mark = watcher.mark()
-            status = await watcher.wait_for(
-                STATUS,
-                lambda r: r.json()["online"] and r.json()["device"]["last_frame_age"] >= 1.0,
-                since=mark,
+    conn, udp_port = gcs
+    port = free_port()
+    config = write_config(
+        tmp_path,
+        f'[mqtt]\ndevice_id = "{DEVICE_ID}"\n[device]\nsilent_timeout = 0.5\n'
+        "[mavlink.rates]\nheartbeat = 5\n",  # a HEARTBEAT waited for comes sooner
+    )
+    daemon = start_daemon(
+        "run", "--config", str(config), "--serial", device.path,
+        "--out", f"udp:127.0.0.1:{udp_port}",
+        "--mqtt", broker.url, "--metrics", f"127.0.0.1:{port}",
+    )  # fmt: skip
+    await asyncio.to_thread(until_flowing, conn, device, 20.0)
+    async with Subscriber(broker.port, STATUS) as watcher:
+        with Streamer(device, rate=50.0):
+            conn.mav.param_set_send(1, 1, b"DEV_SILENT_TMO", 10.0, REAL32)
+            got = await asyncio.to_thread(
+                wait_for, conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == "DEV_SILENT_TMO"
             )
-        _drain_queued(conn)  # a HEARTBEAT from before may be waiting
-        heartbeat = await asyncio.to_thread(wait_for, conn, "HEARTBEAT", 5.0)
-        silent_gauge = await asyncio.to_thread(_scrape, port, "navbridge_device_silent")
-        assert time.monotonic() - stopped < 10.0  # still within the timeout the GCS set
-        device_status = status.json()["device"]
-        assert heartbeat.system_status == mav.MAV_STATE_ACTIVE
-        assert silent_gauge == 0.0
-        assert device_status["silent"] is False
-        assert device_status["connected"] is True
-        assert "Traceback" not in daemon.log
-    finally:
-        broker.stop()
+            assert got.param_value == pytest.approx(10.0)
+        # No frame from here; 1 s is more than the file's 0.5 s, less than the 10 s now set.
+        stopped = time.monotonic()
+        await asyncio.sleep(1.0)
+        mark = watcher.mark()
+        status = await watcher.wait_for(
+            STATUS,
+            lambda r: r.json()["online"] and r.json()["device"]["last_frame_age"] >= 1.0,
+            since=mark,
+        )
+    _drain_queued(conn)  # a HEARTBEAT from before may be waiting
+    heartbeat = await asyncio.to_thread(wait_for, conn, "HEARTBEAT", 5.0)
+    silent_gauge = await asyncio.to_thread(_scrape, port, "navbridge_device_silent")
+    assert time.monotonic() - stopped < 10.0  # still within the timeout the GCS set
+    device_status = status.json()["device"]
+    assert heartbeat.system_status == mav.MAV_STATE_ACTIVE
+    assert silent_gauge == 0.0
+    assert device_status["silent"] is False
+    assert device_status["connected"] is True
+    assert "Traceback" not in daemon.log
 
 
 def _drain_queued(conn: Any) -> None:

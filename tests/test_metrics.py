@@ -224,35 +224,25 @@ def test_scrape_cost_benchmark():
     print(f"\none scrape: {per_scrape * 1e3:.2f} ms, {len(body)} bytes")
 
 
-def test_mqtt_counters_with_a_real_broker(start_daemon, device, gcs, tmp_path):
-    from mqtt_broker import Broker, mosquitto_binary
-
-    binary = mosquitto_binary()
-    if binary is None:
-        pytest.skip("mosquitto is not installed (apt-get install mosquitto): no broker to test")
-    broker = Broker(binary, tmp_path)
-    broker.start()
-    try:
-        conn, udp_port = gcs
-        port = free_tcp_port()
-        daemon = start_daemon(
-            "run", "--serial", device.path, "--out", f"udp:127.0.0.1:{udp_port}",
-            "--mqtt", broker.url, "--metrics", f"127.0.0.1:{port}",
-        )  # fmt: skip
-        wait_for_metrics(port, daemon)
-        until_flowing(conn, device)
-        with Streamer(device, rate=50.0):
-            samples = scrape_until(
-                port, lambda s: value(s, "navbridge_mqtt_published_total") >= 5, timeout=20
-            )
-            published = value(samples, "navbridge_mqtt_published_total")
-        assert value(samples, "navbridge_mqtt_connected") == 1.0
-        assert value(samples, "navbridge_mqtt_connects_total") == 1
-        assert published >= 5
-        assert value(samples, "navbridge_mqtt_dropped_total") == 0
-        assert value(samples, "navbridge_mqtt_commands_refused_total") == 0
-    finally:
-        broker.stop()
+def test_mqtt_counters_with_a_real_broker(start_daemon, device, gcs, broker):
+    conn, udp_port = gcs
+    port = free_tcp_port()
+    daemon = start_daemon(
+        "run", "--serial", device.path, "--out", f"udp:127.0.0.1:{udp_port}",
+        "--mqtt", broker.url, "--metrics", f"127.0.0.1:{port}",
+    )  # fmt: skip
+    wait_for_metrics(port, daemon)
+    until_flowing(conn, device)
+    with Streamer(device, rate=50.0):
+        samples = scrape_until(
+            port, lambda s: value(s, "navbridge_mqtt_published_total") >= 5, timeout=20
+        )
+        published = value(samples, "navbridge_mqtt_published_total")
+    assert value(samples, "navbridge_mqtt_connected") == 1.0
+    assert value(samples, "navbridge_mqtt_connects_total") == 1
+    assert published >= 5
+    assert value(samples, "navbridge_mqtt_dropped_total") == 0
+    assert value(samples, "navbridge_mqtt_commands_refused_total") == 0
 
 
 def test_mqtt_drops_while_the_broker_is_away(start_daemon, device, gcs, tmp_path):

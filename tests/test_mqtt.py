@@ -46,17 +46,6 @@ CANCEL_FRAME = bytes.fromhex("EB 90 07 CC 02 50 02")
 
 
 @pytest.fixture
-def broker(tmp_path: Path) -> Iterator[Broker]:
-    binary = mosquitto_binary()
-    if binary is None:
-        pytest.skip("mosquitto is not installed (apt-get install mosquitto): no broker to test")
-    b = Broker(binary, tmp_path)
-    b.start()
-    yield b
-    b.stop()
-
-
-@pytest.fixture
 def absent_broker(tmp_path: Path) -> Iterator[Broker]:
     """A broker that is not running yet: ``start()`` it when the test wants it."""
     binary = mosquitto_binary()

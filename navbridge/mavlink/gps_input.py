@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-from navbridge.mavlink.dialect import MAVLinkMessage, mavlink
+from navbridge.mavlink.dialect import Fields, mavlink
 from navbridge.mavlink.gpstime import GpsTime
 from navbridge.mavlink.units import UINT8_MAX, clamp_int, f32
 from navbridge.nav.frames import NavFrame
@@ -56,7 +56,7 @@ def gps_input_message(
     lon_e7: int,
     gps_time: GpsTime | None,
     yaw_cdeg: int,
-) -> MAVLinkMessage:
+) -> Fields:
     """GPS_INPUT for ``frame``; ``lat_e7``/``lon_e7`` are 0/0 while there is no position."""
     flags = IGNORE_ACCURACIES
     has_position = lat_e7 != 0 or lon_e7 != 0
@@ -78,7 +78,7 @@ def gps_input_message(
         week_ms = gps_time.tow_usec // _USEC_PER_MS
     else:
         time_usec = week = week_ms = 0  # ArduPilot then has no GPS time from us
-    return mavlink.MAVLink_gps_input_message(
+    return mavlink.MAVLink_gps_input_message, (
         time_usec,
         gps_id,
         flags,
@@ -101,7 +101,7 @@ def gps_input_message(
     )
 
 
-def gps_input(frame: NavFrame, s: Source) -> MAVLinkMessage:
+def gps_input(frame: NavFrame, s: Source) -> Fields:
     """The stream table's builder (core/messages.py): GPS_INPUT as of the frame."""
     yaw, _ = s.gps_heading(frame)
     return gps_input_message(frame, s.gps_id, s.fix, s.lat_e7, s.lon_e7, s.gps_time(frame), yaw)
