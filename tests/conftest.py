@@ -2,11 +2,13 @@ from __future__ import annotations
 
 import os
 import signal
-from collections.abc import Callable, Iterator
+from collections.abc import AsyncIterator, Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+import pytest_asyncio
+from browser import CHROMIUM_ARGS, VIEWPORTS, chromium
 from helpers import Daemon, PtyDevice, ground_station
 from hypothesis import settings
 from mqtt_broker import Broker, mosquitto_binary
@@ -67,3 +69,32 @@ def broker(tmp_path: Path) -> Iterator[Broker]:
     b.start()
     yield b
     b.stop()
+
+
+@pytest_asyncio.fixture(scope="session", loop_scope="session")
+async def browser() -> AsyncIterator[Any]:
+    """Headless Chromium (the system's) under Playwright, once for the session; the test is
+    skipped where either is missing. Tests that use it run in the session's event loop
+    (``pytest.mark.asyncio(loop_scope="session")``): Playwright's sync API would leave its own
+    loop marked running and break every asyncio test after it."""
+    executable = chromium()
+    if executable is None:
+        pytest.skip("chromium is not installed (apt-get install chromium): no browser to test")
+    try:
+        from playwright.async_api import async_playwright
+    except ImportError:
+        pytest.skip("playwright is not installed (pip install -e '.[test]'): no browser to test")
+    async with async_playwright() as p:
+        b = await p.chromium.launch(executable_path=executable, headless=True, args=CHROMIUM_ARGS)
+        yield b
+        await b.close()
+
+
+@pytest_asyncio.fixture(loop_scope="session")
+async def page(request: pytest.FixtureRequest, browser: Any) -> AsyncIterator[Any]:
+    """A page in a new browser context, laptop-sized; ``@pytest.mark.parametrize("page",
+    ["phone"], indirect=True)`` makes it phone-sized (browser.VIEWPORTS)."""
+    context = await browser.new_context(**VIEWPORTS[getattr(request, "param", "laptop")])
+    context.set_default_timeout(15_000)
+    yield await context.new_page()
+    await context.close()

@@ -1,0 +1,396 @@
+"""The web console in a real browser: headless Chromium (Debian's) driven by Playwright, the real
+daemon serving the page, the simulator (built in, or its device on a real pty) flying.
+
+Each test checks what a person would see, through the names docs/web.md gives the page's parts
+(buttons by their words, progress bars by role, live values by data-testid). Every wait is for
+a condition (Playwright's expect and wait_for); nothing asserts how long anything took. The
+daemons are started once per module; the tests leave them as they found them (no calibration
+running, no recording). Screenshots: browser.screenshot_path (docs/web.md, "Screenshots").
+"""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import io
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from browser import Console, SimulatedPty, screenshot, start_console
+from helpers import navbridge, wait_for
+
+from navbridge.nav.encoder import encode_magcal_command
+from navbridge.nav.frames import MagCalAction
+
+playwright = pytest.importorskip("playwright.async_api", reason="playwright is not installed")
+expect = playwright.expect
+expect.set_options(timeout=20_000)
+
+pytestmark = pytest.mark.asyncio(loop_scope="session")
+
+START, CANCEL = 42424, 42426  # MAV_CMD_DO_START_MAG_CAL, MAV_CMD_DO_CANCEL_MAG_CAL
+COMPASSES = 3  # the simulator is a NAV50
+SECTIONS = 80  # the sections of the sphere that a finished calibration has all covered
+NUMBER = re.compile(r"-?\d+(\.\d+)?")
+INSTRUMENTS = ("roll", "pitch", "heading", "ground-speed", "alt-ins", "alt-baro", "alt-gps")
+LIVE_VALUES = (*INSTRUMENTS, "latitude", "longitude", "satellites", "hdop", "vdop", "temperature")
+CAL_START = encode_magcal_command(MagCalAction.START)
+
+
+# ---------------------------------------------------------------------------------------------
+# The daemons, once per module
+
+
+@pytest.fixture(scope="module", params=["simulate", "pty"])
+def console(request, tmp_path_factory) -> Iterator[Console]:
+    """The daemon on its built-in simulator, then on the simulator's device behind a real pty."""
+    tmp = tmp_path_factory.mktemp(request.param)
+    device = SimulatedPty(tmp / "nav0") if request.param == "pty" else None
+    extra = ("--sim-cal-duration", "4") if device is None else ()
+    with serving(tmp, device=device, extra=extra) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def open_console(tmp_path_factory) -> Iterator[Console]:
+    """Listening on every address, without a password: read-only."""
+    tmp = tmp_path_factory.mktemp("open")
+    with serving(tmp, device=SimulatedPty(tmp / "nav0"), host="0.0.0.0") as c:
+        yield c
+
+
+PASSWORD = "correct horse battery staple"
+
+
+@pytest.fixture(scope="module")
+def locked_console(tmp_path_factory) -> Iterator[Console]:
+    tmp = tmp_path_factory.mktemp("locked")
+    with serving(tmp, password=PASSWORD, extra=("--sim-cal-duration", "4")) as c:
+        yield c
+
+
+class serving:
+    """``start_console`` for a ``with``: the daemon stopped (exit 0) and the device closed."""
+
+    def __init__(self, tmp: Path, device: SimulatedPty | None = None, **kwargs: Any) -> None:
+        self.tmp, self.device, self.kwargs = tmp, device, kwargs
+
+    def __enter__(self) -> Console:
+        try:
+            self.console = start_console(self.tmp, device=self.device, **self.kwargs)
+        except BaseException:
+            if self.device is not None:
+                self.device.close()
+            raise
+        return self.console
+
+    def __exit__(self, *exc: object) -> None:
+        code = self.console.stop()
+        if self.device is not None:
+            self.device.close()
+        assert code == 0, self.console.daemon.log
+
+
+# ---------------------------------------------------------------------------------------------
+# The page
+
+
+async def open_page(page: Any, console: Console) -> Any:
+    """The console's page, loaded and live (its WebSocket open, a frame shown)."""
+    await page.goto(console.url)
+    await expect(page.get_by_test_id("connection")).to_contain_text("live")
+    await expect(page.get_by_test_id("latitude")).to_have_text(NUMBER)
+    return page
+
+
+async def api(page: Any, method: str, path: str, body: Any = None) -> tuple[int, Any]:
+    """A request from the page itself (its cookie, its Origin): (status, JSON or None)."""
+    return await page.evaluate(
+        """async ([method, path, body]) => {
+            const r = await fetch(path, {method, headers: {"Content-Type": "application/json"},
+                                         body: body === null ? undefined : JSON.stringify(body)});
+            let json = null;
+            try { json = await r.json(); } catch (e) {}
+            return [r.status, json];
+        }""",
+        [method, path, body],
+    )
+
+
+async def text_of(page: Any, testid: str) -> str:
+    return (await page.get_by_test_id(testid).inner_text()).strip()
+
+
+async def changes(page: Any, testid: str) -> None:
+    """Until the value shown under ``testid`` differs from the one shown now."""
+    before = await text_of(page, testid)
+    await expect(page.get_by_test_id(testid)).not_to_have_text(before)
+
+
+def compass(page: Any, n: int) -> Any:
+    return page.get_by_role("progressbar", name=f"Compass {n}")
+
+
+async def calibration_idle(page: Any) -> None:
+    """No calibration under way, as the page shows it (a test's starting point)."""
+    await expect(page.get_by_test_id("calibration-status")).not_to_have_text(
+        re.compile("running|waiting", re.I)
+    )
+
+
+def mavlink_command(console: Console, command: int, *params: float) -> int:
+    """A COMMAND_LONG from the ground station: the result of its COMMAND_ACK."""
+    p = [*map(float, params), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+    console.gcs.mav.command_long_send(1, 1, command, 0, *p)
+    ack = wait_for(console.gcs, "COMMAND_ACK", condition=lambda m: m.command == command)
+    return ack.result
+
+
+async def eventually(check: Any, timeout: float = 20.0) -> None:
+    """Until the coroutine function ``check`` returns true, polled every 0.05 s."""
+    async with asyncio.timeout(timeout):
+        while not await check():
+            await asyncio.sleep(0.05)
+
+
+async def frames_pass(device: SimulatedPty, count: int) -> None:
+    """Until the device has written ``count`` more frames."""
+    target = len(device.counters) + count
+
+    async def written() -> bool:
+        return len(device.counters) >= target
+
+    await eventually(written)
+
+
+async def recordings(page: Any) -> list[dict[str, Any]]:
+    status, listed = await api(page, "GET", "/api/recordings")
+    assert status == 200, listed
+    return listed
+
+
+# ---------------------------------------------------------------------------------------------
+# Live view
+
+
+async def test_the_position_and_fix_appear_and_change(page, console, tmp_path):
+    await open_page(page, console)
+    await expect(page.get_by_test_id("fix")).to_contain_text("3D fix")
+    for testid in ("latitude", "longitude"):
+        await expect(page.get_by_test_id(testid)).to_have_text(NUMBER)
+    lat = float(NUMBER.search(await text_of(page, "latitude")).group())
+    assert 47.39 < lat < 47.41  # the simulated circle near Zürich
+    await changes(page, "latitude")
+    await changes(page, "longitude")
+    await screenshot(page, "live" if console.device is None else "live-pty", tmp_path)
+
+
+async def test_the_instruments_are_numbers_and_update(page, console):
+    await open_page(page, console)
+    for testid in LIVE_VALUES:
+        await expect(page.get_by_test_id(testid)).to_have_text(NUMBER)
+    for testid in ("attitude", "track", "plot-attitude", "plot-speeds", "plot-altitudes"):
+        await expect(page.get_by_test_id(testid)).to_be_visible()
+    await changes(page, "heading")  # the simulator flies a circle: the heading turns
+    shown = [await text_of(page, t) for t in INSTRUMENTS]
+    await page.wait_for_function(
+        "([ids, shown]) => ids.some((id, i) =>"
+        " document.querySelector(`[data-testid=${id}]`).textContent.trim() !== shown[i])",
+        arg=[list(INSTRUMENTS), shown],
+    )
+    await expect(page.get_by_test_id("frame-rate")).to_have_text(NUMBER)
+    await expect(page.get_by_test_id("frame-length")).to_contain_text("122")
+    if console.device is not None:
+        await expect(page.get_by_test_id("serial-port")).to_contain_text("/")
+
+
+# ---------------------------------------------------------------------------------------------
+# Compass calibration
+
+
+async def test_a_calibration_started_by_clicking_runs_to_success(page, console, tmp_path):
+    await open_page(page, console)
+    await calibration_idle(page)
+    await page.get_by_label("Autosave").check()
+    await page.get_by_role("button", name="Start calibration").click()
+    status = page.get_by_test_id("calibration-status")
+    await expect(status).to_have_text(re.compile("running|waiting", re.I))
+    await expect(compass(page, 0)).to_have_attribute("aria-valuenow", re.compile(r"^[1-9]\d?$"))
+    suffix = "" if console.device is None else "-pty"
+    await screenshot(page, f"calibration-running{suffix}", tmp_path)
+    for n in range(COMPASSES):
+        bar = compass(page, n)
+        await expect(bar).to_have_attribute("aria-valuenow", "100")
+        await expect(bar).to_have_attribute("aria-valuemin", "0")
+        await expect(bar).to_have_attribute("aria-valuemax", "100")
+        await expect(page.get_by_test_id(f"sphere-{n}")).to_have_attribute(
+            "data-sections", str(SECTIONS)
+        )
+    await expect(page.get_by_test_id("calibration-result")).to_contain_text(
+        re.compile("success", re.I)
+    )
+    await calibration_idle(page)
+    assert console.state()["calibration"]["state"] == "success"
+    if console.device is not None:
+        assert MagCalAction.START in console.device.commands()
+        assert MagCalAction.ACCEPT in console.device.commands()  # autosave
+    await screenshot(page, f"calibration-done{suffix}", tmp_path)
+
+
+async def test_cancel_stops_a_calibration(page, console):
+    await open_page(page, console)
+    await calibration_idle(page)
+    await page.get_by_role("button", name="Start calibration").click()
+    status = page.get_by_test_id("calibration-status")
+    await expect(status).to_have_text(re.compile("running|waiting", re.I))
+    await page.get_by_role("button", name="Cancel calibration").click()
+    await expect(status).to_have_text(re.compile("cancel", re.I))
+    assert console.state()["calibration"]["state"] == "cancelled"
+    if console.device is not None:
+        assert MagCalAction.CANCEL in console.device.commands()
+
+
+async def test_a_calibration_started_by_mavlink_shows_on_the_page(page, console):
+    await open_page(page, console)
+    await calibration_idle(page)
+    # A ground station's start: every compass, no retry, autosave (as QGroundControl sends it).
+    assert await asyncio.to_thread(mavlink_command, console, START, 0, 0, 1) == 0  # ACCEPTED
+    status = page.get_by_test_id("calibration-status")
+    await expect(status).to_have_text(re.compile("running|waiting", re.I))
+    await expect(compass(page, 0)).to_have_attribute("aria-valuenow", re.compile(r"^[1-9]\d*$"))
+    assert await asyncio.to_thread(mavlink_command, console, CANCEL) == 0
+    await expect(status).to_have_text(re.compile("cancel", re.I))
+
+
+# ---------------------------------------------------------------------------------------------
+# Recording
+
+
+async def test_a_recording_started_on_the_page_downloads_and_decodes(page, console, tmp_path):
+    await open_page(page, console)
+    before = {r["name"] for r in await recordings(page)}
+    await page.get_by_role("button", name="Start recording").click()
+    await expect(page.get_by_role("button", name="Stop recording")).to_be_visible()
+
+    async def recorded() -> bool:  # a second or more of the unit's output
+        new = [r for r in await recordings(page) if r["name"] not in before]
+        return any(r["kind"] == "capture" and r["size"] > 2000 for r in new)
+
+    await eventually(recorded)
+    await page.get_by_role("button", name="Stop recording").click()
+    await expect(page.get_by_role("button", name="Start recording")).to_be_visible()
+    assert console.state()["bridge"]["recording"]["capture"] is None
+    (capture,) = [
+        r for r in await recordings(page) if r["kind"] == "capture" and r["name"] not in before
+    ]
+    row = page.get_by_test_id("recordings").get_by_role("row").filter(has_text=capture["name"])
+    await expect(row).to_be_visible()
+    await screenshot(page, "recording" if console.device is None else "recording-pty", tmp_path)
+
+    downloaded = await download(page, row.get_by_role("link", name=capture["name"]), tmp_path)
+    assert downloaded.stat().st_size == capture["size"]
+    ours = tmp_path / "decoded.csv"
+    decoded = await asyncio.to_thread(
+        navbridge, "decode", str(downloaded), "--format", "csv", "-o", str(ours)
+    )
+    assert decoded.returncode == 0, decoded.stderr
+    rows = list(csv.DictReader(io.StringIO(ours.read_text())))
+    assert len(rows) > 10
+    if console.device is not None:
+        # The frames the device wrote, in order, none missing between the first and the last.
+        counters = [int(r["counter"]) for r in rows]
+        written = console.device.counters
+        first = written.index(counters[0])
+        assert counters == written[first : first + len(counters)]
+    page_csv = await download(page, row.get_by_role("link", name="CSV"), tmp_path)
+    assert page_csv.read_text() == ours.read_text()
+
+
+async def download(page: Any, link: Any, directory: Path) -> Path:
+    """Click ``link`` and save the file the browser downloads."""
+    async with page.expect_download() as info:
+        await link.click()
+    got = await info.value
+    assert await got.failure() is None
+    path = directory / got.suggested_filename
+    await got.save_as(path)
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Safety
+
+
+async def test_beyond_loopback_without_a_password_the_console_starts_nothing(
+    page, open_console, tmp_path
+):
+    # The daemon listens on 0.0.0.0; the page is opened through 127.0.0.1 (docs/web.md says why).
+    device = open_console.device
+    assert device is not None
+    await open_page(page, open_console)
+    await expect(page.get_by_test_id("read-only-banner")).to_be_visible()
+    assert open_console.state()["read_only"] is True
+    # A person clicks; force: a button the page has disabled is clicked all the same.
+    await page.get_by_role("button", name="Start calibration").click(force=True)
+    await page.get_by_role("button", name="Start recording").click(force=True)
+    for path, body in (
+        ("/api/calibration", {"action": "start", "autosave": True}),
+        ("/api/recording", {"action": "start", "tlog": False}),
+    ):
+        status, answer = await api(page, "POST", path, body)
+        assert status == 403 and "error" in answer
+    await frames_pass(device, 10)  # time for a command to reach the device, had one been sent
+    device.pty.read_available()
+    assert CAL_START not in device.pty.received
+    assert MagCalAction.START not in device.commands()
+    state = open_console.state()
+    assert state["calibration"]["state"] == "idle"
+    assert state["bridge"]["recording"]["capture"] is None
+    await expect(page.get_by_test_id("calibration-status")).not_to_have_text(
+        re.compile("running|waiting", re.I)
+    )
+    await screenshot(page, "read-only", tmp_path)
+
+
+async def test_with_a_password_commands_work_once_logged_in(page, locked_console, tmp_path):
+    await open_page(page, locked_console)
+    status, _ = await api(page, "POST", "/api/calibration", {"action": "start"})
+    assert status == 403
+    assert locked_console.state()["calibration"]["state"] == "idle"
+    await page.locator("input[type=password]").fill(PASSWORD)
+    await page.get_by_role("button", name="Log in").click()
+
+    async def logged_in() -> bool:
+        return (await api(page, "GET", "/api/state"))[1]["logged_in"] is True
+
+    await eventually(logged_in)
+    cookies = {c["name"]: c for c in await page.context.cookies()}
+    session = cookies["navbridge_session"]
+    assert session["httpOnly"] and session["sameSite"] == "Strict"
+    await page.get_by_role("button", name="Start calibration").click()
+    status_text = page.get_by_test_id("calibration-status")
+    await expect(status_text).to_have_text(re.compile("running|waiting", re.I))
+    await page.get_by_role("button", name="Cancel calibration").click()
+    await expect(status_text).to_have_text(re.compile("cancel", re.I))
+
+
+# ---------------------------------------------------------------------------------------------
+# A phone
+
+
+@pytest.mark.parametrize("page", ["phone"], indirect=True)
+async def test_a_phone_shows_the_instruments_without_scrolling_sideways(page, console, tmp_path):
+    await open_page(page, console)
+    width = page.viewport_size["width"]
+    for testid in ("attitude", "latitude", "heading", "fix", "calibration-status"):
+        await expect(page.get_by_test_id(testid)).to_be_visible()
+    box = await page.get_by_test_id("attitude").bounding_box()
+    assert box is not None and box["x"] >= 0 and box["x"] + box["width"] <= width
+    overflow = await page.evaluate(
+        "() => document.documentElement.scrollWidth - document.documentElement.clientWidth"
+    )
+    assert overflow <= 0, f"the page scrolls {overflow} px sideways"
+    await screenshot(page, "phone" if console.device is None else "phone-pty", tmp_path)
