@@ -119,8 +119,12 @@ def check_serial_port(text: str) -> str:
 _LISTEN_RE = re.compile(r"^(\[[^\]]+\]|[^:\[\]]+):(\d+)$")
 
 
-def parse_listen(text: str) -> tuple[str, int]:
-    """HOST:PORT (or [IPv6]:PORT) to listen on: (host, port)."""
+def parse_listen(text: str, default_host: str | None = None) -> tuple[str, int]:
+    """HOST:PORT (or [IPv6]:PORT) to listen on: (host, port). With ``default_host``, PORT or
+    :PORT alone listen on that host."""
+    bare = text.strip().removeprefix(":")
+    if default_host is not None and bare.isdigit():
+        return default_host, _port(bare, text)
     m = _LISTEN_RE.match(text.strip())
     if not m:
         raise ValueError(f"{text!r} is not HOST:PORT (e.g. 127.0.0.1:9108)")

@@ -374,6 +374,52 @@ class RecordConfig(_Model):
     never."""
 
 
+# The web console's host when [web] listen gives a port alone: this machine only.
+WEB_DEFAULT_HOST = "127.0.0.1"
+
+
+def _check_tile_url(value: str | None) -> str | None:
+    if value is None:
+        return None
+    if not re.match(r"^https?://[^/\s]+/\S*$", value) or not all(
+        part in value for part in ("{z}", "{x}", "{y}")
+    ):
+        raise ValueError(
+            f"{shown(value)} is not a tile URL like https://HOST/{{z}}/{{x}}/{{y}}.png"
+        )
+    return value
+
+
+class WebConfig(_Model):
+    """The web console (docs/web.md); ``navbridge run --web`` overrides ``listen``."""
+
+    listen: str | None = None
+    """HOST:PORT (or PORT, on 127.0.0.1) of the web console; unset = none."""
+    password_file: Path | None = None
+    """A file whose first line is the console's password. Without it the console takes commands
+    only on loopback; beyond loopback it is read-only."""
+    max_clients: Annotated[int, Field(ge=1, le=256, strict=True)] = 8
+    """Pages open at once; one more is refused (503)."""
+    update_rate: Annotated[float, Field(ge=1, le=50)] = 10.0
+    """States pushed to each page per second."""
+    recordings: Path | None = None
+    """Where recordings started on the page go; default <mavlink.state_dir>/recordings."""
+    tile_url: Annotated[str | None, AfterValidator(_check_tile_url)] = None
+    """Map tiles under the ground track (https://.../{z}/{x}/{y}.png); unset = none."""
+
+    @field_validator("listen")
+    @classmethod
+    def _check_listen(cls, value: str | None) -> str | None:
+        if value is not None:
+            parse_listen(value, WEB_DEFAULT_HOST)
+        return value
+
+    @field_validator("recordings", "password_file", mode="before")
+    @classmethod
+    def _check_paths(cls, value: Any) -> Any:
+        return None if value is None else _check_path(value)
+
+
 class Config(_Model):
     serial: SerialConfig = Field(default_factory=SerialConfig)
     device: DeviceConfig = Field(default_factory=DeviceConfig)
@@ -382,6 +428,7 @@ class Config(_Model):
     magcal: MagcalConfig = Field(default_factory=MagcalConfig)
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
     record: RecordConfig = Field(default_factory=RecordConfig)
+    web: WebConfig = Field(default_factory=WebConfig)
     log_level: Literal["debug", "info", "warning", "error"] = "info"
     summary_interval: Annotated[float, Field(ge=0, le=86400)] = 60.0
     """Seconds between the one-line summaries in the log; 0 = none."""

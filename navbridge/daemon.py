@@ -15,9 +15,8 @@ wakes it: the serial port opening or closing, a command or parameter from a grou
 MQTT command. An idle daemon wakes about once a second (the heartbeat), the rest riding on that.
 
 Every part returns one Output (core/output.py), applied in one place (``Bridge._apply``). The
-observers (adapters/health.py: the journal and STATUS=; MQTT; the metrics) are given the Bridge
-only as a StateSource: they read its snapshot (core/state.py) and are told the core's events,
-and reach into nothing else.
+observers (adapters/health.py: the journal and STATUS=; MQTT; the metrics; the web console) read
+the Bridge's snapshot (core/state.py), are told the core's events, and reach into nothing else.
 """
 
 from __future__ import annotations
@@ -35,7 +34,7 @@ from navbridge.adapters.health import Health
 from navbridge.adapters.notify import Notifier
 from navbridge.adapters.serial import SerialLink
 from navbridge.adapters.signing_files import SigningService
-from navbridge.adapters.udp import Address, UdpEndpoint
+from navbridge.adapters.udp import Address, UdpEndpoint, peer_name
 from navbridge.config import Config, core_settings
 from navbridge.core.baud import BaudHunter, LineNote, WrongBaudDetector
 from navbridge.core.commands import CommandHandler
@@ -57,7 +56,7 @@ from navbridge.mavlink.dialect import MAVLinkMessage, Message, mavlink
 from navbridge.mavlink.endpoint_limits import EndpointCaps, endpoint_caps
 from navbridge.mavlink.packer import Packer, datagrams
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
-from navbridge.mavlink.signing import SignedParser
+from navbridge.mavlink.signing import reset_parser, robust_parser
 from navbridge.nav.decoder import FrameDecoder
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalStatus, NavFrame
@@ -66,6 +65,7 @@ from navbridge.state_watch import StateWatch
 if TYPE_CHECKING:
     from navbridge.capture.replay import ReplaySource
     from navbridge.mqtt.service import MqttService
+    from navbridge.web.server import WebConsole
 
 log = logging.getLogger("navbridge")
 
@@ -163,7 +163,7 @@ class Bridge:
             UdpEndpoint(ep, self.on_datagram, clock, mav.peer_timeout, mav.max_peers)
             for ep in mav.parsed_endpoints()
         ]
-        self._parsers = {id(ep): _parser() for ep in self.endpoints}
+        self._parsers = {id(ep): robust_parser() for ep in self.endpoints}
         # Endpoints with caps ([[mavlink.endpoint_limits]]) apart, so the others pay nothing.
         caps = endpoint_caps(settings.caps)
         self._uncapped = [ep for ep in self.endpoints if ep.endpoint not in caps]
@@ -193,6 +193,14 @@ class Bridge:
                 config.mqtt, self, self.calibrate, clock=clock, wall_clock=wall_clock
             )
             self.observers.append(self.mqtt)
+        # The web console when configured (navbridge/web/): given the latest frame, opened by
+        # lifecycle.py, its pushes run in run().
+        self.web: WebConsole | None = None
+        if config.web.listen:
+            from navbridge.web.server import WebConsole
+
+            self.web = WebConsole.of(self)
+            self.observers.append(self.web)
         # The parts with periodic work, as the scheduler ticks them (signing's saves its
         # timestamp: not sans-I/O, but the same shape).
         self.parts: list[Part] = [self.translator, self.magcal, self.line]
@@ -214,6 +222,7 @@ class Bridge:
         now = self.clock()
         unix_now = self.wall_clock()
         mqtt = self.mqtt
+        web = self.web
         translate = self.translator.on_frame
         # The messages of every frame of one read go out together (few datagrams), in order.
         pending: list[Message] = []
@@ -228,6 +237,8 @@ class Bridge:
                     self.send(pending)
                     pending = []
                     mqtt.on_frame(frame, now, unix_now, self.translator.position_valid)
+                if web is not None:
+                    web.frame = frame  # the pages are sent it on their own timer
             elif isinstance(frame, MagCalStatus):
                 if pending:
                     self.send(pending)
@@ -283,6 +294,16 @@ class Bridge:
         self._apply(out)
         self._reschedule()  # a calibration started or ended: its polls are due, or no longer
         return result
+
+    def set_param(self, name: str, value: float) -> float | None:
+        """A PARAM_SET from elsewhere than MAVLink (the web console), the same way: the value
+        in force afterwards (None: no such parameter)."""
+        answer = self.params.set(name, value)
+        if not answer:
+            return None
+        self._apply(Output(answer))
+        self._reschedule()  # a rate changed: its deadline with it
+        return self.params.get(name)
 
     def _apply(self, out: Output) -> bool:
         """Every part's output, one way: the device first (a report that says "autosaved"
@@ -358,13 +379,18 @@ class Bridge:
                     str(ep.endpoint),
                     ep.datagrams_out,
                     ep.send_errors,
-                    len(ep.peers()),
+                    len(peers := ep.peers()),
                     ep.peers_dropped,
+                    tuple(peer_name(peer) for peer in peers),
                 )
                 for ep in self.endpoints
             ),
             calibration=self.magcal.snapshot(),
             mqtt=None if self.mqtt is None else self.mqtt.counts(),
+            signing=self.signing is not None,
+            rates=MappingProxyType(
+                {s.param: self.params.get(s.param) for s in self.translator.streams}
+            ),
         )
 
     def _set_baud(self) -> None:
@@ -382,10 +408,10 @@ class Bridge:
             messages = parser.parse_buffer(data) or []
         except Exception:  # pymavlink raises a variety of errors on hostile input
             self.inbound.bad += 1
-            _reset(parser)
+            reset_parser(parser)
             return
         # A datagram holds whole packets; a partial tail must not poison the next datagram.
-        _reset(parser)
+        reset_parser(parser)
         now = self.clock()
         peer = False
         for msg in messages:
@@ -517,6 +543,8 @@ class Bridge:
             ]
             if (interval := notifier.watchdog_interval) is not None:
                 tasks.append(tg.create_task(notifier.run_watchdog(interval, self.clock)))
+            if self.web is not None:
+                tasks.append(tg.create_task(self.web.run()))
             mqtt_task = None
             if self.mqtt is not None:
                 # Not cancelled with the others: stop() lets it publish status offline first.
@@ -569,16 +597,3 @@ async def _unless(hurry: asyncio.Event, aw: Awaitable[T]) -> T | None:
     if task.done() and not task.cancelled():
         return task.result()
     return None
-
-
-def _parser() -> mavlink.MAVLink:
-    parser = SignedParser(None)
-    parser.robust_parsing = True
-    return parser
-
-
-def _reset(parser: mavlink.MAVLink) -> None:
-    parser.buf = bytearray()
-    parser.buf_index = 0
-    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
-    parser.have_prefix_error = False

@@ -1,6 +1,6 @@
-"""The daemon's process: the simulator and the metrics endpoint opened around the Bridge
-(daemon.py), what start-up says, SIGTERM/SIGINT (a stop, a second one hurries it) and SIGHUP
-(reopen the recording files), and what is closed at the end (docs/service.md).
+"""The daemon's process: the simulator, the metrics endpoint and the web console opened around
+the Bridge (daemon.py), what start-up says, SIGTERM/SIGINT (a stop, a second one hurries it)
+and SIGHUP (reopen the recording files), and what is closed at the end (docs/service.md).
 """
 
 from __future__ import annotations
@@ -54,6 +54,21 @@ async def open_metrics(bridge: Bridge) -> MetricsServer | None:
         raise StartupError(f"metrics.listen: {listen}: cannot open: {reason}") from None
     log.info("metrics on http://%s:%d/metrics", *(server.address or (server.host, server.port)))
     return server
+
+
+async def open_web(bridge: Bridge) -> None:
+    """The web console's server of ``[web] listen``, open, when it is set."""
+    console = bridge.web
+    if console is None:
+        return
+    try:
+        await console.open()
+    except OSError as exc:
+        reason = exc.strerror or exc
+        raise StartupError(
+            f"web.listen: {bridge.config.web.listen}: cannot open: {reason}"
+        ) from None
+    log.info("web console on %s", console.url)
 
 
 async def run_daemon(
@@ -119,6 +134,7 @@ async def run_daemon(
     try:
         await bridge.open_endpoints()
         metrics = await open_metrics(bridge)
+        await open_web(bridge)
         log.info(
             "navbridge up: %s at %d baud -> %d endpoint(s), system %d component %d (%s)",
             bridge.serial.port,
@@ -148,6 +164,8 @@ async def run_daemon(
             signal.signal(sig, signal.SIG_IGN)
         if metrics is not None:
             metrics.close()
+        if bridge.web is not None:
+            await bridge.web.close()
         bridge.close()
         if recording is not None:
             recording.close()

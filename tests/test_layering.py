@@ -44,9 +44,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("nav", "sizes", "exits"),
     ("core", "mavlink"),
     ("config", "config_errors", "addresses"),
-    ("adapters", "observers", "health", "capture", "mqtt", "sim"),
+    # offline/ (decoding a capture) is here with capture/: the web console's CSV is its.
+    ("adapters", "observers", "health", "capture", "mqtt", "sim", "offline", "web"),
     ("daemon", "app", "state_watch", "lifecycle"),
-    ("cli", "clients", "offline", "bench", "__main__"),
+    ("cli", "clients", "bench", "__main__"),
 )
 DAEMON = ("navbridge.daemon", "navbridge.app")
 # The sans-I/O layers: the protocol and the core.

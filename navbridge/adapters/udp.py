@@ -154,18 +154,18 @@ class UdpEndpoint:
             self._departures.event(
                 "%s: peer %s dropped for a new one (max_peers %d)",
                 self.endpoint,
-                _fmt(old),
+                peer_name(old),
                 self.max_peers,
             )
         peers[addr] = now
-        self._arrivals.event("%s: new peer %s", self.endpoint, _fmt(addr))
+        self._arrivals.event("%s: new peer %s", self.endpoint, peer_name(addr))
 
     def _forget(self, addr: Address) -> None:
         del self._peers[addr]
         self._departures.event(
             "%s: peer %s silent for %.0f s, no longer sending to it",
             self.endpoint,
-            _fmt(addr),
+            peer_name(addr),
             self.peer_timeout,
         )
 
@@ -181,6 +181,6 @@ class UdpEndpoint:
         self._departures.close()
 
 
-def _fmt(addr: Address) -> str:
+def peer_name(addr: Address) -> str:
     host, port = addr[0], addr[1]
     return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"

@@ -72,6 +72,23 @@ class Recording:
             self.tlog_writer.reopen()
         return self.recorder is not None or self.tlog_writer is not None
 
+    def detach(self, bridge: Recorded) -> None:
+        """Take the files off ``bridge`` and close them (a recording stopped while running)."""
+        if self.recorder is not None and self.recorder.write in bridge.serial_taps:
+            bridge.serial_taps.remove(self.recorder.write)
+        if self.tlog_writer is not None and self.tlog_writer in bridge.sinks:
+            bridge.sinks.remove(self.tlog_writer)
+        self.close()
+
+    def files(self) -> list[Path]:
+        """The files written so far (a rotation adds one)."""
+        out: list[Path] = []
+        if self.recorder is not None:
+            out += self.recorder.files
+        if self.tlog_writer is not None:
+            out.append(self.tlog_writer.path)
+        return out
+
     def close(self) -> None:
         if self.recorder is not None:
             self.recorder.close()

@@ -1,7 +1,8 @@
 """``navbridge run``: the configuration and the flags -> the daemon (lifecycle.run_daemon).
 
 The flags ``--record``, ``--tlog``, ``--record-max-size`` and ``--tlog-max-size`` override the
-configuration's [record] section; ``--replay FILE`` makes a capture the serial source.
+configuration's [record] section, ``--web`` its [web] listen; ``--replay FILE`` makes a capture
+the serial source.
 """
 
 from __future__ import annotations
@@ -77,6 +78,11 @@ def add_arguments(run: argparse.ArgumentParser) -> None:
         "--metrics",
         metavar="HOST:PORT",
         help="serve Prometheus metrics at http://HOST:PORT/metrics",
+    )
+    run.add_argument(
+        "--web",
+        metavar="HOST:PORT",
+        help="serve the web console at http://HOST:PORT/ (PORT alone: on 127.0.0.1; docs/web.md)",
     )
     run.add_argument(
         "--log-level",
@@ -173,6 +179,7 @@ FLAG_KEYS = (
     ("out", "mavlink.endpoints", "--out"),
     ("mqtt", "mqtt.url", "--mqtt"),
     ("metrics", "metrics.listen", "--metrics"),
+    ("web", "web.listen", "--web"),
     ("log_level", "log_level", "--log-level"),
     ("record", "record.capture", "--record"),
     ("record_max_size", "record.capture_max_size", "--record-max-size"),
@@ -222,6 +229,10 @@ def check_at_start(config: Config) -> None:
         from navbridge.adapters.signing_files import read_key
 
         read_key(config.mavlink)
+    if config.web.listen and config.web.password_file is not None:
+        from navbridge.web.server import read_password
+
+        read_password(config.web.password_file)
 
 
 def run(args: argparse.Namespace) -> int:

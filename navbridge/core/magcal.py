@@ -515,4 +515,13 @@ def _compass_summary(comp: _Compass) -> dict[str, Any]:
         "result": None if comp.result is None else ("success" if comp.succeeded else "failed"),
         "saved": comp.saved,
         "report": comp.report,
+        # The sphere's coverage for display (the web console draws it): the 80 sections'
+        # completion bits as hex, and the body-frame direction the unit is pointed in.
+        "completion_mask": None if s is None else s.completion_mask.hex(),
+        "direction": None if s is None else _direction(s),
     }
+
+
+def _direction(s: CompassCalState) -> list[float] | None:
+    values = [s.direction_x, s.direction_y, s.direction_z]
+    return values if all(math.isfinite(v) for v in values) else None

@@ -11,7 +11,8 @@ snapshots into events.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Protocol
 
 # What the device is doing, in one word: the port not open, open but nothing heard, frames
@@ -88,6 +89,7 @@ class EndpointState:
     send_errors: int
     peers: int
     peers_dropped: int
+    addresses: tuple[str, ...] = ()  # the peers sent to now, "host:port" each
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,6 +120,9 @@ class Snapshot:
     endpoints: tuple[EndpointState, ...]
     calibration: CalibrationState
     mqtt: MqttCounts | None
+    signing: bool = False  # MAVLink 2 signing is on
+    # Each RATE_* parameter's value (Hz; -1 with every frame), in the stream table's order.
+    rates: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
 
     @property
     def activity(self) -> str:

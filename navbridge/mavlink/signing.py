@@ -203,3 +203,18 @@ class SignedParser(mavlink.MAVLink):
         if timestamp > signing.timestamp:
             signing.timestamp = timestamp
         return True
+
+
+def robust_parser() -> SignedParser:
+    """A parser for datagrams from the endpoints: bad packets come back as BAD_DATA."""
+    parser = SignedParser(None)
+    parser.robust_parsing = True
+    return parser
+
+
+def reset_parser(parser: mavlink.MAVLink) -> None:
+    """Forget a partial packet: a datagram holds whole packets, so none spans two."""
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False

@@ -25,9 +25,11 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from navbridge import __version__
+from navbridge.core.state import Snapshot
 from navbridge.mavlink.dialect import mavlink
 from navbridge.mavlink.gpstime import GpsTime
 from navbridge.nav.frames import (
+    NAV_FRAME_ID,
     NAV_LAYOUT,
     NAV_LENGTH_DEFAULT,
     NAV_LENGTH_FULL,
@@ -315,7 +317,7 @@ def status_payload(
     uptime: float,
     device: Mapping[str, Any],
     counters: Mapping[str, int],
-    mqtt: Mapping[str, int],
+    mqtt: Mapping[str, int] | None,
 ) -> dict[str, Any]:
     """The ``status`` JSON of a running bridge."""
     dev = dict(device)
@@ -330,8 +332,60 @@ def status_payload(
         "uptime": round(uptime, 3),
         "device": dev,
         "counters": dict(counters),
-        "mqtt": dict(mqtt),
+        "mqtt": None if mqtt is None else dict(mqtt),
     }
+
+
+def snapshot_status(
+    snapshot: Snapshot,
+    frame: NavFrame | None,
+    *,
+    device_id: str,
+    versions: Mapping[str, Any],
+    unix_now: float,
+    uptime: float,
+) -> dict[str, Any]:
+    """The ``status`` JSON of the state ``snapshot`` and the latest frame (MQTT's and the web
+    console's; the ``mqtt`` counters are null without MQTT)."""
+    stats = snapshot.decoder
+    device = snapshot.device
+    mqtt = snapshot.mqtt
+    return status_payload(
+        device_id=device_id,
+        versions=versions,
+        unix_now=unix_now,
+        uptime=uptime,
+        device={
+            "connected": snapshot.link.connected,
+            "silent": device.silent,
+            "last_frame_age": snapshot.last_frame_age,
+            "frame_rate_hz": device.frame_rate_hz,
+            "frame_length": None if frame is None else frame_length(frame),
+            "gps_fix": None if frame is None else fix_name(frame.gps_status),
+            "satellites": None if frame is None else frame.satellite_num,
+            "ahrs": None if frame is None else ahrs_name(frame.state),
+        },
+        counters={
+            "bytes_received": stats.bytes_received,
+            "bytes_skipped": stats.bytes_skipped,
+            "frames_decoded": stats.frames_decoded,
+            "nav_frames": stats.frames.get(NAV_FRAME_ID, 0),
+            "frames_dropped": stats.frames_dropped,
+            "bad_checksum": stats.bad_checksum,
+            "bad_length": stats.bad_length,
+            "unknown_id": stats.unknown_id,
+            "odd_length": stats.odd_length,
+        },
+        mqtt=None
+        if mqtt is None
+        else {
+            "published": mqtt.published,
+            "dropped": mqtt.dropped,
+            "queued": mqtt.queued,
+            "connects": mqtt.connects,
+            "commands_refused": mqtt.commands_refused,
+        },
+    )
 
 
 def fix_name(gps_status: int | None) -> str | None:
@@ -371,7 +425,7 @@ class CompassReport(_Payload):
 class CommandResult(_Payload):
     action: MagCalActionName
     result: str = Field(description="MAV_RESULT name: accepted, denied, temporarily_rejected...")
-    source: Literal["mqtt", "mavlink"]
+    source: Literal["mqtt", "mavlink", "web"]
     time: str = Field(description="ISO 8601 UTC")
 
 

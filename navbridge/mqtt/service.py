@@ -19,6 +19,7 @@ summary line per interval while it lasts (adapters/log_summary.py).
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import math
 import time
@@ -32,18 +33,15 @@ from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.request_limit import RequestLimiter
 from navbridge.mqtt.commands import COMMAND_IDS, CommandError, parse_magcal_command
 from navbridge.mqtt.payloads import (
-    ahrs_name,
     command_result,
-    fix_name,
-    frame_length,
     magcal_payload,
     mav_result_name,
     nav_payload,
     offline_payload,
-    status_payload,
+    snapshot_status,
     versions,
 )
-from navbridge.nav.frames import NAV_FRAME_ID, NavFrame
+from navbridge.nav.frames import NavFrame
 
 if TYPE_CHECKING:
     from navbridge.config import MqttConfig
@@ -125,43 +123,15 @@ class MqttService:
 
     def status(self) -> dict[str, Any]:
         snapshot = self.source.snapshot()
-        stats = snapshot.decoder
-        device = snapshot.device
-        frame = self._last_frame
-        link = self.link
-        return status_payload(
+        # This side's counters as of now: the snapshot's may be from before this side was made.
+        snapshot = dataclasses.replace(snapshot, mqtt=self.counts())
+        return snapshot_status(
+            snapshot,
+            self._last_frame,
             device_id=self.device_id,
             versions=self.versions,
             unix_now=self.wall_clock(),
             uptime=snapshot.now - self._started,
-            device={
-                "connected": snapshot.link.connected,
-                "silent": device.silent,
-                "last_frame_age": snapshot.last_frame_age,
-                "frame_rate_hz": device.frame_rate_hz,
-                "frame_length": None if frame is None else frame_length(frame),
-                "gps_fix": None if frame is None else fix_name(frame.gps_status),
-                "satellites": None if frame is None else frame.satellite_num,
-                "ahrs": None if frame is None else ahrs_name(frame.state),
-            },
-            counters={
-                "bytes_received": stats.bytes_received,
-                "bytes_skipped": stats.bytes_skipped,
-                "frames_decoded": stats.frames_decoded,
-                "nav_frames": stats.frames.get(NAV_FRAME_ID, 0),
-                "frames_dropped": stats.frames_dropped,
-                "bad_checksum": stats.bad_checksum,
-                "bad_length": stats.bad_length,
-                "unknown_id": stats.unknown_id,
-                "odd_length": stats.odd_length,
-            },
-            mqtt={
-                "published": link.stats.published,
-                "dropped": link.outbox.dropped,
-                "queued": len(link.outbox),
-                "connects": link.stats.connects,
-                "commands_refused": self.command_limit.stats.dropped,
-            },
         )
 
     def counts(self) -> MqttCounts:

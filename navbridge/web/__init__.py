@@ -1,0 +1,1 @@
+"""The web console: a page served by the daemon itself (docs/web.md)."""

@@ -1,0 +1,518 @@
+"""The web console's server (docs/web.md): aiohttp on the bridge's own event loop.
+
+An observer of the core like MQTT: the Bridge hands it the latest frame (one assignment per
+frame, nothing more on the serial path) and the core's events; a timer at ``[web] update_rate``
+builds one state (views.py) and offers it to every page. Each page has a bounded queue of its
+own, oldest dropped, and a task that writes it: a slow or vanished browser costs its queue and
+nothing else. Handlers call the Bridge's existing paths (``calibrate``, ``set_param``, the
+capture's ``Recording``) and hold no logic of their own.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Awaitable, Callable
+from pathlib import Path
+from typing import Any, Protocol
+from urllib.parse import urlsplit
+
+from aiohttp import WSMsgType, web
+
+from navbridge.addresses import parse_listen
+from navbridge.capture.recording import CannotRecord, Recorded, Recording
+from navbridge.config import WEB_DEFAULT_HOST, WebConfig
+from navbridge.config_errors import ConfigError
+from navbridge.core.state import CalibrationChanged, Snapshot
+from navbridge.mqtt.commands import COMMAND_IDS, CommandError, parse_magcal_command
+from navbridge.mqtt.payloads import command_result, mav_result_name, versions
+from navbridge.nav.frames import NavFrame
+from navbridge.web import views
+from navbridge.web.auth import SESSION_COOKIE, SESSION_LIFETIME, Auth, is_loopback, origin_matches
+from navbridge.web.recordings import RecordingsDir, csv_of
+
+log = logging.getLogger("navbridge.web")
+
+STATIC = Path(__file__).parent / "static"
+QUEUE = 16  # messages waiting for one page: over a second of states at 10 Hz
+LOG_LINES = 50  # kept for "the last log lines"
+HEARTBEAT = 10.0  # s: a page that answers no ping for this long is closed
+_ACTION_OF = {command: action for action, command in COMMAND_IDS.items()}
+_MAX_BODY = 4096  # bytes of a command's JSON
+
+
+class Bridged(Recorded, Protocol):
+    """What the web console uses of the Bridge."""
+
+    def snapshot(self) -> Snapshot: ...
+
+    def calibrate(self, command: int, params: list[float], source: str) -> int: ...
+
+    def set_param(self, name: str, value: float) -> float | None: ...
+
+
+def read_password(path: Path) -> str:
+    """The first line of ``[web] password_file``; ConfigError when it cannot be read or is
+    empty."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = getattr(exc, "strerror", None) or exc
+        raise ConfigError(f"web.password_file: {path}: cannot read: {reason}") from None
+    password = text.splitlines()[0] if text else ""
+    if not password:
+        raise ConfigError(f"web.password_file: {path}: the first line (the password) is empty")
+    return password
+
+
+class LogRing(logging.Handler):
+    """The last log lines, for the page; new ones wait for the next push."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.INFO)
+        self.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s", "%H:%M:%S"))
+        self.lines: deque[str] = deque(maxlen=LOG_LINES)
+        self.new: deque[str] = deque(maxlen=LOG_LINES)
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            line = self.format(record)
+        except Exception:  # a bad format string must not break the log for everyone else
+            return
+        self.lines.append(line)
+        self.new.append(line)
+
+
+class Page:
+    """One open WebSocket: its queue, oldest dropped when full, and whether it logged in."""
+
+    def __init__(self, ws: web.WebSocketResponse, logged_in: bool) -> None:
+        self.ws = ws
+        self.logged_in = logged_in
+        self.queue: deque[str] = deque(maxlen=QUEUE)
+        self.ready = asyncio.Event()
+        self.dropped = 0
+
+    def offer(self, text: str) -> None:
+        if len(self.queue) == QUEUE:
+            self.dropped += 1
+        self.queue.append(text)
+        self.ready.set()
+
+    async def write(self) -> None:
+        """Send what is queued, as fast as the browser reads it."""
+        while True:
+            await self.ready.wait()
+            self.ready.clear()
+            while self.queue:
+                await self.ws.send_str(self.queue.popleft())
+
+
+class WebConsole:
+    def __init__(
+        self,
+        config: WebConfig,
+        bridge: Bridged,
+        *,
+        state_dir: Path,
+        device_id: str,
+        clock: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
+        self.config = config
+        self.bridge = bridge
+        self.clock = clock
+        self.wall_clock = wall_clock
+        self.device_id = device_id
+        self.versions = versions()
+        assert config.listen is not None
+        self.host, self.port = parse_listen(config.listen, WEB_DEFAULT_HOST)
+        password = None if config.password_file is None else read_password(config.password_file)
+        self.auth = Auth(password)
+        # Beyond loopback without a password anyone on the network could command: nobody may.
+        self.read_only = password is None and not is_loopback(self.host)
+        self.recordings = RecordingsDir(config.recordings or state_dir / "recordings")
+        self.frame: NavFrame | None = None  # the latest, set by the Bridge per frame
+        self.pages: set[Page] = set()
+        self.dropped = 0  # by pages since closed
+        self.log_ring = LogRing()
+        self._started = clock()
+        self._last_command: dict[str, Any] | None = None
+        self._recording: Recording | None = None
+        self._runner: web.AppRunner | None = None
+        self.address: tuple[str, int] | None = None
+
+    @classmethod
+    def of(cls, bridge: Any) -> WebConsole:
+        """The console of a Bridge (daemon.py), as its configuration says."""
+        config = bridge.config
+        return cls(
+            config.web,
+            bridge,
+            state_dir=config.mavlink.state_dir,
+            device_id=config.mqtt.effective_device_id,
+            clock=bridge.clock,
+            wall_clock=bridge.wall_clock,
+        )
+
+    # -- the Bridge's side ----------------------------------------------------------------------
+
+    def on_event(self, event: object) -> None:
+        """The core's events, to every page at once; never raises into the Bridge."""
+        try:
+            if isinstance(event, CalibrationChanged) and event.command is not None:
+                cmd = event.command
+                if cmd.command in _ACTION_OF:
+                    self._last_command = command_result(
+                        _ACTION_OF[cmd.command], cmd.result, cmd.source, self.wall_clock()
+                    )
+            if self.pages:
+                self._offer(json.dumps(_event_message(event), allow_nan=False))
+        except Exception as exc:
+            log.debug("web: event %s not sent: %s", type(event).__name__, exc, exc_info=True)
+
+    # -- the state ------------------------------------------------------------------------------
+
+    def state(self) -> dict[str, Any]:
+        """The state object without ``logged_in`` (views.for_page adds it)."""
+        recording = self._recording
+        names: dict[str, str | None] = {"capture": None, "tlog": None}
+        if recording is not None:
+            for path in recording.files():
+                kind = views.kind_of(path.name)
+                if kind is not None:
+                    names[kind] = path.name
+        console = views.Console(
+            device_id=self.device_id,
+            versions=self.versions,
+            uptime=self.clock() - self._started,
+            last_command=self._last_command,
+            recording=names,
+            clients=len(self.pages),
+            dropped=self.dropped + sum(p.dropped for p in self.pages),
+            log=self.log_ring.lines,
+            read_only=self.read_only,
+            login_required=self.auth.required,
+            tile_url=self.config.tile_url,
+        )
+        return views.state(self.bridge.snapshot(), self.frame, self.wall_clock(), console)
+
+    def _offer(self, text: str) -> None:
+        for page in self.pages:
+            page.offer(text)
+
+    def push(self) -> None:
+        """One state to every page, and the log lines since the last push."""
+        new = list(self.log_ring.new)
+        self.log_ring.new.clear()
+        if not self.pages:
+            return
+        base = self.state()
+        texts = {
+            logged_in: json.dumps(views.for_page(base, logged_in), allow_nan=False)
+            for logged_in in {p.logged_in for p in self.pages}
+        }
+        for line in new:
+            self._offer(json.dumps({"type": "log", "line": line}))
+        for page in self.pages:
+            page.offer(texts[page.logged_in])
+
+    # -- running --------------------------------------------------------------------------------
+
+    async def open(self) -> None:
+        """Listen; OSError when the address cannot be had."""
+        app = web.Application(client_max_size=_MAX_BODY, middlewares=[_headers(self)])
+        app.add_routes(
+            [
+                web.get("/", self._index),
+                web.get("/api/state", self._get_state),
+                web.get("/ws", self._ws),
+                web.post("/api/login", self._login),
+                web.post("/api/logout", self._logout),
+                web.post("/api/calibration", self._command(self._calibration)),
+                web.post("/api/recording", self._command(self._record)),
+                web.post("/api/rates", self._command(self._rates)),
+                web.get("/api/recordings", self._list),
+                web.get("/recordings/{name}", self._download),
+                web.static("/static", STATIC),
+            ]
+        )
+        runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        await runner.setup()
+        site = web.TCPSite(runner, self.host, self.port, reuse_address=True)
+        try:
+            await site.start()
+        except OSError:
+            await runner.cleanup()
+            raise
+        self._runner = runner
+        server = site._server
+        sockets = getattr(server, "sockets", None) or ()
+        self.address = sockets[0].getsockname()[:2] if sockets else (self.host, self.port)
+        logging.getLogger("navbridge").addHandler(self.log_ring)
+        if self.read_only:
+            log.warning(
+                "web console: listening beyond loopback (%s) without web.password_file: "
+                "read-only, every command is refused",
+                self.host,
+            )
+
+    @property
+    def url(self) -> str:
+        host, port = self.address or (self.host, self.port)
+        return f"http://{f'[{host}]' if ':' in host else host}:{port}/"
+
+    async def run(self) -> None:
+        """The pushes at update_rate, until cancelled."""
+        period = 1.0 / self.config.update_rate
+        loop = asyncio.get_running_loop()
+        due = loop.time()
+        while True:
+            due += period
+            await asyncio.sleep(max(0.0, due - loop.time()))
+            if loop.time() - due > period:  # a stalled loop: no burst of catching up
+                due = loop.time()
+            try:
+                self.push()
+            except Exception as exc:  # never let a page's state stop the bridge
+                log.debug("web: state not pushed: %s", exc, exc_info=True)
+
+    async def close(self) -> None:
+        logging.getLogger("navbridge").removeHandler(self.log_ring)
+        self._stop_recording()
+        for page in list(self.pages):
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(page.ws.close(), 1.0)
+        if self._runner is not None:
+            await self._runner.cleanup()
+            self._runner = None
+
+    # -- pages ----------------------------------------------------------------------------------
+
+    def _logged_in(self, request: web.Request) -> bool:
+        return self.auth.valid(request.cookies.get(SESSION_COOKIE), self.clock())
+
+    async def _index(self, request: web.Request) -> web.StreamResponse:
+        return web.FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
+
+    async def _get_state(self, request: web.Request) -> web.Response:
+        state = views.for_page(self.state(), self._logged_in(request))
+        return web.json_response(state, dumps=_dumps)
+
+    async def _ws(self, request: web.Request) -> web.StreamResponse:
+        if not origin_matches(request.headers.get("Origin"), request.host):
+            return _error(403, "the page's origin is not this console's")
+        if len(self.pages) >= self.config.max_clients:
+            return _error(503, f"{self.config.max_clients} pages are open already (max_clients)")
+        ws = web.WebSocketResponse(heartbeat=HEARTBEAT, max_msg_size=_MAX_BODY)
+        await ws.prepare(request)
+        page = Page(ws, self._logged_in(request))
+        self.pages.add(page)
+        writer = asyncio.create_task(page.write())
+        try:
+            with contextlib.suppress(Exception):
+                page.offer(_dumps(views.for_page(self.state(), page.logged_in)))
+            async for msg in ws:  # the page says nothing; this sees it go
+                if msg.type == WSMsgType.ERROR:
+                    break
+        finally:
+            self.pages.discard(page)
+            self.dropped += page.dropped
+            writer.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await writer
+        return ws
+
+    # -- commands -------------------------------------------------------------------------------
+
+    async def _login(self, request: web.Request) -> web.Response:
+        if not origin_matches(request.headers.get("Origin"), request.host):
+            return _error(403, "the page's origin is not this console's")
+        if not self.auth.required:
+            return _error(400, "no password is set (web.password_file)")
+        body = await _json(request)
+        password = body.get("password") if isinstance(body, dict) else None
+        if not isinstance(password, str):
+            return _error(400, 'expected {"password": "..."}')
+        result = self.auth.login(request.remote or "", password, self.clock())
+        if result.retry_after > 0:
+            seconds = str(math.ceil(result.retry_after))
+            response = _error(429, f"too many wrong passwords: try again in {seconds} s")
+            response.headers["Retry-After"] = seconds
+            return response
+        if not result.ok:
+            log.warning("web console: a wrong password from %s", request.remote)
+            return _error(401, "wrong password")
+        response = web.Response(status=204)
+        response.set_cookie(
+            SESSION_COOKIE,
+            result.token or "",
+            max_age=int(SESSION_LIFETIME),
+            path="/",
+            httponly=True,
+            samesite="Strict",
+        )
+        return response
+
+    async def _logout(self, request: web.Request) -> web.Response:
+        if not origin_matches(request.headers.get("Origin"), request.host):
+            return _error(403, "the page's origin is not this console's")
+        self.auth.logout(request.cookies.get(SESSION_COOKIE))
+        response = web.Response(status=204)
+        response.del_cookie(SESSION_COOKIE, path="/")
+        return response
+
+    def _command(
+        self, handler: Callable[[Any], Awaitable[web.Response]]
+    ) -> Callable[[web.Request], Awaitable[web.Response]]:
+        """``handler`` of a command's JSON body, behind the checks every command passes."""
+
+        async def checked(request: web.Request) -> web.Response:
+            if not origin_matches(request.headers.get("Origin"), request.host):
+                return _error(403, "the page's origin is not this console's")
+            if self.read_only:
+                return _error(
+                    403,
+                    "read-only: the console listens beyond loopback without a "
+                    "password (web.password_file)",
+                )
+            if self.auth.required and not self._logged_in(request):
+                return _error(403, "log in first")
+            body = await _json(request)
+            if not isinstance(body, dict):
+                return _error(400, "expected a JSON object")
+            return await handler(body)
+
+        return checked
+
+    async def _calibration(self, body: dict[str, Any]) -> web.Response:
+        try:
+            request = parse_magcal_command(json.dumps(body).encode())
+        except CommandError as exc:
+            return _error(400, str(exc))
+        result = self.bridge.calibrate(request.command, list(request.params), "web")
+        log.info("web console: magcal %s: %s", request.action, mav_result_name(result))
+        return web.json_response({"result": mav_result_name(result)})
+
+    async def _rates(self, body: dict[str, Any]) -> web.Response:
+        name, value = body.get("name"), body.get("value")
+        rates = self.bridge.snapshot().rates
+        if name not in rates:
+            return _error(400, f"{name!r} is not a rate parameter ({', '.join(rates)})")
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return _error(400, "value: a number of Hz (0 off, -1 every frame)")
+        in_force = self.bridge.set_param(name, float(value))
+        accepted = in_force is not None and math.isclose(in_force, value, rel_tol=1e-6)
+        log.info("web console: %s = %g%s", name, value, "" if accepted else ": refused")
+        return web.json_response(
+            {"name": name, "value": in_force, "accepted": accepted}, status=200 if accepted else 400
+        )
+
+    async def _record(self, body: dict[str, Any]) -> web.Response:
+        action = body.get("action")
+        if action == "start":
+            if self._recording is not None:
+                return _error(409, "a recording is under way")
+            try:
+                self._recording = self.recordings.start(self.bridge, bool(body.get("tlog")))
+            except CannotRecord as exc:
+                return _error(500, f"cannot record: {exc}")
+            names = [p.name for p in self._recording.files()]
+            return web.json_response({"recording": names})
+        if action == "stop":
+            if self._recording is None:
+                return _error(409, "no recording is under way")
+            names = [p.name for p in self._recording.files()]
+            self._stop_recording()
+            return web.json_response({"stopped": names})
+        return _error(400, 'action: "start" or "stop"')
+
+    def _stop_recording(self) -> None:
+        recording, self._recording = self._recording, None
+        if recording is not None:
+            recording.detach(self.bridge)
+            log.info("web console: recording stopped")
+
+    # -- recordings -----------------------------------------------------------------------------
+
+    async def _list(self, request: web.Request) -> web.Response:
+        return web.json_response(views.recordings(self.recordings.entries()))
+
+    async def _download(self, request: web.Request) -> web.StreamResponse:
+        name = request.match_info["name"]
+        # Only a name listed in the directory: nothing else can be reached through this.
+        path = self.recordings.find(name)
+        if path is not None:
+            return web.FileResponse(
+                path,
+                headers={
+                    "Content-Type": "application/octet-stream",
+                    "Content-Disposition": f'attachment; filename="{path.name}"',
+                },
+            )
+        capture = self.recordings.find(name.removesuffix(".csv")) if name.endswith(".csv") else None
+        if capture is None or views.kind_of(capture.name) != "capture":
+            return _error(404, f"no recording {name}")
+        try:
+            text = await asyncio.to_thread(csv_of, capture)
+        except ValueError as exc:
+            return _error(422, str(exc))
+        return web.Response(
+            text=text,
+            content_type="text/csv",
+            headers={"Content-Disposition": f'attachment; filename="{capture.name}.csv"'},
+        )
+
+
+def _headers(console: WebConsole) -> Any:
+    """Every answer says: nothing from elsewhere (tiles apart), and not in a frame."""
+    images = "'self' data:"
+    if console.config.tile_url:
+        tiles = urlsplit(console.config.tile_url)
+        images += f" {tiles.scheme}://{tiles.netloc}"
+    policy = f"default-src 'self'; img-src {images}; connect-src 'self'; frame-ancestors 'none'"
+
+    @web.middleware
+    async def middleware(request: web.Request, handler: Any) -> web.StreamResponse:
+        response = await handler(request)
+        response.headers.setdefault("Content-Security-Policy", policy)
+        response.headers.setdefault("X-Content-Type-Options", "nosniff")
+        return response
+
+    return middleware
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(value, allow_nan=False)
+
+
+def _error(status: int, message: str) -> web.Response:
+    return web.json_response({"error": message}, status=status)
+
+
+async def _json(request: web.Request) -> Any:
+    try:
+        return await request.json()
+    except (ValueError, UnicodeDecodeError):
+        return None
+
+
+def _event_message(event: object) -> dict[str, Any]:
+    """A core event as the page hears of it: its name and its plain fields."""
+    fields: dict[str, Any] = {}
+    for name in getattr(event, "__slots__", ()):
+        value = getattr(event, name)
+        if isinstance(value, str | int | float | bool) or value is None:
+            fields[name] = value
+        elif name == "command" and value is not None:  # CalibrationChanged's CalibrationCommand
+            fields[name] = {
+                "action": _ACTION_OF.get(value.command),
+                "result": mav_result_name(value.result),
+                "source": value.source,
+            }
+    return {"type": "event", "event": type(event).__name__, **fields}
