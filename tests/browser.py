@@ -54,17 +54,23 @@ def chromium() -> str | None:
     return shutil.which("chromium")
 
 
-def screenshot_path(name: str, tmp_path: Path) -> Path:
+def screenshot_path(name: str, tmp_path: Path, docs: bool = True) -> Path:
     """Where the screenshot ``name`` goes: docs/web/ with NAVBRIDGE_SCREENSHOTS=1 (the images
-    docs/web.md shows), else the test's own directory, so a run does not rewrite the docs."""
-    where = SCREENSHOTS if os.environ.get("NAVBRIDGE_SCREENSHOTS") == "1" else tmp_path
+    docs/web.md shows; ``docs=False``: never there), else the test's own directory, so a run
+    does not rewrite the docs."""
+    keep = docs and os.environ.get("NAVBRIDGE_SCREENSHOTS") == "1"
+    where = SCREENSHOTS if keep else tmp_path
     where.mkdir(parents=True, exist_ok=True)
     return where / f"{name}.png"
 
 
-async def screenshot(page: Any, name: str, tmp_path: Path) -> Path:
-    path = screenshot_path(name, tmp_path)
-    await page.screenshot(path=str(path), full_page=True)
+async def screenshot(
+    page: Any, name: str, tmp_path: Path, docs: bool = True, full_page: bool = True
+) -> Path:
+    """The page (the whole of it, or with ``full_page=False`` what the screen shows), at one
+    pixel per CSS pixel."""
+    path = screenshot_path(name, tmp_path, docs)
+    await page.screenshot(path=str(path), full_page=full_page, scale="css")
     return path
 
 

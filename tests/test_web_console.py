@@ -120,6 +120,12 @@ async def api(page: Any, method: str, path: str, body: Any = None) -> tuple[int,
     )
 
 
+async def shot(page: Any, console: Console, name: str, tmp_path: Path, **kwargs: Any) -> None:
+    """A screenshot for docs/web/ of the built-in simulator's console; the pty's, the same
+    states again, only into the test's directory."""
+    await screenshot(page, name, tmp_path, docs=console.device is None, **kwargs)
+
+
 async def text_of(page: Any, testid: str) -> str:
     return (await page.get_by_test_id(testid).inner_text()).strip()
 
@@ -143,6 +149,10 @@ async def calibration_idle(page: Any) -> None:
 
 def mavlink_command(console: Console, command: int, *params: float) -> int:
     """A COMMAND_LONG from the ground station: the result of its COMMAND_ACK."""
+    # What queued up unread since the module started goes first: on a full socket buffer the
+    # COMMAND_ACK would be dropped.
+    while console.gcs.recv_match(blocking=False) is not None:
+        pass
     p = [*map(float, params), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
     console.gcs.mav.command_long_send(1, 1, command, 0, *p)
     ack = wait_for(console.gcs, "COMMAND_ACK", condition=lambda m: m.command == command)
@@ -178,6 +188,7 @@ async def recordings(page: Any) -> list[dict[str, Any]]:
 
 async def test_the_position_and_fix_appear_and_change(page, console, tmp_path):
     await open_page(page, console)
+    await expect(page.get_by_test_id("read-only-banner")).to_be_hidden()  # loopback: commands
     await expect(page.get_by_test_id("fix")).to_contain_text("3D fix")
     for testid in ("latitude", "longitude"):
         await expect(page.get_by_test_id(testid)).to_have_text(NUMBER)
@@ -185,7 +196,7 @@ async def test_the_position_and_fix_appear_and_change(page, console, tmp_path):
     assert 47.39 < lat < 47.41  # the simulated circle near Zürich
     await changes(page, "latitude")
     await changes(page, "longitude")
-    await screenshot(page, "live" if console.device is None else "live-pty", tmp_path)
+    await shot(page, console, "live", tmp_path)
 
 
 async def test_the_instruments_are_numbers_and_update(page, console):
@@ -219,8 +230,7 @@ async def test_a_calibration_started_by_clicking_runs_to_success(page, console, 
     status = page.get_by_test_id("calibration-status")
     await expect(status).to_have_text(re.compile("running|waiting", re.I))
     await expect(compass(page, 0)).to_have_attribute("aria-valuenow", re.compile(r"^[1-9]\d?$"))
-    suffix = "" if console.device is None else "-pty"
-    await screenshot(page, f"calibration-running{suffix}", tmp_path)
+    await shot(page, console, "calibration-running", tmp_path)
     for n in range(COMPASSES):
         bar = compass(page, n)
         await expect(bar).to_have_attribute("aria-valuenow", "100")
@@ -237,7 +247,7 @@ async def test_a_calibration_started_by_clicking_runs_to_success(page, console, 
     if console.device is not None:
         assert MagCalAction.START in console.device.commands()
         assert MagCalAction.ACCEPT in console.device.commands()  # autosave
-    await screenshot(page, f"calibration-done{suffix}", tmp_path)
+    await shot(page, console, "calibration-done", tmp_path)
 
 
 async def test_cancel_stops_a_calibration(page, console):
@@ -272,8 +282,10 @@ async def test_a_calibration_started_by_mavlink_shows_on_the_page(page, console)
 async def test_a_recording_started_on_the_page_downloads_and_decodes(page, console, tmp_path):
     await open_page(page, console)
     before = {r["name"] for r in await recordings(page)}
+    now = page.get_by_test_id("recording-now")
+    await expect(now).to_have_text("not recording")
     await page.get_by_role("button", name="Start recording").click()
-    await expect(page.get_by_role("button", name="Stop recording")).to_be_visible()
+    await expect(now).to_contain_text(".capture")
 
     async def recorded() -> bool:  # a second or more of the unit's output
         new = [r for r in await recordings(page) if r["name"] not in before]
@@ -281,14 +293,14 @@ async def test_a_recording_started_on_the_page_downloads_and_decodes(page, conso
 
     await eventually(recorded)
     await page.get_by_role("button", name="Stop recording").click()
-    await expect(page.get_by_role("button", name="Start recording")).to_be_visible()
+    await expect(now).to_have_text("not recording")
     assert console.state()["bridge"]["recording"]["capture"] is None
     (capture,) = [
         r for r in await recordings(page) if r["kind"] == "capture" and r["name"] not in before
     ]
     row = page.get_by_test_id("recordings").get_by_role("row").filter(has_text=capture["name"])
     await expect(row).to_be_visible()
-    await screenshot(page, "recording" if console.device is None else "recording-pty", tmp_path)
+    await shot(page, console, "recording", tmp_path)
 
     downloaded = await download(page, row.get_by_role("link", name=capture["name"]), tmp_path)
     assert downloaded.stat().st_size == capture["size"]
@@ -357,6 +369,7 @@ async def test_beyond_loopback_without_a_password_the_console_starts_nothing(
 
 async def test_with_a_password_commands_work_once_logged_in(page, locked_console, tmp_path):
     await open_page(page, locked_console)
+    await expect(page.get_by_test_id("read-only-banner")).to_be_visible()  # until logged in
     status, _ = await api(page, "POST", "/api/calibration", {"action": "start"})
     assert status == 403
     assert locked_console.state()["calibration"]["state"] == "idle"
@@ -367,6 +380,7 @@ async def test_with_a_password_commands_work_once_logged_in(page, locked_console
         return (await api(page, "GET", "/api/state"))[1]["logged_in"] is True
 
     await eventually(logged_in)
+    await expect(page.get_by_test_id("read-only-banner")).to_be_hidden()
     cookies = {c["name"]: c for c in await page.context.cookies()}
     session = cookies["navbridge_session"]
     assert session["httpOnly"] and session["sameSite"] == "Strict"
@@ -393,4 +407,4 @@ async def test_a_phone_shows_the_instruments_without_scrolling_sideways(page, co
         "() => document.documentElement.scrollWidth - document.documentElement.clientWidth"
     )
     assert overflow <= 0, f"the page scrolls {overflow} px sideways"
-    await screenshot(page, "phone" if console.device is None else "phone-pty", tmp_path)
+    await shot(page, console, "phone", tmp_path, full_page=False)
