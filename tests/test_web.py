@@ -1,0 +1,145 @@
+"""The web console's pure parts and its configuration (docs/web.md): the password's slowdown, the
+Origin check, the [web] keys (one line naming the key, exit 78), the sphere's sections."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from helpers import navbridge, write_config
+
+from navbridge.config import load_config
+from navbridge.exits import EX_CONFIG
+from navbridge.web.auth import FREE_TRIES, MAX_DELAY, Auth, is_loopback, origin_matches
+from navbridge.web.views import recordings, sections_done
+
+
+def test_wrong_passwords_are_slowed_per_client_exponentially_up_to_a_cap() -> None:
+    auth = Auth("secret")
+    now = 100.0
+    for _ in range(FREE_TRIES):
+        assert auth.login("10.0.0.1", "guess", now).retry_after == 0  # refused, not slowed
+    waits = []
+    for _ in range(12):
+        waiting = auth.login("10.0.0.1", "secret", now)  # even the right one waits its turn
+        assert not waiting.ok and waiting.retry_after > 0
+        waits.append(waiting.retry_after)
+        now += waiting.retry_after
+        assert not auth.login("10.0.0.1", "guess", now).ok
+    assert waits[1] == 2 * waits[0] and waits[2] == 2 * waits[1]
+    assert max(waits) == MAX_DELAY
+    # Another client is not slowed by this one's mistakes.
+    other = auth.login("10.0.0.2", "secret", now)
+    assert other.ok and other.token
+    assert auth.valid(other.token, now) and not auth.valid("forged", now)
+    auth.logout(other.token)
+    assert not auth.valid(other.token, now)
+
+
+def test_a_right_password_after_the_wait_logs_in_and_forgets_the_failures() -> None:
+    auth = Auth("secret")
+    for _ in range(FREE_TRIES):
+        auth.login("c", "x", 0.0)
+    assert auth.login("c", "secret", 0.5).retry_after == pytest.approx(0.5)
+    ok = auth.login("c", "secret", 1.0)
+    assert ok.ok
+    assert not auth.login("c", "x", 1.0).ok and auth.login("c", "x", 1.0).retry_after == 0
+
+
+def test_no_password_means_no_login() -> None:
+    auth = Auth(None)
+    assert not auth.required and not auth.login("c", "", 0.0).ok
+
+
+@pytest.mark.parametrize(
+    ("origin", "host", "ok"),
+    [
+        ("http://127.0.0.1:8080", "127.0.0.1:8080", True),
+        ("http://NAV.local:8080", "nav.local:8080", True),
+        ("http://127.0.0.1:8081", "127.0.0.1:8080", False),
+        ("http://evil.example", "127.0.0.1:8080", False),
+        ("null", "127.0.0.1:8080", False),
+        (None, "127.0.0.1:8080", False),
+        ("file://127.0.0.1:8080", "127.0.0.1:8080", False),
+    ],
+)
+def test_the_origin_must_name_the_host(origin: str | None, host: str, ok: bool) -> None:
+    assert origin_matches(origin, host) is ok
+
+
+def test_loopback() -> None:
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.5")
+    assert not is_loopback("nav.local")  # a name may resolve to anything
+
+
+def test_sections_done_counts_the_bits_of_the_mask() -> None:
+    assert sections_done(None) == 0
+    assert sections_done("00" * 10) == 0
+    assert sections_done("ff" * 10) == 80
+    assert sections_done("0100000000000000000f") == 5
+
+
+def test_recordings_lists_captures_and_tlogs_only_newest_first() -> None:
+    listed = recordings([("a.capture", 10, 1.0), ("notes.txt", 1, 5.0), ("b.tlog", 20, 2.0)])
+    assert [(r["name"], r["kind"]) for r in listed] == [
+        ("b.tlog", "tlog"),
+        ("a.capture", "capture"),
+    ]
+
+
+def test_web_defaults() -> None:
+    web = load_config().web
+    assert (web.listen, web.password_file, web.max_clients, web.update_rate) == (None, None, 8, 10)
+    assert web.recordings is None and web.tile_url is None
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ("listen = 'nowhere'", "web.listen"),
+        ("listen = '127.0.0.1:99999'", "web.listen"),
+        ("password_file = ''", "web.password_file"),
+        ("password_file = '/nonexistent/password'", "web.password_file"),
+        ("max_clients = 0", "web.max_clients"),
+        ("max_clients = 2.5", "web.max_clients"),
+        ("update_rate = 0.5", "web.update_rate"),
+        ("update_rate = 51", "web.update_rate"),
+        ("recordings = 3", "web.recordings"),
+        ("tile_url = 'http://tiles.example/tile.png'", "web.tile_url"),
+        ("tile_url = 'ftp://tiles.example/{z}/{x}/{y}.png'", "web.tile_url"),
+        ("colour = 'blue'", "web.colour: unknown key"),
+    ],
+)
+def test_a_bad_web_key_is_one_line_naming_it(tmp_path: Path, text: str, key: str) -> None:
+    listen = "" if text.startswith("listen") else "listen = '127.0.0.1:8080'\n"
+    path = write_config(tmp_path, f"[web]\n{listen}{text}\n", "bad.toml")
+    result = navbridge("check-config", str(path))
+    assert result.returncode == EX_CONFIG, result.stdout + result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert key in lines[0]
+
+
+def test_an_empty_password_file_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "pw").write_text("\nsecond line\n")
+    path = write_config(tmp_path, f"[web]\nlisten = '8080'\npassword_file = '{tmp_path}/pw'\n")
+    result = navbridge("check-config", str(path))
+    assert result.returncode == EX_CONFIG
+    assert "web.password_file" in result.stderr and "empty" in result.stderr
+
+
+def test_a_bad_web_flag_is_blamed_on_the_flag() -> None:
+    result = navbridge("run", "--serial", "/dev/null-nav", "--web", "here")
+    assert result.returncode == EX_CONFIG
+    assert "web.listen (--web)" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+def test_a_port_alone_listens_on_loopback() -> None:
+    from navbridge.addresses import parse_listen
+    from navbridge.config import WEB_DEFAULT_HOST
+
+    assert parse_listen("8080", WEB_DEFAULT_HOST) == ("127.0.0.1", 8080)
+    assert parse_listen(":8080", WEB_DEFAULT_HOST) == ("127.0.0.1", 8080)
+    assert parse_listen("0.0.0.0:8080", WEB_DEFAULT_HOST) == ("0.0.0.0", 8080)

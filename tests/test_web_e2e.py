@@ -1,0 +1,498 @@
+"""The web console end to end (docs/web.md): a real ``navbridge run --simulate --web`` daemon, a
+real HTTP and WebSocket client (aiohttp's), a real ground station (pymavlink) beside it.
+
+One daemon serves the module's tests that only read or that leave it as they found it; the
+safety tests (read-only beyond loopback, the password) start daemons of their own.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import subprocess
+import sys
+import time
+from base64 import b64encode
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import aiohttp
+import pytest
+from helpers import (
+    REPO,
+    Daemon,
+    drain,
+    free_tcp_port,
+    ground_station,
+    wait_for,
+    wait_for_metrics,
+    write_config,
+)
+from pymavlink import mavutil
+from yarl import URL
+
+from navbridge.mqtt.payloads import MagCalPayload, NavPayload, StatusPayload
+from navbridge.sim.vehicle import Vehicle
+
+MAX_CLIENTS = 3
+
+
+@dataclass
+class Console:
+    port: int
+    daemon: Daemon
+    gcs: Any
+    recordings: Path
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    @property
+    def origin(self) -> dict[str, str]:
+        return {"Origin": self.url}
+
+
+@pytest.fixture(scope="module")
+def console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Console]:
+    tmp = tmp_path_factory.mktemp("web")
+    gcs, gcs_port = ground_station()
+    port, unused = free_tcp_port(), free_tcp_port()
+    # [web] listen names another port: --web must win over it.
+    config = write_config(
+        tmp,
+        f"[web]\nlisten = '127.0.0.1:{unused}'\nmax_clients = {MAX_CLIENTS}\n"
+        f"recordings = '{tmp}/recordings'\n",
+    )
+    daemon = Daemon(
+        [
+            "run",
+            "--config",
+            str(config),
+            "--simulate",
+            "--sim-cal-duration",
+            "1.5",
+            "--out",
+            f"udp:127.0.0.1:{gcs_port}",
+            "--web",
+            f"127.0.0.1:{port}",
+        ],
+        tmp / "daemon.log",
+    )
+    try:
+        wait_for_metrics(port, daemon)  # any HTTP answer: the console is up
+        wait_for(gcs, "ATTITUDE", timeout=15)
+        yield Console(port, daemon, gcs, tmp / "recordings")
+    finally:
+        assert daemon.stop() == 0, daemon.log
+        gcs.close()
+    assert "Traceback" not in daemon.log, daemon.log
+    assert f"web console on http://127.0.0.1:{port}/" in daemon.log
+    with socket.socket() as s:  # [web] listen's port was never opened
+        assert s.connect_ex(("127.0.0.1", unused)) != 0
+
+
+async def get_json(session: aiohttp.ClientSession, url: str) -> Any:
+    async with session.get(url) as response:
+        assert response.status == 200, await response.text()
+        return await response.json()
+
+
+async def post(session: aiohttp.ClientSession, url: str, body: Any, **kw: Any) -> tuple[int, Any]:
+    async with session.post(url, json=body, **kw) as response:
+        data = await response.json() if response.content_type == "application/json" else None
+        return response.status, data
+
+
+async def states(ws: aiohttp.ClientWebSocketResponse, seconds: float) -> list[dict]:
+    """The states a page receives in ``seconds``."""
+    got: list[dict] = []
+    deadline = time.monotonic() + seconds
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            msg = await ws.receive(timeout=left)
+        except TimeoutError:
+            break
+        if msg.type != aiohttp.WSMsgType.TEXT:
+            break
+        data = msg.json()
+        if data["type"] == "state":
+            got.append(data)
+    return got
+
+
+async def state_until(session, url, condition, timeout=20.0) -> dict:
+    deadline = time.monotonic() + timeout
+    while True:
+        state = await get_json(session, f"{url}/api/state")
+        if condition(state):
+            return state
+        assert time.monotonic() < deadline, state["calibration"]
+        await asyncio.sleep(0.2)
+
+
+# -- the live view -----------------------------------------------------------------------------
+
+
+async def test_the_state_has_the_simulators_position_and_fix_as_mqtt_builds_them(console):
+    async with aiohttp.ClientSession() as session:
+        async with session.get(f"{console.url}/") as page:
+            assert page.status == 200 and "navbridge" in await page.text()
+            assert "default-src 'self'" in page.headers["Content-Security-Policy"]
+        state = await get_json(session, f"{console.url}/api/state")
+    nav = state["nav"]
+    origin = Vehicle()
+    assert abs(nav["lat"] - origin.origin_lat) < 0.01 and abs(nav["lon"] - origin.origin_lon) < 0.01
+    assert nav["gps_fix"] == "fix_3d" and state["words"]["gps_fix"] == "3D fix"
+    # The same builders as MQTT: the same models validate them.
+    NavPayload.model_validate(nav)
+    StatusPayload.model_validate(state["status"])
+    calibration = {k: v for k, v in state["calibration"].items()}
+    calibration["compasses"] = [
+        {k: v for k, v in c.items() if k not in ("mask", "sections", "direction")}
+        for c in calibration["compasses"]
+    ]
+    MagCalPayload.model_validate(calibration)
+    assert state["status"]["device"]["gps_fix"] == "fix_3d"
+    assert state["status"]["counters"]["bad_checksum"] == 0
+    assert (state["read_only"], state["logged_in"], state["login_required"]) == (False,) * 3
+    bridge = state["bridge"]
+    assert bridge["serial"]["connected"] and bridge["signing"] is False
+    assert bridge["endpoints"][0]["peers"], bridge
+    assert all(name.startswith("RATE_") for name in bridge["rates"])
+    # What a ground station hears of the position is what the page shows.
+    position = wait_for(console.gcs, "GLOBAL_POSITION_INT")
+    assert abs(position.lat / 1e7 - nav["lat"]) < 0.001
+    assert abs(position.lon / 1e7 - nav["lon"]) < 0.001
+
+
+async def test_a_page_gets_at_least_5_states_a_second_that_change(console):
+    async with (
+        aiohttp.ClientSession() as session,
+        session.ws_connect(f"{console.url}/ws", headers=console.origin) as ws,
+    ):
+        got = await states(ws, 2.0)
+    assert len(got) >= 10, len(got)
+    counters = [s["nav"]["counter"] for s in got]
+    assert len(set(counters)) >= 8  # new frames, not the same one again
+
+
+async def test_a_foreign_origin_is_refused_for_commands_and_the_websocket(console):
+    async with aiohttp.ClientSession() as session:
+        for headers in ({"Origin": "http://evil.example"}, {}):
+            status, data = await post(
+                session, f"{console.url}/api/calibration", {"action": "start"}, headers=headers
+            )
+            assert status == 403 and "origin" in data["error"]
+            with pytest.raises(aiohttp.WSServerHandshakeError) as refused:
+                await session.ws_connect(f"{console.url}/ws", headers=headers)
+            assert refused.value.status == 403
+        state = await get_json(session, f"{console.url}/api/state")
+    assert state["calibration"]["state"] == "idle"
+
+
+async def test_one_page_more_than_max_clients_is_refused(console):
+    async with aiohttp.ClientSession() as session:
+        pages = [
+            await session.ws_connect(f"{console.url}/ws", headers=console.origin)
+            for _ in range(MAX_CLIENTS)
+        ]
+        try:
+            with pytest.raises(aiohttp.WSServerHandshakeError) as refused:
+                await session.ws_connect(f"{console.url}/ws", headers=console.origin)
+            assert refused.value.status == 503
+        finally:
+            for ws in pages:
+                await ws.close()
+        await asyncio.sleep(0.2)
+        async with session.ws_connect(f"{console.url}/ws", headers=console.origin) as ws:
+            assert await states(ws, 0.5)  # a place came free
+
+
+def stalled_page(port: int) -> socket.socket:
+    """A WebSocket page that opens and then never reads a byte (a browser gone to sleep)."""
+    sock = socket.socket()
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    sock.connect(("127.0.0.1", port))
+    key = b64encode(b"0123456789abcdef").decode()
+    sock.sendall(
+        (
+            f"GET /ws HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+            f"Origin: http://127.0.0.1:{port}\r\n\r\n"
+        ).encode()
+    )
+    assert sock.recv(12) == b"HTTP/1.1 101"
+    return sock
+
+
+async def test_a_page_that_never_reads_stops_neither_the_others_nor_mavlink(console):
+    stalled = stalled_page(console.port)
+    try:
+        await asyncio.sleep(2.0)  # long enough for its buffers to fill at 10 states a second
+        async with (
+            aiohttp.ClientSession() as session,
+            session.ws_connect(f"{console.url}/ws", headers=console.origin) as ws,
+        ):
+            got = await states(ws, 2.0)
+        assert len(got) >= 10, len(got)
+        attitudes = [m for m in drain(console.gcs, 1.0) if m.get_type() == "ATTITUDE"]
+        assert len(attitudes) >= 7, len(attitudes)  # the simulator's 10 Hz, every frame
+        assert got[-1]["bridge"]["web"]["clients"] == 2
+    finally:
+        stalled.close()
+
+
+# -- commands ----------------------------------------------------------------------------------
+
+
+async def test_a_calibration_started_on_the_page_runs_to_success(console):
+    async with aiohttp.ClientSession() as session:
+        status, data = await post(
+            session,
+            f"{console.url}/api/calibration",
+            {"action": "start", "autosave": True},
+            headers=console.origin,
+        )
+        assert (status, data) == (200, {"result": "accepted"})
+        state = await state_until(
+            session, console.url, lambda s: s["calibration"]["state"] in ("success", "failed")
+        )
+    cal = state["calibration"]
+    assert cal["state"] == "success" and cal["saved"], cal
+    assert cal["last_command"]["source"] == "web" and cal["last_command"]["action"] == "start"
+    assert [c["completion_pct"] for c in cal["compasses"]] == [100, 100, 100]
+    assert all(c["sections"] == 80 and len(c["mask"]) == 20 for c in cal["compasses"])
+    assert all(len(c["direction"]) == 3 for c in cal["compasses"])
+
+
+async def test_a_calibration_started_by_mavlink_shows_on_the_page(console):
+    gcs = console.gcs
+    gcs.mav.command_long_send(
+        1, 1, mavutil.mavlink.MAV_CMD_DO_START_MAG_CAL, 0, 0, 0, 0, 0, 0, 0, 0
+    )
+    ack = wait_for(gcs, "COMMAND_ACK", condition=lambda m: m.command == 42424)
+    assert ack.result == mavutil.mavlink.MAV_RESULT_ACCEPTED
+    async with aiohttp.ClientSession() as session:
+        state = await state_until(
+            session, console.url, lambda s: s["calibration"]["state"] in ("waiting", "running")
+        )
+        assert state["calibration"]["last_command"]["source"] == "mavlink"
+        status, data = await post(
+            session, f"{console.url}/api/calibration", {"action": "cancel"}, headers=console.origin
+        )
+        assert (status, data) == (200, {"result": "accepted"})
+        await state_until(session, console.url, lambda s: s["calibration"]["state"] == "cancelled")
+
+
+async def test_a_recording_made_on_the_page_downloads_and_decodes_as_navbridge_decode_does(
+    console,
+):
+    url = console.url
+    async with aiohttp.ClientSession() as session:
+        status, started = await post(
+            session,
+            f"{url}/api/recording",
+            {"action": "start", "tlog": True},
+            headers=console.origin,
+        )
+        assert status == 200, started
+        capture, tlog = started["recording"]
+        assert capture.startswith("navbridge-") and capture.endswith(".capture")
+        assert tlog == capture.removesuffix(".capture") + ".tlog"
+        status, _ = await post(
+            session, f"{url}/api/recording", {"action": "start"}, headers=console.origin
+        )
+        assert status == 409  # one at a time
+        await asyncio.sleep(1.5)
+        state = await get_json(session, f"{url}/api/state")
+        assert state["bridge"]["recording"] == {"capture": capture, "tlog": tlog}
+        status, stopped = await post(
+            session, f"{url}/api/recording", {"action": "stop"}, headers=console.origin
+        )
+        assert status == 200 and stopped == {"stopped": [capture, tlog]}
+        listed = await get_json(session, f"{url}/api/recordings")
+        sizes = {r["name"]: (r["size"], r["kind"]) for r in listed}
+        on_disk = console.recordings / capture
+        assert sizes[capture] == (on_disk.stat().st_size, "capture")
+        assert sizes[tlog][1] == "tlog" and sizes[tlog][0] > 0
+        async with session.get(f"{url}/recordings/{capture}") as response:
+            assert response.status == 200
+            assert await response.read() == on_disk.read_bytes()
+        async with session.get(f"{url}/recordings/{capture}.csv") as response:
+            assert response.status == 200 and response.content_type == "text/csv"
+            csv = await response.text()
+        # Nothing but the directory's recordings can be reached.
+        for name in ("..%2Fdaemon.log", "%2E%2E", "navbridge.toml", f"{tlog}.csv"):
+            raw = URL(f"{url}/recordings/{name}", encoded=True)  # as sent, not normalised
+            async with session.get(raw) as response:
+                assert response.status == 404, name
+    decoded = subprocess.run(
+        [sys.executable, "-m", "navbridge", "decode", "--format", "csv", str(on_disk)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=60,
+    )
+    assert decoded.returncode == 0, decoded.stderr
+    assert csv == decoded.stdout
+    assert len(csv.splitlines()) > 1 + 5  # a header and the frames of 1.5 s at 10 Hz
+
+
+async def test_a_rate_set_on_the_page_is_the_parameter_a_ground_station_reads(console):
+    gcs = console.gcs
+    async with aiohttp.ClientSession() as session:
+        status, data = await post(
+            session,
+            f"{console.url}/api/rates",
+            {"name": "RATE_GPS_RAW", "value": 2},
+            headers=console.origin,
+        )
+        assert (status, data) == (200, {"name": "RATE_GPS_RAW", "value": 2.0, "accepted": True})
+        status, data = await post(
+            session,
+            f"{console.url}/api/rates",
+            {"name": "RATE_GPS_RAW", "value": -5},
+            headers=console.origin,
+        )
+        assert status == 400 and data["value"] == 2.0 and not data["accepted"]
+        status, _ = await post(
+            session,
+            f"{console.url}/api/rates",
+            {"name": "SYSID_THISMAV", "value": 3},
+            headers=console.origin,
+        )
+        assert status == 400  # rates only
+        state = await get_json(session, f"{console.url}/api/state")
+        assert state["bridge"]["rates"]["RATE_GPS_RAW"] == 2.0
+    gcs.mav.param_request_read_send(1, 1, b"RATE_GPS_RAW", -1)
+    value = wait_for(gcs, "PARAM_VALUE", condition=lambda m: m.param_id == "RATE_GPS_RAW")
+    assert value.param_value == 2.0
+    drain(gcs, 0.3)
+    heard = [m for m in drain(gcs, 2.0) if m.get_type() == "GPS_RAW_INT"]
+    assert 2 <= len(heard) <= 6, len(heard)  # 2 Hz now, not the 5 Hz default
+
+
+# -- safety: daemons of their own --------------------------------------------------------------
+
+
+def non_loopback_address() -> str:
+    """An address of this machine beyond loopback, or 0.0.0.0 (every address) when none."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(("192.0.2.1", 9))  # TEST-NET: nothing is sent, a route is chosen
+            address = s.getsockname()[0]
+        except OSError:
+            return "0.0.0.0"
+    return "0.0.0.0" if address.startswith("127.") else address
+
+
+async def test_beyond_loopback_without_a_password_is_read_only(start_daemon, tmp_path: Path):
+    host, port = non_loopback_address(), free_tcp_port()
+    config = write_config(tmp_path, f"[web]\nrecordings = '{tmp_path}/recordings'\n")
+    daemon = start_daemon(
+        "run",
+        "--config",
+        str(config),
+        "--simulate",
+        "--out",
+        "udp:127.0.0.1:9",
+        "--web",
+        f"{host}:{port}",
+    )
+    reach = "127.0.0.1" if host == "0.0.0.0" else host
+    wait_for_http(reach, port, daemon)
+    url = f"http://{reach}:{port}"
+    origin = {"Origin": url}
+    async with aiohttp.ClientSession() as session:
+        state = await get_json(session, f"{url}/api/state")
+        assert state["read_only"] is True
+        for path, body in [
+            ("/api/calibration", {"action": "start"}),
+            ("/api/recording", {"action": "start", "tlog": True}),
+            ("/api/rates", {"name": "RATE_AHRS2", "value": 1}),
+        ]:
+            status, data = await post(session, url + path, body, headers=origin)
+            assert status == 403 and "read-only" in data["error"], (path, data)
+        state = await get_json(session, f"{url}/api/state")
+    assert state["calibration"]["state"] == "idle"
+    assert state["bridge"]["recording"] == {"capture": None, "tlog": None}
+    assert state["bridge"]["rates"]["RATE_AHRS2"] == 5.0
+    assert not (tmp_path / "recordings").exists()
+    warnings = [line for line in daemon.log.splitlines() if "read-only" in line]
+    assert len(warnings) == 1 and "WARNING" in warnings[0], daemon.log
+
+
+async def test_with_a_password_commands_need_a_session_cookie(start_daemon, tmp_path: Path):
+    (tmp_path / "password").write_text("correct horse\n")
+    port = free_tcp_port()
+    config = write_config(
+        tmp_path,
+        f"[web]\npassword_file = '{tmp_path}/password'\nrecordings = '{tmp_path}/rec'\n",
+    )
+    daemon = start_daemon(
+        "run",
+        "--config",
+        str(config),
+        "--simulate",
+        "--out",
+        "udp:127.0.0.1:9",
+        "--web",
+        str(port),  # a port alone: loopback
+    )
+    wait_for_http("127.0.0.1", port, daemon)
+    url = f"http://127.0.0.1:{port}"
+    origin = {"Origin": url}
+    # unsafe: the jar keeps cookies of an IP address (127.0.0.1), as a browser does.
+    async with aiohttp.ClientSession(cookie_jar=aiohttp.CookieJar(unsafe=True)) as session:
+        state = await get_json(session, f"{url}/api/state")
+        assert (state["login_required"], state["logged_in"], state["read_only"]) == (
+            True,
+            False,
+            False,
+        )
+        status, data = await post(
+            session, f"{url}/api/calibration", {"action": "cancel"}, headers=origin
+        )
+        assert status == 403 and "log in" in data["error"]
+        codes = []
+        for _ in range(4):
+            async with session.post(
+                f"{url}/api/login", json={"password": "wrong"}, headers=origin
+            ) as response:
+                codes.append(response.status)
+                retry_after = response.headers.get("Retry-After")
+        assert codes == [401, 401, 401, 429], codes
+        await asyncio.sleep(float(retry_after))
+        async with session.post(
+            f"{url}/api/login", json={"password": "correct horse"}, headers=origin
+        ) as response:
+            assert response.status == 204
+            cookie = response.headers["Set-Cookie"]
+        assert cookie.startswith("navbridge_session=")
+        assert "HttpOnly" in cookie and "SameSite=Strict" in cookie and "Path=/" in cookie
+        status, data = await post(
+            session, f"{url}/api/calibration", {"action": "cancel"}, headers=origin
+        )
+        assert (status, data) == (200, {"result": "accepted"})
+        state = await get_json(session, f"{url}/api/state")
+        assert state["logged_in"] is True
+        await post(session, f"{url}/api/logout", {}, headers=origin)
+        status, _ = await post(
+            session, f"{url}/api/calibration", {"action": "cancel"}, headers=origin
+        )
+        assert status == 403
+    assert "correct horse" not in daemon.log
+
+
+def wait_for_http(host: str, port: int, daemon: Daemon, timeout: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex((host, port)) == 0:
+                return
+        assert daemon.proc.poll() is None, daemon.log
+        time.sleep(0.1)
+    raise AssertionError(f"no web console on {host}:{port} within {timeout} s")
