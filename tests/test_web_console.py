@@ -19,12 +19,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from browser import Console, SimulatedPty, screenshot, start_console
+from browser import Console, SimulatedPty, chromium, screenshot, start_console
 from helpers import navbridge, wait_for
 
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.nav.frames import MagCalAction
 
+if chromium() is None:  # before any daemon starts (conftest's browser fixture says the same)
+    pytest.skip("chromium is not installed (apt-get install chromium)", allow_module_level=True)
 playwright = pytest.importorskip("playwright.async_api", reason="playwright is not installed")
 expect = playwright.expect
 expect.set_options(timeout=20_000)
