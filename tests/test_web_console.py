@@ -252,6 +252,37 @@ async def test_a_calibration_started_by_clicking_runs_to_success(page, console, 
     await shot(page, console, "calibration-done", tmp_path)
 
 
+async def test_without_autosave_a_calibration_waits_for_accept(page, console):
+    await open_page(page, console)
+    await calibration_idle(page)
+    accepts = accepted(console)
+    await page.get_by_label("Autosave").uncheck()
+    await page.get_by_role("button", name="Start calibration").click()
+    for n in range(COMPASSES):
+        await expect(compass(page, n)).to_have_attribute("aria-valuenow", "100")
+
+    async def awaiting_accept() -> bool:
+        return (await api(page, "GET", "/api/state"))[1]["calibration"]["awaiting_accept"]
+
+    await eventually(awaiting_accept)
+    assert accepted(console) == accepts  # nothing saved yet
+    await page.get_by_role("button", name="Accept calibration").click()
+    await expect(page.get_by_test_id("calibration-result")).to_contain_text(
+        re.compile("saved", re.I)
+    )
+    if console.device is not None:
+
+        async def saved_by_the_device() -> bool:
+            return accepted(console) == accepts + 1
+
+        await eventually(saved_by_the_device)
+
+
+def accepted(console: Console) -> int:
+    """How many 0x03 accepts the pty's device has had (0 for the built-in simulator)."""
+    return 0 if console.device is None else console.device.commands().count(MagCalAction.ACCEPT)
+
+
 async def test_cancel_stops_a_calibration(page, console):
     await open_page(page, console)
     await calibration_idle(page)
