@@ -227,6 +227,7 @@ async def test_the_instruments_are_numbers_and_update(page, console):
 async def test_a_calibration_started_by_clicking_runs_to_success(page, console, tmp_path):
     await open_page(page, console)
     await calibration_idle(page)
+    starts, accepts = had(console, MagCalAction.START), had(console, MagCalAction.ACCEPT)
     await page.get_by_label("Autosave").check()
     await page.get_by_role("button", name="Start calibration").click()
     status = page.get_by_test_id("calibration-status")
@@ -246,16 +247,15 @@ async def test_a_calibration_started_by_clicking_runs_to_success(page, console, 
     )
     await calibration_idle(page)
     assert console.state()["calibration"]["state"] == "success"
-    if console.device is not None:
-        assert MagCalAction.START in console.device.commands()
-        assert MagCalAction.ACCEPT in console.device.commands()  # autosave
+    await device_got(console, MagCalAction.START, starts)
+    await device_got(console, MagCalAction.ACCEPT, accepts)  # autosave
     await shot(page, console, "calibration-done", tmp_path)
 
 
 async def test_without_autosave_a_calibration_waits_for_accept(page, console):
     await open_page(page, console)
     await calibration_idle(page)
-    accepts = accepted(console)
+    accepts = had(console, MagCalAction.ACCEPT)
     await page.get_by_label("Autosave").uncheck()
     await page.get_by_role("button", name="Start calibration").click()
     for n in range(COMPASSES):
@@ -265,35 +265,42 @@ async def test_without_autosave_a_calibration_waits_for_accept(page, console):
         return (await api(page, "GET", "/api/state"))[1]["calibration"]["awaiting_accept"]
 
     await eventually(awaiting_accept)
-    assert accepted(console) == accepts  # nothing saved yet
+    assert had(console, MagCalAction.ACCEPT) == accepts  # nothing saved yet
     await page.get_by_role("button", name="Accept calibration").click()
     await expect(page.get_by_test_id("calibration-result")).to_contain_text(
         re.compile("saved", re.I)
     )
-    if console.device is not None:
-
-        async def saved_by_the_device() -> bool:
-            return accepted(console) == accepts + 1
-
-        await eventually(saved_by_the_device)
+    await device_got(console, MagCalAction.ACCEPT, accepts)
 
 
-def accepted(console: Console) -> int:
-    """How many 0x03 accepts the pty's device has had (0 for the built-in simulator)."""
-    return 0 if console.device is None else console.device.commands().count(MagCalAction.ACCEPT)
+def had(console: Console, action: MagCalAction) -> int:
+    """How many ``action`` commands the pty's device has had (0 for the built-in simulator)."""
+    return 0 if console.device is None else console.device.commands().count(action)
+
+
+async def device_got(console: Console, action: MagCalAction, before: int) -> None:
+    """Until the pty's device has had an ``action`` more than ``before`` (at once for the
+    built-in simulator, whose device the test cannot see)."""
+    if console.device is None:
+        return
+
+    async def got() -> bool:
+        return had(console, action) > before
+
+    await eventually(got)
 
 
 async def test_cancel_stops_a_calibration(page, console):
     await open_page(page, console)
     await calibration_idle(page)
+    cancels = had(console, MagCalAction.CANCEL)
     await page.get_by_role("button", name="Start calibration").click()
     status = page.get_by_test_id("calibration-status")
     await expect(status).to_have_text(re.compile("running|waiting", re.I))
     await page.get_by_role("button", name="Cancel calibration").click()
     await expect(status).to_have_text(re.compile("cancel", re.I))
     assert console.state()["calibration"]["state"] == "cancelled"
-    if console.device is not None:
-        assert MagCalAction.CANCEL in console.device.commands()
+    await device_got(console, MagCalAction.CANCEL, cancels)
 
 
 async def test_a_calibration_started_by_mavlink_shows_on_the_page(page, console):
