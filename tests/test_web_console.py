@@ -31,7 +31,9 @@ playwright = pytest.importorskip("playwright.async_api", reason="playwright is n
 expect = playwright.expect
 expect.set_options(timeout=20_000)
 
-pytestmark = pytest.mark.asyncio(loop_scope="session")
+# One worker runs the whole module (./dev test's --dist loadgroup): one browser, and the
+# module's daemons started once.
+pytestmark = [pytest.mark.asyncio(loop_scope="session"), pytest.mark.xdist_group("browser")]
 
 START, CANCEL = 42424, 42426  # MAV_CMD_DO_START_MAG_CAL, MAV_CMD_DO_CANCEL_MAG_CAL
 COMPASSES = 3  # the simulator is a NAV50
