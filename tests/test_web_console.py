@@ -40,6 +40,14 @@ NUMBER = re.compile(r"-?\d+(\.\d+)?")
 INSTRUMENTS = ("roll", "pitch", "heading", "ground-speed", "alt-ins", "alt-baro", "alt-gps")
 LIVE_VALUES = (*INSTRUMENTS, "latitude", "longitude", "satellites", "hdop", "vdop", "temperature")
 CAL_START = encode_magcal_command(MagCalAction.START)
+# The commands shown while nothing runs (Stop recording replaces Start recording when it does).
+COMMAND_BUTTONS = (
+    "Start calibration",
+    "Cancel calibration",
+    "Accept calibration",
+    "Start recording",
+    "Set RATE_ATTITUDE",
+)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -297,10 +305,19 @@ async def test_cancel_stops_a_calibration(page, console):
     await page.get_by_role("button", name="Start calibration").click()
     status = page.get_by_test_id("calibration-status")
     await expect(status).to_have_text(re.compile("running|waiting", re.I))
+    await expect(compass(page, 0)).to_have_attribute("aria-valuenow", re.compile(r"^[1-9]\d?$"))
     await page.get_by_role("button", name="Cancel calibration").click()
     await expect(status).to_have_text(re.compile("cancel", re.I))
-    assert console.state()["calibration"]["state"] == "cancelled"
+    state = console.state()["calibration"]
+    assert state["state"] == "cancelled"
     await device_got(console, MagCalAction.CANCEL, cancels)
+    # The payload keeps each compass's last progress: the page says it was cut short there,
+    # not that it still runs.
+    for c in state["compasses"]:
+        cut_short = re.compile(rf"^cancelled at {c['completion_pct'] or 0} %$")
+        await expect(page.get_by_test_id(f"compass-status-{c['id']}")).to_have_text(cut_short)
+        await expect(compass(page, c["id"])).to_have_attribute("aria-valuetext", cut_short)
+    await expect(page.locator("#compasses")).not_to_contain_text(re.compile("running|attempt"))
 
 
 async def test_a_calibration_started_by_mavlink_shows_on_the_page(page, console):
@@ -324,16 +341,20 @@ async def test_a_recording_started_on_the_page_downloads_and_decodes(page, conso
     before = {r["name"] for r in await recordings(page)}
     now = page.get_by_test_id("recording-now")
     await expect(now).to_have_text("not recording")
-    await page.get_by_role("button", name="Start recording").click()
+    start, stop = (page.get_by_role("button", name=f"{x} recording") for x in ("Start", "Stop"))
+    await expect(stop).to_be_hidden()  # only the button that applies
+    await start.click()
     await expect(now).to_contain_text(".capture")
+    await expect(start).to_be_hidden()
 
     async def recorded() -> bool:  # a second or more of the unit's output
         new = [r for r in await recordings(page) if r["name"] not in before]
         return any(r["kind"] == "capture" and r["size"] > 2000 for r in new)
 
     await eventually(recorded)
-    await page.get_by_role("button", name="Stop recording").click()
+    await stop.click()
     await expect(now).to_have_text("not recording")
+    await expect(start).to_be_visible()
     assert console.state()["bridge"]["recording"]["capture"] is None
     (capture,) = [
         r for r in await recordings(page) if r["kind"] == "capture" and r["name"] not in before
@@ -385,9 +406,11 @@ async def test_beyond_loopback_without_a_password_the_console_starts_nothing(
     await open_page(page, open_console)
     await expect(page.get_by_test_id("read-only-banner")).to_be_visible()
     assert open_console.state()["read_only"] is True
-    # A person clicks; force: a button the page has disabled is clicked all the same.
-    await page.get_by_role("button", name="Start calibration").click(force=True)
-    await page.get_by_role("button", name="Start recording").click(force=True)
+    for name in COMMAND_BUTTONS:
+        await expect(page.get_by_role("button", name=name)).to_be_disabled()
+    await expect(page.get_by_test_id("calibration-refused")).to_contain_text("read-only")
+    await expect(page.get_by_test_id("recording-refused")).to_contain_text("read-only")
+    # Sent all the same, from the page itself (its Origin): refused, nothing started.
     for path, body in (
         ("/api/calibration", {"action": "start", "autosave": True}),
         ("/api/recording", {"action": "start", "tlog": False}),
@@ -410,6 +433,9 @@ async def test_beyond_loopback_without_a_password_the_console_starts_nothing(
 async def test_with_a_password_commands_work_once_logged_in(page, locked_console, tmp_path):
     await open_page(page, locked_console)
     await expect(page.get_by_test_id("read-only-banner")).to_be_visible()  # until logged in
+    for name in COMMAND_BUTTONS:
+        await expect(page.get_by_role("button", name=name)).to_be_disabled()
+    await expect(page.get_by_test_id("calibration-refused")).to_contain_text("log in")
     status, _ = await api(page, "POST", "/api/calibration", {"action": "start"})
     assert status == 403
     assert locked_console.state()["calibration"]["state"] == "idle"
@@ -421,6 +447,9 @@ async def test_with_a_password_commands_work_once_logged_in(page, locked_console
 
     await eventually(logged_in)
     await expect(page.get_by_test_id("read-only-banner")).to_be_hidden()
+    for name in COMMAND_BUTTONS:
+        await expect(page.get_by_role("button", name=name)).to_be_enabled()
+    await expect(page.get_by_test_id("calibration-refused")).to_be_hidden()
     cookies = {c["name"]: c for c in await page.context.cookies()}
     session = cookies["navbridge_session"]
     assert session["httpOnly"] and session["sameSite"] == "Strict"

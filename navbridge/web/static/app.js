@@ -6,6 +6,8 @@ const HISTORY_SECONDS = 300; // the rolling plots
 const HISTORY_STEP = 0.2; // s between two points kept
 const TRACK_POINTS = 5000;
 const DEG = 180 / Math.PI;
+const MESSAGE_SECONDS = 6; // how long a command's answer stays on the message line
+const ERROR_SECONDS = 15; // a refusal or an error, longer
 
 const $ = (selector) => document.querySelector(selector);
 const byTestId = (id) => document.querySelector(`[data-testid="${id}"]`);
@@ -15,6 +17,7 @@ let socket = null;
 let history = []; // {t, roll, pitch, heading, speed, climb, alt, baro, gps}
 let track = []; // {lat, lon}
 let recordingsShown = "";
+let messageTimers = [];
 
 // -- formatting -------------------------------------------------------------------------------
 
@@ -50,20 +53,32 @@ function size(bytes) {
 
 function setText(id, text) {
   const el = byTestId(id);
-  if (el && el.textContent !== text) el.textContent = text;
+  if (el) setTextOf(el, text);
 }
 
+function setTextOf(el, text) {
+  if (el.textContent !== text) el.textContent = text;
+}
+
+// The answer to the latest command, faded out after a while: it is about that moment, and the
+// state shown below it moves on (a calibration finishes, a recording stops).
 function message(text, error = false) {
   const el = $("#message");
+  messageTimers.forEach(clearTimeout);
   el.textContent = text;
   el.classList.toggle("error", error);
+  el.classList.remove("faded");
+  const seconds = error ? ERROR_SECONDS : MESSAGE_SECONDS;
+  messageTimers = [
+    setTimeout(() => el.classList.add("faded"), seconds * 1000),
+    setTimeout(() => { el.textContent = ""; }, (seconds + 1) * 1000), // after the CSS fade
+  ];
 }
 
 // -- the state, shown --------------------------------------------------------------------------
 
 function show(state) {
   latest = state;
-  showAccess(state);
   const nav = state.nav;
   const w = state.words || {};
   const status = state.status || {};
@@ -109,6 +124,7 @@ function show(state) {
   drawAttitude(byTestId("attitude"), nav);
   drawTrack(byTestId("track"), state.tile_url);
   drawPlots();
+  showAccess(state); // last: the rate rows it disables are made by showBridge
 }
 
 // Who may command: the banner and the login form say it.
@@ -116,17 +132,29 @@ function commandsRefused(state) {
   return state.read_only || (state.login_required && !state.logged_in);
 }
 
+// Refused commands are disabled (not only greyed), so that a screen reader says so, and the
+// reason stands in words beside them (each button is described by it).
 function showAccess(state) {
   const banner = byTestId("read-only-banner");
   const refused = commandsRefused(state);
   banner.hidden = !refused;
+  let reason = "";
   if (state.read_only) {
     banner.textContent = "Read-only: this console listens beyond this machine without a " +
       "password (web.password_file), so it takes no commands.";
+    reason = "Unavailable: this console is read-only (no password is set on the daemon).";
   } else if (refused) {
     banner.textContent = "Read-only until you log in: commands need the password.";
+    reason = "Unavailable until you log in (Password, at the top).";
   }
   document.body.classList.toggle("refused", refused);
+  for (const control of document.querySelectorAll(".command")) {
+    if (control.disabled !== refused) control.disabled = refused;
+  }
+  for (const el of document.querySelectorAll(".refusal")) {
+    el.hidden = !refused;
+    if (el.textContent !== reason) el.textContent = reason;
+  }
   $("#login").hidden = !(state.login_required && !state.logged_in);
   $("#logout").hidden = !(state.login_required && state.logged_in);
 }
@@ -143,6 +171,7 @@ function showBridge(bridge, device) {
   const rec = bridge.recording;
   const now = [rec.capture, rec.tlog].filter(Boolean).join(", ");
   setText("recording-now", now || "not recording");
+  showRecordingButton(Boolean(now));
 
   const endpoints = byTestId("endpoints");
   const text = bridge.endpoints.map((ep) => {
@@ -160,6 +189,17 @@ function showBridge(bridge, device) {
   showRates(bridge.rates);
 }
 
+// Start when not recording, Stop when recording; the focus follows the button that replaces
+// the one just clicked.
+function showRecordingButton(recording) {
+  const start = $("#rec-start"), stop = $("#rec-stop");
+  if (stop.hidden === !recording) return;
+  const focused = document.activeElement === start || document.activeElement === stop;
+  start.hidden = recording;
+  stop.hidden = !recording;
+  if (focused) (recording ? stop : start).focus();
+}
+
 function showRates(rates) {
   const body = byTestId("rates").tBodies[0];
   for (const [name, hz] of Object.entries(rates)) {
@@ -174,10 +214,12 @@ function showRates(rates) {
       input.type = "number";
       input.step = "any";
       input.min = "-1";
+      input.className = "command";
       input.setAttribute("aria-label", `${name} Hz`);
       const button = document.createElement("button");
       button.type = "button";
       button.className = "command";
+      button.setAttribute("aria-describedby", "rates-refused");
       button.textContent = "Set";
       button.setAttribute("aria-label", `Set ${name}`);
       button.addEventListener("click", () => setRate(name, input.value));
@@ -200,6 +242,13 @@ function showCalibration(cal) {
   const last = cal.last_command;
   setText("calibration-command", last ? `${last.action} from ${last.source}: ${words(last.result)}` : "–");
   const box = $("#compasses");
+  // A new START drops the compasses until the unit names them: so do the bars.
+  const ids = new Set(cal.compasses.map((c) => String(c.id)));
+  for (const el of box.querySelectorAll("[data-compass]")) {
+    if (!ids.has(el.dataset.compass)) el.remove();
+  }
+  // After a cancel the payload still carries each compass's last progress: shown as stale.
+  const cancelled = cal.state === "cancelled";
   for (const compass of cal.compasses) {
     let el = box.querySelector(`[data-compass="${compass.id}"]`);
     if (!el) {
@@ -207,18 +256,29 @@ function showCalibration(cal) {
       box.append(el);
     }
     const pct = compass.completion_pct ?? 0;
+    const what = compassWords(compass, pct, cancelled);
     const bar = el.querySelector("[role=progressbar]");
     bar.setAttribute("aria-valuenow", String(pct));
+    bar.setAttribute("aria-valuetext", what);
     bar.firstChild.style.width = `${pct}%`;
-    bar.classList.toggle("done", compass.result === "success");
-    bar.classList.toggle("failed", compass.result === "failed");
-    el.querySelector(".what").textContent =
-      `${words(compass.status)}${compass.attempt ? `, attempt ${compass.attempt}` : ""}, ${pct} %` +
-      (compass.result ? `: ${compass.result}${compass.saved ? ", saved" : ""}` : "");
+    bar.classList.toggle("done", !cancelled && compass.result === "success");
+    bar.classList.toggle("failed", !cancelled && compass.result === "failed");
+    bar.classList.toggle("stale", cancelled);
+    el.classList.toggle("stale", cancelled);
+    setTextOf(el.querySelector(".what"), what);
     const sphere = el.querySelector("canvas");
     sphere.dataset.sections = String(compass.sections);
-    drawSphere(sphere, compass.mask, compass.direction);
+    drawSphere(sphere, compass.mask, cancelled ? null : compass.direction, cancelled);
   }
+}
+
+function compassWords(compass, pct, cancelled) {
+  if (cancelled) {
+    // A result the cancel threw away (one awaiting Accept) or a calibration cut short.
+    return compass.result ? `cancelled after ${compass.result}, not saved` : `cancelled at ${pct} %`;
+  }
+  return `${words(compass.status)}${compass.attempt ? `, attempt ${compass.attempt}` : ""}, ${pct} %` +
+    (compass.result ? `: ${compass.result}${compass.saved ? ", saved" : ""}` : "");
 }
 
 function calibrationResult(cal) {
@@ -255,6 +315,7 @@ function compassElement(id) {
   bar.append(document.createElement("div"));
   const what = document.createElement("p");
   what.className = "what";
+  what.dataset.testid = "compass-status-" + id;
   const sphere = document.createElement("canvas");
   sphere.width = 300;
   sphere.height = 150;
@@ -546,8 +607,8 @@ function drawPlots() {
 
 // The sphere's 80 sections as two discs, the upper and the lower half seen from above and from
 // below: 4 rings of 10 sections each. A section is filled when the unit's mask has its bit;
-// the dot is the direction the unit points in now.
-function drawSphere(canvas, maskHex, direction) {
+// the dot is the direction the unit points in now. Stale (after a cancel): grey, no dot.
+function drawSphere(canvas, maskHex, direction, stale = false) {
   const ctx = canvas.getContext("2d");
   const w = canvas.width, h = canvas.height, r = Math.min(w / 4, h / 2) - 6;
   ctx.clearRect(0, 0, w, h);
@@ -562,7 +623,7 @@ function drawSphere(canvas, maskHex, direction) {
         ctx.arc(cx, cy, (r * (ring + 1)) / 4, a0, a1);
         ctx.arc(cx, cy, (r * ring) / 4, a1, a0, true);
         ctx.closePath();
-        ctx.fillStyle = bits[bit] ? "#1a7f37" : "#e6e9ef";
+        ctx.fillStyle = bits[bit] ? (stale ? "#9aa3b2" : "#1a7f37") : "#e6e9ef";
         ctx.fill();
         ctx.strokeStyle = "#fff";
         ctx.stroke();
