@@ -298,7 +298,7 @@ async def device_got(console: Console, action: MagCalAction, before: int) -> Non
     await eventually(got)
 
 
-async def test_cancel_stops_a_calibration(page, console):
+async def test_cancel_stops_a_calibration(page, console, tmp_path):
     await open_page(page, console)
     await calibration_idle(page)
     cancels = had(console, MagCalAction.CANCEL)
@@ -318,6 +318,7 @@ async def test_cancel_stops_a_calibration(page, console):
         await expect(page.get_by_test_id(f"compass-status-{c['id']}")).to_have_text(cut_short)
         await expect(compass(page, c["id"])).to_have_attribute("aria-valuetext", cut_short)
     await expect(page.locator("#compasses")).not_to_contain_text(re.compile("running|attempt"))
+    await shot(page, console, "calibration-cancelled", tmp_path)
 
 
 async def test_a_calibration_started_by_mavlink_shows_on_the_page(page, console):

@@ -18,6 +18,9 @@ let history = []; // {t, roll, pitch, heading, speed, climb, alt, baro, gps}
 let track = []; // {lat, lon}
 let recordingsShown = "";
 let messageTimers = [];
+// A calibration command's answer: the calibration state when it was shown, and whether one has
+// run since; null when the message line shows something else.
+let messageCalibration = null;
 
 // -- formatting -------------------------------------------------------------------------------
 
@@ -65,6 +68,7 @@ function setTextOf(el, text) {
 function message(text, error = false) {
   const el = $("#message");
   messageTimers.forEach(clearTimeout);
+  messageCalibration = null;
   el.textContent = text;
   el.classList.toggle("error", error);
   el.classList.remove("faded");
@@ -73,6 +77,26 @@ function message(text, error = false) {
     setTimeout(() => el.classList.add("faded"), seconds * 1000),
     setTimeout(() => { el.textContent = ""; }, (seconds + 1) * 1000), // after the CSS fade
   ];
+}
+
+// A calibration command's answer also goes once the calibration is over: when the state has
+// run and ended, or has moved to another end ("Cancel calibration: accepted", then cancelled).
+function calibrationMessage(text) {
+  message(text);
+  const state = latest && latest.calibration ? latest.calibration.state : null;
+  messageCalibration = { state, ran: false };
+}
+
+function calibrationMoved(state) {
+  const m = messageCalibration;
+  if (!m) return;
+  if (state === "running" || state === "waiting") {
+    m.ran = true;
+  } else if (m.ran || state !== m.state) {
+    messageTimers.forEach(clearTimeout);
+    messageCalibration = null;
+    $("#message").textContent = "";
+  }
 }
 
 // -- the state, shown --------------------------------------------------------------------------
@@ -237,6 +261,7 @@ function showRates(rates) {
 
 function showCalibration(cal) {
   if (!cal) return;
+  calibrationMoved(cal.state);
   setText("calibration-status", words(cal.state) + (cal.attempt ? `, attempt ${cal.attempt}` : ""));
   setText("calibration-result", calibrationResult(cal));
   const last = cal.last_command;
@@ -672,7 +697,9 @@ async function post(path, body) {
 async function command(what, path, body) {
   try {
     const data = await post(path, body);
-    message(`${what}: ${data.result || "done"}`);
+    const text = `${what}: ${data.result || "done"}`;
+    if (path === "/api/calibration") calibrationMessage(text);
+    else message(text);
     return data;
   } catch (e) {
     message(`${what}: ${e.message}`, true);
