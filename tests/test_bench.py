@@ -62,8 +62,24 @@ def test_quick_benchmark_writes_every_figure(tmp_path: Path) -> None:
     # Every packet of the 200 Hz step was parsed by pymavlink, CRCs and all.
     assert result["daemon"]["pymavlink_checked"] > 0
     assert result["daemon"]["pymavlink_rejected"] == 0
+    # The same 200 Hz step with the web console: no page open, then three pages reading it.
+    no_page, with_pages = result["web"]
+    assert (no_page["pages"], with_pages["pages"]) == (0, 3)
+    for run in (no_page, with_pages):
+        step = run["step"]
+        assert step["rate_hz"] == 200.0
+        assert all(step[name] is not None for name in STEP_FIELDS), step
+        assert step["sent"] == step["delivered"] + step["lost"]
+        assert run["idle_cpu_share"] > 0 and run["peak_rss_mb"] > 0
+    assert no_page["states_per_s"] == [] and no_page["messages"] == []
+    # Each page was really updated while the frames went in.
+    assert len(with_pages["states_per_s"]) == 3
+    assert all(rate > 0 for rate in with_pages["states_per_s"]), with_pages
+    assert all(n > 0 for n in with_pages["messages"]), with_pages
+    assert figures["pages_states_per_s_min"] > 0
     table = (tmp_path / "results.md").read_text()
     assert "| CPU per frame at 200 Hz (the whole daemon) |" in table
+    assert "| `--web`, no page open |" in table and "| `--web`, 3 pages open |" in table
     assert table in proc.stdout  # printed as written
 
 

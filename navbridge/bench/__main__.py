@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from navbridge.bench import core, daemon, floor, report
+from navbridge.bench import core, daemon, floor, pages, report
 
 # Up to the rate the pty no longer takes: there the daemon reads as fast as it can.
 DEFAULT_RAMP = (1000.0, 2000.0, 5000.0, 10000.0, 20000.0, 50000.0, 100000.0, 200000.0)
@@ -73,6 +73,12 @@ def main(argv: list[str] | None = None) -> int:
             args.warmup,
             core.tight_baseline(args.tight_frames, args.repeat),
         )
+        print(
+            f"navbridge bench: {args.rate:g} Hz with the web console, no page and "
+            f"{pages.PAGES} pages open ...",
+            flush=True,
+        )
+        web = pages.run(Path(tmp) / "web", args.rate, args.seconds, args.idle, args.warmup)
         print(f"navbridge bench: the floors (bare relays) at {args.rate:g} Hz ...", flush=True)
         floor_result = floor.measure(args.rate, args.seconds)
         c_relay = floor.build_c_relay(Path(tmp))
@@ -80,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     print("navbridge bench: the core alone and pymavlink ...", flush=True)
     core_result = core.run(args.frames, args.repeat, args.rate)
     load_after = report.load_average()
-    fig = report.figures(measured, core_result, floor_result, floor_c)
+    fig = report.figures(measured, core_result, floor_result, floor_c, web)
     reached = any(s.rate_hz >= report.TARGET_LOSSLESS_HZ for s in measured.steps) and (
         measured.max_lossless_hz >= report.TARGET_LOSSLESS_HZ
     )
@@ -107,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
             "core": core_result.as_dict(),
             "floor": floor_result.as_dict(),
             "floor_c": None if floor_c is None else floor_c.as_dict(),
+            "web": [run.as_dict() for run in web],
         }
     )
     json_path, md_path = report.write(result, args.out)

@@ -23,7 +23,7 @@ import subprocess
 import sys
 import time
 import tty
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -168,9 +168,10 @@ def _percentile(sorted_values: list[float], q: float) -> float:
 
 
 class DaemonBench:
-    """Start the daemon, measure its start-up and idle cost, then run the rate steps."""
+    """Start the daemon, measure its start-up and idle cost, then run the rate steps;
+    ``extra_args`` go on its command line (``--web``: pages.py)."""
 
-    def __init__(self, workdir: Path, log: Path) -> None:
+    def __init__(self, workdir: Path, log: Path, extra_args: Sequence[str] = ()) -> None:
         self.workdir = workdir
         self.pty = Pty()
         self.gcs = GroundStation()
@@ -184,7 +185,7 @@ class DaemonBench:
         self._log = open(log, "wb")  # noqa: SIM115 (closed in close())
         self._started_ns = time.time_ns()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "navbridge", "run", "--config", str(config)],
+            [sys.executable, "-m", "navbridge", "run", "--config", str(config), *extra_args],
             stdout=self._log,
             stderr=subprocess.STDOUT,
             preexec_fn=die_with_parent,

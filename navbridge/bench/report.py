@@ -16,6 +16,7 @@ from typing import Any
 from navbridge.bench.core import CoreResult
 from navbridge.bench.daemon import DaemonResult
 from navbridge.bench.floor import FloorResult
+from navbridge.bench.pages import WebRun
 
 # Targets (issue 7), on the machine the benchmark runs on.
 TARGET_RATIO = 1.0
@@ -59,6 +60,18 @@ FIGURES = (
     "bulk_csv_frames_per_s",
     "floor_us_per_frame",
     "floor_cpu_share",
+    # The same 200 Hz step with --web: "web" with no page open, "pages" with pages.PAGES open.
+    "web_cpu_us_per_frame_200hz",
+    "web_cpu_share_200hz",
+    "web_idle_cpu_share",
+    "web_latency_ms_p99",
+    "web_lost",
+    "pages_cpu_us_per_frame_200hz",
+    "pages_cpu_share_200hz",
+    "pages_idle_cpu_share",
+    "pages_latency_ms_p99",
+    "pages_lost",
+    "pages_states_per_s_min",
 )
 # Figures of the C floor: measured only where relay.c builds (null otherwise).
 OPTIONAL_FIGURES = ("floor_c_us_per_frame", "floor_c_cpu_share")
@@ -104,9 +117,14 @@ def load_average() -> list[float]:
 
 
 def figures(
-    daemon: DaemonResult, core: CoreResult, floor: FloorResult, floor_c: FloorResult | None
+    daemon: DaemonResult,
+    core: CoreResult,
+    floor: FloorResult,
+    floor_c: FloorResult | None,
+    web: list[WebRun],
 ) -> dict[str, Any]:
     main = daemon.steps[0]
+    no_page, with_pages = web
     # The fastest step is the one with the most frames a second that the pty took and the
     # daemon delivered every one of: where the ramp ends because the pty fell behind, the
     # daemon is reading as fast as it can (frames back to back, many to a read).
@@ -153,6 +171,19 @@ def figures(
         "floor_cpu_share": floor.cpu_share,
         "floor_c_us_per_frame": None if floor_c is None else floor_c.cpu_us_per_frame,
         "floor_c_cpu_share": None if floor_c is None else floor_c.cpu_share,
+        **_web_figures("web", no_page),
+        **_web_figures("pages", with_pages),
+        "pages_states_per_s_min": min(with_pages.states_per_s),
+    }
+
+
+def _web_figures(prefix: str, run: WebRun) -> dict[str, Any]:
+    return {
+        f"{prefix}_cpu_us_per_frame_200hz": run.step.cpu_us_per_frame,
+        f"{prefix}_cpu_share_200hz": run.step.cpu_share,
+        f"{prefix}_idle_cpu_share": run.idle_cpu_share,
+        f"{prefix}_latency_ms_p99": run.step.latency_ms_p99,
+        f"{prefix}_lost": run.step.lost,
     }
 
 
@@ -253,7 +284,48 @@ def markdown(result: dict[str, Any]) -> str:
             f"{_n(s['latency_ms_p99'], 3)} / {_n(s['latency_ms_max'], 3)} ms | "
             f"{'|' if tight is None else f'{_n(tight)} µs |'}"
         )
+    lines += ["", *_web_table(result)]
     return "\n".join(lines) + "\n"
+
+
+def _web_table(result: dict[str, Any]) -> list[str]:
+    """The 200 Hz step without the console, with it and no page, and with pages open."""
+    rate = result["settings"]["rate_hz"]
+    seconds = result["settings"]["seconds"]
+    main = result["daemon"]["steps"][0]
+    lines = [
+        f"The web console at {rate:g} Hz, {seconds:g} s each: the same daemon started with "
+        "`--web 127.0.0.1:PORT`; each page a WebSocket client on `/ws` reading every message, "
+        "in a process of its own.",
+        "",
+        "| | CPU per frame | CPU share | idle (no frames) | latency p50 / p99 / max | lost |"
+        " states a second, each page |",
+        "|---|---|---|---|---|---|---|",
+        _web_row(
+            "without the console (the 200 Hz step above)",
+            main,
+            result["daemon"]["idle_cpu_share"],
+            "",
+        ),
+    ]
+    for run in result["web"]:
+        if run["pages"]:
+            label = f"`--web`, {run['pages']} pages open"
+            rates = ", ".join(_n(r) for r in run["states_per_s"])
+            states = f"{rates} (update_rate {run['update_rate']:g})"
+        else:
+            label, states = "`--web`, no page open", ""
+        lines.append(_web_row(label, run["step"], run["idle_cpu_share"], states))
+    return lines
+
+
+def _web_row(label: str, step: dict[str, Any], idle: float, states: str) -> str:
+    return (
+        f"| {label} | {_n(step['cpu_us_per_frame'])} µs | {_n(step['cpu_share'] * 100, 2)} % | "
+        f"{_n(idle * 100, 2)} % | {_n(step['latency_ms_p50'], 3)} / "
+        f"{_n(step['latency_ms_p99'], 3)} / {_n(step['latency_ms_max'], 3)} ms | "
+        f"{step['lost']} | {states} |"
+    )
 
 
 def write(result: dict[str, Any], out_dir: Path) -> tuple[Path, Path]:
