@@ -35,6 +35,7 @@ from yarl import URL
 
 from navbridge.mqtt.payloads import MagCalPayload, NavPayload, StatusPayload
 from navbridge.sim.vehicle import Vehicle
+from navbridge.web.server import STATIC
 
 MAX_CLIENTS = 3
 
@@ -141,6 +142,11 @@ async def test_the_state_has_the_simulators_position_and_fix_as_mqtt_builds_them
         async with session.get(f"{console.url}/") as page:
             assert page.status == 200 and "navbridge" in await page.text()
             assert "default-src 'self'" in page.headers["Content-Security-Policy"]
+        # The page's modules: a browser runs a module script only with a JavaScript type.
+        for script in STATIC.glob("*.js"):
+            async with session.get(f"{console.url}/static/{script.name}") as answer:
+                assert answer.status == 200, script.name
+                assert answer.content_type in ("text/javascript", "application/javascript")
         state = await get_json(session, f"{console.url}/api/state")
     nav = state["nav"]
     origin = Vehicle()
