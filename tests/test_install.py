@@ -48,6 +48,10 @@ def test_install_upgrade_uninstall(tmp_path):
     assert "ExecStart=/opt/nb/bin/navbridge run --config /etc/navbridge/navbridge.toml" in text
     assert "/opt/navbridge" not in text  # PREFIX everywhere, the docs path too
     assert (venv / "share/doc/navbridge/service.md").exists()
+    # The console's page, every file of it (package data).
+    static = REPO / "navbridge/web/static"
+    (installed,) = venv.glob("lib/python3*/site-packages/navbridge/web/static")
+    assert sorted(p.name for p in installed.iterdir()) == sorted(p.name for p in static.iterdir())
     config = dest / "etc/navbridge/navbridge.toml"
     assert config.read_text() == (REPO / "config/navbridge.toml").read_text()
     rules = dest / "etc/udev/rules.d/99-navbridge.rules"
