@@ -160,13 +160,15 @@ def start_console(
     device: SimulatedPty | None = None,
     host: str = "127.0.0.1",
     password: str | None = None,
+    web: str = "",
     extra: tuple[str, ...] = (),
 ) -> Console:
     """``navbridge run --web HOST:PORT`` on ``device`` (a pty), else on the built-in simulator,
-    sending MAVLink to a ground station; returned once the page's state has a frame in it."""
+    sending MAVLink to a ground station; returned once the page's state has a frame in it.
+    ``web``: more lines of the [web] section."""
     port = free_tcp_port()
     recordings = tmp / "recordings"
-    config = f'[web]\nrecordings = "{recordings}"\n'
+    config = f'[web]\nrecordings = "{recordings}"\n{web}'
     if password is not None:
         secret = tmp / "web-password"
         secret.write_text(password + "\n")

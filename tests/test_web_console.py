@@ -12,8 +12,13 @@ from __future__ import annotations
 
 import asyncio
 import csv
+import http.server
 import io
+import math
 import re
+import struct
+import threading
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -81,6 +86,67 @@ PASSWORD = "correct horse battery staple"
 def locked_console(tmp_path_factory) -> Iterator[Console]:
     tmp = tmp_path_factory.mktemp("locked")
     with serving(tmp, password=PASSWORD, extra=("--sim-cal-duration", "4")) as c:
+        yield c
+
+
+class TileServer:
+    """A map-tile server on loopback (the field's own, or a cache): every path asked for, and
+    one plain 256-pixel PNG for each."""
+
+    def __init__(self) -> None:
+        self.paths: list[str] = []
+        tile = _png(256, 256, (200, 220, 200))
+        paths = self.paths
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def do_GET(self) -> None:
+                paths.append(self.path)
+                self.send_response(200)
+                self.send_header("Content-Type", "image/png")
+                self.send_header("Content-Length", str(len(tile)))
+                self.end_headers()
+                self.wfile.write(tile)
+
+            def log_message(self, *args: object) -> None:
+                pass
+
+        self.server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.port = self.server.server_address[1]
+        threading.Thread(target=self.server.serve_forever, daemon=True).start()
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+
+
+def _png(width: int, height: int, rgb: tuple[int, int, int]) -> bytes:
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        body = kind + data
+        return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
+
+    rows = b"".join(b"\0" + bytes(rgb) * width for _ in range(height))
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", header)
+        + chunk(b"IDAT", zlib.compress(rows))
+        + chunk(b"IEND", b"")
+    )
+
+
+@pytest.fixture(scope="module")
+def tiles() -> Iterator[TileServer]:
+    server = TileServer()
+    yield server
+    server.close()
+
+
+@pytest.fixture(scope="module")
+def tiled_console(tmp_path_factory, tiles) -> Iterator[Console]:
+    """With ``[web] tile_url`` naming the tile server."""
+    tmp = tmp_path_factory.mktemp("tiled")
+    url = f"http://127.0.0.1:{tiles.port}/{{z}}/{{x}}/{{y}}.png"
+    with serving(tmp, web=f'tile_url = "{url}"\n') as c:
         yield c
 
 
@@ -209,6 +275,45 @@ async def test_the_position_and_fix_appear_and_change(page, console, tmp_path):
     await changes(page, "latitude")
     await changes(page, "longitude")
     await shot(page, console, "live", tmp_path)
+
+
+async def test_the_page_loads_nothing_from_elsewhere(page, console):
+    """No tile_url: every request the page makes is to the daemon itself (no internet in the
+    field)."""
+    asked: list[str] = []
+    page.on("request", lambda request: asked.append(request.url))
+    await open_page(page, console)
+    await changes(page, "latitude")
+    assert asked, "the page made no request"
+    elsewhere = [url for url in asked if not url.startswith(console.url.replace("http", "ws"))]
+    elsewhere = [url for url in elsewhere if not url.startswith(console.url)]
+    assert elsewhere == []
+
+
+def tile_of(lat: float, lon: float, z: int) -> tuple[int, int]:
+    """The Web Mercator (slippy map) tile holding a point at zoom ``z``."""
+    n = 2**z
+    x = int((lon + 180.0) / 360.0 * n)
+    y = int((1.0 - math.asinh(math.tan(math.radians(lat))) / math.pi) / 2.0 * n)
+    return x, y
+
+
+async def test_a_configured_tile_server_draws_the_map_under_the_track(
+    page, tiled_console, tiles, tmp_path
+):
+    await open_page(page, tiled_console)
+
+    async def the_vehicle_s_tile() -> bool:
+        nav = tiled_console.state()["nav"]
+        for path in list(tiles.paths):
+            if m := re.fullmatch(r"/(\d+)/(\d+)/(\d+)\.png", path):
+                z, x, y = map(int, m.groups())
+                if (x, y) == tile_of(nav["lat"], nav["lon"], z):
+                    return True
+        return False
+
+    await eventually(the_vehicle_s_tile)
+    await shot(page, tiled_console, "tiles", tmp_path)
 
 
 async def test_the_instruments_are_numbers_and_update(page, console):
