@@ -139,6 +139,7 @@ class WebConsole:
         self.recordings = RecordingsDir(config.recordings or state_dir / "recordings")
         self.frame: NavFrame | None = None  # the latest, set by the Bridge per frame
         self.pages: set[Page] = set()
+        self._watched = asyncio.Event()  # set while a page is open: the pushes run
         self.dropped = 0  # by pages since closed
         self.log_ring = LogRing()
         self._started = clock()
@@ -268,11 +269,16 @@ class WebConsole:
         return f"http://{f'[{host}]' if ':' in host else host}:{port}/"
 
     async def run(self) -> None:
-        """The pushes at update_rate, until cancelled."""
+        """The pushes at update_rate while a page is open, until cancelled: with none open the
+        console costs the daemon no wake-up."""
         period = 1.0 / self.config.update_rate
         loop = asyncio.get_running_loop()
         due = loop.time()
         while True:
+            if not self._watched.is_set():
+                await self._watched.wait()
+                self.log_ring.new.clear()  # the first state a page gets has the log in it
+                due = loop.time()
             due += period
             await asyncio.sleep(max(0.0, due - loop.time()))
             if loop.time() - due > period:  # a stalled loop: no burst of catching up
@@ -313,6 +319,7 @@ class WebConsole:
         await ws.prepare(request)
         page = Page(ws, self._logged_in(request))
         self.pages.add(page)
+        self._watched.set()
         writer = asyncio.create_task(page.write())
         try:
             with contextlib.suppress(Exception):
@@ -322,6 +329,8 @@ class WebConsole:
                     break
         finally:
             self.pages.discard(page)
+            if not self.pages:
+                self._watched.clear()
             self.dropped += page.dropped
             writer.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
