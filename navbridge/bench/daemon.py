@@ -64,6 +64,7 @@ class Step:
     latency_ms_p50: float
     latency_ms_p99: float
     latency_ms_max: float
+    wakeups_per_frame: float = 0.0  # the daemon's voluntary context switches per frame
     # pymavlink building and packing the same messages in a tight loop, measured in this
     # process just before and just after the step, the quicker of the two: the machine as the
     # step met it (null for the first step).
@@ -97,6 +98,19 @@ def cpu_ns(pid: int) -> int:
         # A thread that just ended has no file any more.
         with contextlib.suppress(OSError), open(f"/proc/{pid}/task/{task}/schedstat") as f:
             total += int(f.read().split()[0])
+    return total
+
+
+def voluntary_switches(pid: int) -> int:
+    """The process's voluntary context switches, every thread: each time one blocked (in
+    epoll_wait, mostly) and was woken again."""
+    total = 0
+    for task in os.listdir(f"/proc/{pid}/task"):
+        with contextlib.suppress(OSError), open(f"/proc/{pid}/task/{task}/status") as f:
+            for line in f:
+                if line.startswith("voluntary_ctxt_switches:"):
+                    total += int(line.split()[1])
+                    break
     return total
 
 
@@ -169,19 +183,33 @@ def _percentile(sorted_values: list[float], q: float) -> float:
 
 class DaemonBench:
     """Start the daemon, measure its start-up and idle cost, then run the rate steps;
-    ``extra_args`` go on its command line (``--web``: pages.py)."""
+    ``extra_args`` go on its command line (``--web``: pages.py), ``serial_extra`` (TOML lines)
+    into its ``[serial]`` section; ``daemon_path``, when given, is the daemon's PYTHONPATH:
+    which tree's navbridge runs (adapters.py)."""
 
-    def __init__(self, workdir: Path, log: Path, extra_args: Sequence[str] = ()) -> None:
+    def __init__(
+        self,
+        workdir: Path,
+        log: Path,
+        extra_args: Sequence[str] = (),
+        baud: int = 921600,
+        serial_extra: str = "",
+        daemon_path: Path | None = None,
+    ) -> None:
         self.workdir = workdir
+        self.log_path = log
         self.pty = Pty()
         self.gcs = GroundStation()
         config = workdir / "bench.toml"
         config.write_text(
             "summary_interval = 0\n"
-            f"[serial]\nport = {self.pty.path!r}\nbaud = 921600\n"
+            f"[serial]\nport = {self.pty.path!r}\nbaud = {baud}\n{serial_extra}"
             f"[mavlink]\nendpoints = ['udp:127.0.0.1:{self.gcs.port}']\n"
             f"state_dir = {str(workdir)!r}\n"
         )
+        env = None
+        if daemon_path is not None:
+            env = {**os.environ, "PYTHONPATH": str(daemon_path)}
         self._log = open(log, "wb")  # noqa: SIM115 (closed in close())
         self._started_ns = time.time_ns()
         self.proc = subprocess.Popen(
@@ -189,6 +217,7 @@ class DaemonBench:
             stdout=self._log,
             stderr=subprocess.STDOUT,
             preexec_fn=die_with_parent,
+            env=env,
         )
         self.poller = select.poll()
         self.poller.register(self.gcs.sock, select.POLLIN)
@@ -251,6 +280,7 @@ class DaemonBench:
 
         pid = self.proc.pid
         period_ns = 1e9 / rate
+        switches_before = voluntary_switches(pid)
         cpu_before = cpu_ns(pid)
         start_mono = time.monotonic_ns()
         start_wall = time.time_ns()
@@ -329,6 +359,7 @@ class DaemonBench:
                     drain_deadline = time.monotonic_ns() + int(DRAIN_TIMEOUT * 1e9)
         cpu = cpu_ns(pid) - cpu_before
         wall = time.monotonic_ns() - start_mono
+        switches = voluntary_switches(pid) - switches_before
         latencies = sorted(
             (arrived_ns[i] - written_ns[i]) / 1e6 for i in arrived_ns if written_ns[i]
         )
@@ -347,6 +378,7 @@ class DaemonBench:
             latency_ms_p50=_percentile(latencies, 0.50),
             latency_ms_p99=_percentile(latencies, 0.99),
             latency_ms_max=latencies[-1] if latencies else float("nan"),
+            wakeups_per_frame=switches / count,
         )
 
     def check_with_pymavlink(self) -> tuple[int, int]:
