@@ -3,16 +3,29 @@ asserted: the figures depend on the machine; this checks that they are all there
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import pytest
 from helpers import REPO
 
+from navbridge.bench.adapters import (
+    BITS_PER_BYTE,
+    CP210X_CHUNKS,
+    DEFAULT_BAUD,
+    FTDI_PACKET,
+    MAX_LATENCY_MS,
+    MODES,
+    parse_modes,
+    schedule,
+)
 from navbridge.bench.floor import build_c_relay
 from navbridge.bench.report import FIGURES, OPTIONAL_FIGURES
+from navbridge.bench.stream import FRAME_LENGTH
 
 STEP_FIELDS = (
     "rate_hz",
@@ -77,10 +90,94 @@ def test_quick_benchmark_writes_every_figure(tmp_path: Path) -> None:
     assert all(rate > 0 for rate in with_pages["states_per_s"]), with_pages
     assert all(n > 0 for n in with_pages["messages"]), with_pages
     assert figures["pages_states_per_s_min"] > 0
+    # Every delivery mode ran in the first daemon and woke it; the max_latency daemon ran them
+    # again, or was skipped because the daemon under test does not know the key.
+    assert_adapter_runs(result["adapters"], figures)
     table = (tmp_path / "results.md").read_text()
     assert "| CPU per frame at 200 Hz (the whole daemon) |" in table
     assert "| `--web`, no page open |" in table and "| `--web`, 3 pages open |" in table
+    assert "| `cp210x` |" in table and "| `ftdi1` |" in table
     assert table in proc.stdout  # printed as written
+
+
+def assert_adapter_runs(adapters: dict, figures: dict) -> None:
+    plain = [s for s in adapters["steps"] if not s["max_latency_ms"]]
+    held = [s for s in adapters["steps"] if s["max_latency_ms"]]
+    assert [s["mode"] for s in plain] == list(MODES)
+    for s in adapters["steps"]:
+        assert s["wakeups_per_frame"] > 0, s
+        assert s["sent"] == s["delivered"] + s["lost"] and s["delivered"] > 0, s
+        assert s["baud"] == DEFAULT_BAUD and s["rate_hz"] == 200.0
+        assert all(s[name] is not None for name in STEP_FIELDS if name != "achieved_hz"), s
+        assert s["writer_error_us_max"] is not None and s["writes_per_frame"] >= 1
+    for mode in MODES:
+        for name in ("wakeups_per_frame", "cpu_share", "cpu_ratio", "latency_ms_p99", "lost"):
+            assert figures.get(f"{mode}_{name}") is not None, (mode, name)
+    assert figures["whole_cpu_ratio"] == 1.0
+    if held:
+        assert [s["mode"] for s in held] == list(MODES)
+        assert all(s["max_latency_ms"] == MAX_LATENCY_MS for s in held)
+        assert figures["max_latency_cp210x_cpu_ratio"] is not None
+        assert adapters["max_latency_note"] == ""
+    else:
+        assert "rejects `[serial] max_latency`" in adapters["max_latency_note"]
+
+
+def test_adapter_schedules_deliver_every_byte_once_in_order() -> None:
+    """Each mode's writes cover the frames' bytes once, in order, at the line's timing: a
+    write never comes before its last byte has arrived on the line."""
+    count, rate, size = 50, 200.0, FRAME_LENGTH
+    byte_ns = BITS_PER_BYTE * 1e9 / DEFAULT_BAUD
+
+    def arrived(g: int) -> float:
+        return (g // size) * 1e9 / rate + (g % size + 1) * byte_ns
+
+    for mode in MODES:
+        writes = schedule(mode, count, rate, DEFAULT_BAUD)
+        ends = [end for _, end in writes]
+        assert ends == sorted(set(ends)) and ends[-1] == count * size, mode
+        assert [t for t, _ in writes] == sorted(t for t, _ in writes), mode
+        for at, end in writes:
+            assert at >= arrived(end - 1) - 1e-6, (mode, at, end)
+        if mode.startswith("ftdi"):
+            assert max(_sizes(writes)) <= FTDI_PACKET, mode
+    assert len(schedule("whole", count, rate, DEFAULT_BAUD)) == count
+    assert len(schedule("cp210x", count, rate, DEFAULT_BAUD)) == count * CP210X_CHUNKS
+
+
+def _sizes(writes: list[tuple[float, int]]) -> list[int]:
+    ends = [end for _, end in writes]
+    return [b - a for a, b in zip([0, *ends[:-1]], ends, strict=True)]
+
+
+def test_ftdi_schedule_full_packets_and_the_latency_timer() -> None:
+    """A full 62-byte packet goes when its 62nd byte arrives; a remainder waits for the timer,
+    which restarts at every transfer; no packet holds more than 62 bytes."""
+    byte_ns = BITS_PER_BYTE * 1e9 / DEFAULT_BAUD
+    # One frame: 62 bytes at once, the other 60 one timer after that transfer.
+    for mode, timer_ms in (("ftdi16", 16.0), ("ftdi1", 1.0)):
+        writes = schedule(mode, 1, 200.0, DEFAULT_BAUD)
+        assert _sizes(writes) == [62, 60] if mode == "ftdi16" else max(_sizes(writes)) <= 62
+        if mode == "ftdi16":
+            assert writes[0] == (pytest.approx(62 * byte_ns), 62)
+            assert writes[1] == (pytest.approx(62 * byte_ns + timer_ms * 1e6), FRAME_LENGTH)
+        else:  # the timer (free-running from the start) expires before 62 bytes are in
+            assert writes[0] == (pytest.approx(1e6), int(1e6 // byte_ns))
+    # At 200 Hz with a 16 ms timer, a frame's remainder leaves with the next frame's first
+    # bytes (the packet fills before the timer expires), and the last one with the timer.
+    writes = schedule("ftdi16", 3, 200.0, DEFAULT_BAUD)
+    assert [e for _, e in writes] == [62, 124, 186, 248, 310, 366]
+    assert writes[1][0] == pytest.approx(5e6 + 2 * byte_ns)
+    assert writes[-1][0] == pytest.approx(writes[-2][0] + 16e6)
+
+
+def test_adapter_modes_are_validated() -> None:
+    assert parse_modes("whole, ftdi1") == ["whole", "ftdi1"]
+    assert parse_modes("") == []
+    with pytest.raises(argparse.ArgumentTypeError, match="usb9"):
+        parse_modes("whole,usb9")
+    with pytest.raises(ValueError, match="cannot carry"):
+        schedule("whole", 10, 200.0, 9600)
 
 
 def test_the_readme_table_is_the_benchmark_output() -> None:

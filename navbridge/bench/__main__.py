@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from navbridge.bench import core, daemon, floor, pages, report
+from navbridge.bench import adapters, core, daemon, floor, pages, report
 
 # Up to the rate the pty no longer takes: there the daemon reads as fast as it can.
 DEFAULT_RAMP = (1000.0, 2000.0, 5000.0, 10000.0, 20000.0, 50000.0, 100000.0, 200000.0)
@@ -35,6 +35,21 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--ramp-seconds", type=float, default=2.0, help="at each rate of the ramp")
     p.add_argument("--frames", type=int, default=20000, help="frames for the in-process loops")
     p.add_argument("--repeat", type=int, default=5, help="in-process loops: the best of N")
+    p.add_argument(
+        "--adapters",
+        type=adapters.parse_modes,
+        default=list(adapters.MODES),
+        help=f'delivery modes at --rate, by comma, of {",".join(adapters.MODES)} ("": none)',
+    )
+    p.add_argument(
+        "--baud", type=int, default=adapters.DEFAULT_BAUD, help="the line's, for --adapters"
+    )
+    p.add_argument(
+        "--max-latency",
+        type=float,
+        default=adapters.MAX_LATENCY_MS,
+        help="the --adapters again with [serial] max_latency set to this (ms; 0: not run)",
+    )
     args = p.parse_args(argv)
     args.ramp = [float(r) for r in args.ramp.split(",") if r.strip()]
     args.tight_frames = 2000  # the baseline before and after each ramp step: ~0.1 s each
@@ -79,6 +94,22 @@ def main(argv: list[str] | None = None) -> int:
             flush=True,
         )
         web = pages.run(Path(tmp) / "web", args.rate, args.seconds, args.idle, args.warmup)
+        adapter_result = None
+        if args.adapters:
+            print(
+                f"navbridge bench: {args.rate:g} Hz delivered as USB adapters do "
+                f"({','.join(args.adapters)}) at {args.baud} baud ...",
+                flush=True,
+            )
+            adapter_result = adapters.run(
+                Path(tmp) / "adapters",
+                args.rate,
+                args.seconds,
+                args.adapters,
+                args.baud,
+                args.warmup,
+                args.max_latency,
+            ).as_dict()
         print(f"navbridge bench: the floors (bare relays) at {args.rate:g} Hz ...", flush=True)
         floor_result = floor.measure(args.rate, args.seconds)
         c_relay = floor.build_c_relay(Path(tmp))
@@ -86,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     print("navbridge bench: the core alone and pymavlink ...", flush=True)
     core_result = core.run(args.frames, args.repeat, args.rate)
     load_after = report.load_average()
-    fig = report.figures(measured, core_result, floor_result, floor_c, web)
+    fig = report.figures(measured, core_result, floor_result, floor_c, web, adapter_result)
     reached = any(s.rate_hz >= report.TARGET_LOSSLESS_HZ for s in measured.steps) and (
         measured.max_lossless_hz >= report.TARGET_LOSSLESS_HZ
     )
@@ -103,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
                 "frames": args.frames,
                 "repeat": args.repeat,
                 "quick": args.quick,
+                "adapters": args.adapters,
+                "baud": args.baud,
+                "max_latency_ms": args.max_latency,
             },
             "load_before": load_before,
             "load_after": load_after,
@@ -114,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
             "floor": floor_result.as_dict(),
             "floor_c": None if floor_c is None else floor_c.as_dict(),
             "web": [run.as_dict() for run in web],
+            "adapters": adapter_result,
         }
     )
     json_path, md_path = report.write(result, args.out)

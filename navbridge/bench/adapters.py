@@ -323,7 +323,11 @@ class AdapterResult:
 
 
 def _code(daemon_path: Path | None) -> str:
-    where = daemon_path or Path(__file__).resolve().parents[2]
+    """The other tree whose daemon runs, and its commit; "" for this one (the machine's
+    commit says which)."""
+    if daemon_path is None:
+        return ""
+    where = daemon_path
     try:
         git = ["git", "-C", str(where)]
         commit = subprocess.run(
@@ -459,7 +463,8 @@ def table(result: dict[str, Any]) -> list[str]:
     if result["max_latency_note"]:
         held = f"`max_latency = {result['max_latency_ms']:g}`"
         lines += ["", f"{held}: {result['max_latency_note']}."]
-    lines += ["", f"The daemon's code: {result['daemon_code']}."]
+    if result["daemon_code"]:
+        lines += ["", f"The daemon's code: {result['daemon_code']}."]
     return lines
 
 

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from navbridge.bench import adapters
 from navbridge.bench.core import CoreResult
 from navbridge.bench.daemon import DaemonResult
 from navbridge.bench.floor import FloorResult
@@ -122,7 +123,9 @@ def figures(
     floor: FloorResult,
     floor_c: FloorResult | None,
     web: list[WebRun],
+    adapter_result: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
+    """Every figure of FIGURES, the C floor's, and adapters.figures' for the modes run."""
     main = daemon.steps[0]
     no_page, with_pages = web
     # The fastest step is the one with the most frames a second that the pty took and the
@@ -174,6 +177,7 @@ def figures(
         **_web_figures("web", no_page),
         **_web_figures("pages", with_pages),
         "pages_states_per_s_min": min(with_pages.states_per_s),
+        **(adapters.figures(adapter_result) if adapter_result else {}),
     }
 
 
@@ -285,6 +289,8 @@ def markdown(result: dict[str, Any]) -> str:
             f"{'|' if tight is None else f'{_n(tight)} µs |'}"
         )
     lines += ["", *_web_table(result)]
+    if result.get("adapters"):
+        lines += ["", *adapters.table(result["adapters"])]
     return "\n".join(lines) + "\n"
 
 
