@@ -375,6 +375,7 @@ def run(
         bench = DaemonBench(
             where, where / "daemon.log", baud=baud, serial_extra=extra, daemon_path=daemon_path
         )
+        config = where / "bench.toml"  # DaemonBench's; named without the temporary path
         rejected = False
         try:
             try:
@@ -393,7 +394,7 @@ def run(
         if rejected:
             result.max_latency_note = (
                 f"not run: the daemon under test rejects `[serial] max_latency` (exit "
-                f"{EX_CONFIG}: {_last_log_line(bench.log_path)})"
+                f"{EX_CONFIG}: {_last_log_line(bench.log_path).replace(str(config), 'bench.toml')})"
             )
         elif status != 0:
             raise RuntimeError(f"the daemon exited with {status}; see {bench.log_path}")
