@@ -211,15 +211,13 @@ def step(
     master = bench.pty.master
     pid = bench.proc.pid
 
-    realtime = contextlib.ExitStack()
-    writer_realtime = realtime.enter_context(_realtime())
-    switches_before = voluntary_switches(pid)
-    cpu_before = cpu_ns(pid)
-    start_mono = time.monotonic_ns() + 2_000_000  # a little lead for the first write
-    wall_offset = time.time_ns() - time.monotonic_ns()
-    pos = 0
-    k = 0  # the next frame to complete
-    try:
+    with _realtime() as writer_realtime:
+        switches_before = voluntary_switches(pid)
+        cpu_before = cpu_ns(pid)
+        start_mono = time.monotonic_ns() + 2_000_000  # a little lead for the first write
+        wall_offset = time.time_ns() - time.monotonic_ns()
+        pos = 0
+        k = 0  # the next frame to complete
         for at, end in plan:
             target = start_mono + round(at)
             while (left := target - time.monotonic_ns()) > SPIN_NS:
@@ -251,8 +249,6 @@ def step(
         while len(arrived) < count and time.monotonic() < deadline:
             bench.poller.poll(20)
             _attitudes(list(bench.gcs.receive()), first, count, arrived)
-    finally:
-        realtime.close()
     wall_ns = time.monotonic_ns() - start_mono
     cpu = cpu_ns(pid) - cpu_before
     switches = voluntary_switches(pid) - switches_before

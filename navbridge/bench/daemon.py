@@ -210,6 +210,8 @@ class DaemonBench:
         env = None
         if daemon_path is not None:
             env = {**os.environ, "PYTHONPATH": str(daemon_path)}
+        # ``python -m`` puts its working directory before PYTHONPATH: the other tree's, then.
+        cwd = daemon_path
         self._log = open(log, "wb")  # noqa: SIM115 (closed in close())
         self._started_ns = time.time_ns()
         self.proc = subprocess.Popen(
@@ -218,6 +220,7 @@ class DaemonBench:
             stderr=subprocess.STDOUT,
             preexec_fn=die_with_parent,
             env=env,
+            cwd=cwd,
         )
         self.poller = select.poll()
         self.poller.register(self.gcs.sock, select.POLLIN)
