@@ -114,6 +114,11 @@ class SerialConfig(_Model):
     """A device path (prefer /dev/serial/by-id/...) or a pyserial URL (socket://, rfc2217://)."""
     baud: Baud = FACTORY_BAUD
     reconnect_interval: Annotated[float, Field(gt=0, le=60)] = 1.0
+    low_latency: bool = True
+    """Set low latency on an adapter that has it (an FTDI's 16 ms latency timer to 1 ms)."""
+    max_latency: Annotated[float, Field(ge=0, le=1000)] = 0.0
+    """Milliseconds a complete frame may wait, to be handled with the next ones in one wake-up;
+    0 = each as soon as it is complete (docs/service.md, "Reading the port")."""
 
     @property
     def start_baud(self) -> int:

@@ -155,6 +155,7 @@ class Bridge:
                 on_connected=self._on_connected,
                 reconnect_interval=config.serial.reconnect_interval,
             )
+            self.serial.pace(self.decoder.needed, config.serial)
         else:
             source.on_data = self.on_serial_data
             source.on_tick = self.tick  # on the capture's time line, which the scheduler's

@@ -22,6 +22,11 @@ A device path is locked while it is open (pyserial's ``exclusive``: flock), so a
 navbridge started on the same port waits, saying why, instead of sharing its bytes. A program
 that reads the port without locking it (ModemManager probing, a terminal) still takes bytes: a
 read that then finds nothing is not an unplug (only a hung-up tty is); it is said once.
+
+A device path is read once per frame, not once per piece of it that a USB adapter hands over:
+after a read that leaves a frame begun, the port is not watched until the rest of it can be
+there at the line's rate; ``[serial] max_latency`` reads it at most that often instead
+(:meth:`SerialLink.pace`; docs/service.md, "Reading the port").
 """
 
 from __future__ import annotations
@@ -41,6 +46,9 @@ from collections.abc import Callable
 import serial
 import serial_asyncio_fast
 
+from navbridge.adapters.low_latency import set_low_latency
+from navbridge.config import SerialConfig
+
 log = logging.getLogger("navbridge.serial")
 
 # How much one read may return; a 200 Hz stream of 134-byte frames is ~27 kB/s.
@@ -51,6 +59,13 @@ MAX_PENDING_WRITE = 4096
 MAX_EMPTY_READS = 1000
 # How often drain() looks whether the written bytes have gone.
 _DRAIN_POLL = 0.01
+# The longest frame the unit sends (NAV with the second attitude): a wait for the rest of a
+# frame is never longer than this many bytes take, whatever length a false header claims.
+LONGEST_FRAME = 134
+# Bits on the line per byte: 8N1.
+_BITS_PER_BYTE = 10
+# The event loop's timers wake up to a millisecond late (epoll's timeout is in milliseconds).
+_TIMER_GRAIN = 0.001
 
 
 class _Protocol(asyncio.Protocol):
@@ -161,6 +176,17 @@ class SerialLink:
         self.writes_overflowed = 0  # commands dropped because the device does not read
         self.empty_reads = 0  # reads that found their bytes gone (another reader of the port)
         self._shared_logged = False
+        # How a device path is read (pace()): the bytes the frame begun still needs, if known.
+        self._needed: Callable[[], int] | None = None
+        self.low_latency = False
+        self.max_latency = 0.0  # seconds
+
+    def pace(self, needed: Callable[[], int], settings: SerialConfig) -> None:
+        """Read a device path once per frame: ``needed`` says how many bytes the frame begun
+        still needs (FrameDecoder.needed); ``settings``' low_latency and max_latency (ms)."""
+        self._needed = needed
+        self.low_latency = settings.low_latency
+        self.max_latency = settings.max_latency / 1000
 
     def write(self, data: bytes) -> bool:
         """Queue ``data`` for the device without blocking; False when no device is open."""
@@ -244,21 +270,29 @@ class SerialLink:
         received = self._received
 
         empty_reads = 0  # in a row, of a port that has not hung up
+        needed = self._needed
+        hold = max(self.max_latency - _TIMER_GRAIN, _TIMER_GRAIN) if self.max_latency else 0.0
+        timer: asyncio.TimerHandle | None = None
+        watching = False
 
-        def readable() -> None:
+        def read(polled: bool) -> int | None:
+            """One read, handed on; how many bytes, None when the session is over. ``polled``:
+            the port said it was readable (else a timer's read, which may find nothing)."""
             nonlocal empty_reads
             try:
                 data = os.read(fd, _READ_SIZE)
             except (BlockingIOError, InterruptedError):
-                return
+                return 0
             except OSError as exc:
                 if not lost.done():
                     lost.set_result(f"read failed: {exc}")
-                return
+                return None
             if data:
                 empty_reads = 0
                 received(data)
-                return
+                return len(data)
+            if not polled:
+                return 0  # a timer's read of a port with nothing new
             # pyserial leaves a tty at VMIN=0, where a read that finds nothing returns 0 bytes,
             # not EAGAIN: it does when another reader of the same tty took the bytes the poll
             # announced. A hung-up tty (an unplugged adapter) also reads 0 bytes, but also
@@ -271,7 +305,8 @@ class SerialLink:
                     "device reports readiness to read but returned no data "
                     "(device disconnected or multiple access on port?)"
                 )
-            elif not self._shared_logged:
+                return None
+            if not self._shared_logged:
                 # What takes the bytes from under us is another reader of the same tty: the
                 # frames it gets are lost to the bridge. Said once per connection.
                 self._shared_logged = True
@@ -280,6 +315,49 @@ class SerialLink:
                     "reading this port (ModemManager, gpsd, a terminal?); its frames are lost",
                     self.port,
                 )
+            return 0
+
+        def pull(polled: bool) -> None:
+            """Read, then choose when to read next: at once when the port has more, after the
+            rest of a frame begun has had time to arrive, or after max_latency."""
+            got = read(polled)
+            if got is None:
+                return
+            if hold:
+                # Frames wait up to max_latency and go together; a quiet port (or one with
+                # more waiting than a read takes) is watched again.
+                if 0 < got < _READ_SIZE:
+                    sleep(hold)
+                else:
+                    watch()
+            elif polled and got and needed is not None and (rest := needed()) > 0:
+                # The rest cannot be there sooner than the line carries it: no wake-up until
+                # then. After that wait the port is watched, so a frame that never completes
+                # (a cut cable) does not hold up the next.
+                sleep(min(rest, LONGEST_FRAME) * _BITS_PER_BYTE / self.baud)
+            else:
+                watch()
+
+        def readable() -> None:
+            pull(polled=True)
+
+        def woken() -> None:
+            nonlocal timer
+            timer = None
+            pull(polled=False)
+
+        def watch() -> None:
+            nonlocal watching
+            if not watching:
+                loop.add_reader(fd, readable)
+                watching = True
+
+        def sleep(seconds: float) -> None:
+            nonlocal watching, timer
+            if watching:
+                loop.remove_reader(fd)
+                watching = False
+            timer = loop.call_later(seconds, woken)
 
         fd_writer = _FdWriter(loop, fd, MAX_PENDING_WRITE)
         self._write = fd_writer.write
@@ -291,11 +369,14 @@ class SerialLink:
 
         self._apply_baud = apply_baud
         self._up()
-        loop.add_reader(fd, readable)
+        watch()
         try:
             return await lost
         finally:
-            loop.remove_reader(fd)
+            if watching:
+                loop.remove_reader(fd)
+            if timer is not None:
+                timer.cancel()
             self._down()
             fd_writer.close()
             port.close()
@@ -304,13 +385,18 @@ class SerialLink:
         """The device, locked (flock) so that a second navbridge, or any program that flocks
         its port as pyserial's exclusive mode does, waits instead of sharing the bytes with us."""
         try:
-            return serial.serial_for_url(self.port, baudrate=self.baud, timeout=0, exclusive=True)
+            port = serial.serial_for_url(self.port, baudrate=self.baud, timeout=0, exclusive=True)
         except serial.SerialException as exc:
             if "exclusively lock" in str(exc):
                 raise serial.SerialException(
                     "in use by another program, which holds its lock (another navbridge?)"
                 ) from exc
             raise
+        if self.low_latency:
+            done = set_low_latency(port.fileno(), self.port)
+            if done is not None:
+                log.info("%s: %s", self.port, done)
+        return port
 
     async def _session_asyncio(self) -> str:
         loop = asyncio.get_running_loop()

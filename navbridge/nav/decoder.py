@@ -128,6 +128,16 @@ class FrameDecoder:
         """Bytes received but not yet decoded or skipped (an incomplete frame, or part of one)."""
         return len(self._buf) - self._pos
 
+    def needed(self) -> int:
+        """Bytes still to come before the frame begun in the buffer can complete (then be
+        decoded or rejected); 0 when none is begun or its length is not in yet. The serial
+        port's reader sleeps that long rather than wake for each part (adapters/serial.py)."""
+        have = len(self._buf) - self._pos
+        if have < 3:
+            return 0
+        # After feed() the buffer starts at a header whenever it holds 2 bytes or more.
+        return max(0, self._buf[self._pos + 2] - have)
+
     def feed(self, data: bytes | bytearray | memoryview) -> list[Frame]:
         """Add ``data`` and return the frames it completed, in stream order."""
         stats = self.stats

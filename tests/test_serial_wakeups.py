@@ -1,0 +1,329 @@
+"""Reading the port once per frame (adapters/serial.py, docs/service.md "Reading the port"): the
+real SerialLink on real pseudo-terminals, a frame in pieces as a USB adapter hands it over, a
+frame cut short, ``[serial] max_latency``; the low-latency setting and the two keys' checks.
+
+No timing is asserted beyond generous bounds (a frame arrives "within 1 s"): what is checked is
+that every frame is decoded once, in order, whatever the pieces; the wake-ups saved are measured
+by hand (the figures are in the closing note of the work).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import fcntl
+import logging
+import os
+import time
+from collections.abc import AsyncIterator, Callable
+from pathlib import Path
+
+import pytest
+from helpers import PtyDevice, nav_bytes, navbridge, write_config
+
+from navbridge.adapters.low_latency import TIOCGSERIAL, set_low_latency
+from navbridge.adapters.serial import SerialLink
+from navbridge.config import SerialConfig, load_config
+from navbridge.config_errors import ConfigError
+from navbridge.exits import EX_CONFIG
+from navbridge.nav.decoder import FrameDecoder
+from navbridge.nav.frames import NavFrame
+
+BAUD = 460800
+
+
+class Reader:
+    """A SerialLink on ``device`` paced by its own decoder, as the daemon's is: the counters of
+    the frames it decoded, in order."""
+
+    def __init__(self, device: PtyDevice, max_latency: float = 0.0) -> None:
+        self.decoder = FrameDecoder()
+        self.counters: list[int] = []
+        self.link = SerialLink(device.path, BAUD, on_data=self._data, reconnect_interval=30.0)
+        self.link.pace(self.decoder.needed, SerialConfig(port=device.path, max_latency=max_latency))
+
+    def _data(self, data: bytes) -> None:
+        for frame in self.decoder.feed(data):
+            assert isinstance(frame, NavFrame)
+            self.counters.append(frame.counter)
+
+
+@contextlib.asynccontextmanager
+async def running(reader: Reader) -> AsyncIterator[None]:
+    task = asyncio.create_task(reader.link.run())
+    try:
+        assert await until(lambda: reader.link.connected), "the link never connected"
+        yield
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+
+
+async def until(condition: Callable[[], bool], timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        await asyncio.sleep(0.002)
+    return True
+
+
+def write(device: PtyDevice, data: bytes) -> None:
+    assert device.master is not None
+    assert os.write(device.master, data) == len(data)
+
+
+# -- the decoder's count of what the frame begun still needs ----------------------------------
+
+
+def test_needed_counts_the_rest_of_the_frame_begun() -> None:
+    frame = nav_bytes()
+    for cut in range(len(frame) + 1):
+        decoder = FrameDecoder()
+        decoder.feed(frame[:cut])
+        # Nothing known before the length byte; the rest of the frame after it; 0 once decoded.
+        expected = 0 if cut < 3 or cut == len(frame) else len(frame) - cut
+        assert decoder.needed() == expected, cut
+
+
+def test_needed_after_noise_and_a_false_header() -> None:
+    decoder = FrameDecoder()
+    decoder.feed(b"\x00\x11\x22")
+    assert decoder.needed() == 0
+    decoder.feed(b"\xeb\x90\xff\xd1")  # claims 255 bytes
+    assert decoder.needed() == 255 - 4
+    decoder = FrameDecoder()
+    decoder.feed(b"\x00\xeb")
+    assert decoder.needed() == 0
+
+
+# -- the real link on a pty --------------------------------------------------------------------
+
+
+async def test_a_frame_split_at_every_point_decodes_once(tmp_path: Path) -> None:
+    """Each frame in two writes, cut at every byte boundary in turn, the second after the
+    first has been read (the link then waits out the rest at the line's rate); a third frame of
+    the series comes whole. Every frame decodes once, in order."""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device)
+    try:
+        async with running(reader):
+            length = len(nav_bytes())
+            expected = []
+            for cut in range(1, length):
+                frame = nav_bytes(counter=cut)
+                write(device, frame[:cut])
+                await asyncio.sleep(0.001)
+                write(device, frame[cut:])
+                expected.append(cut)
+                n = len(expected)
+                assert await until(lambda: len(reader.counters) >= n, 1.0), cut  # noqa: B023
+            assert reader.counters == expected
+            assert reader.decoder.stats.bytes_skipped == 0
+    finally:
+        device.unplug()
+
+
+async def test_a_frame_in_many_pieces_decodes_once(tmp_path: Path) -> None:
+    """One byte per write, as a slow adapter might hand a frame over: one frame."""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device)
+    try:
+        async with running(reader):
+            for byte in nav_bytes(counter=7):
+                write(device, bytes([byte]))
+                await asyncio.sleep(0.0002)
+            assert await until(lambda: reader.counters == [7], 1.0)
+    finally:
+        device.unplug()
+
+
+@pytest.mark.parametrize("kept", [3, 4, 60, 121])
+async def test_a_truncated_frame_does_not_hold_up_the_next(tmp_path: Path, kept: int) -> None:
+    """A frame cut short (a cable pulled mid-frame, a unit reset), then a good frame: the good
+    one is decoded, within 1 s, whether it follows at once or after a pause."""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device)
+    try:
+        async with running(reader):
+            write(device, nav_bytes(counter=1)[:kept])
+            write(device, nav_bytes(counter=2))
+            assert await until(lambda: reader.counters == [2], 1.0), reader.counters
+            write(device, nav_bytes(counter=3)[:kept])
+            await asyncio.sleep(0.2)  # the wait for its rest is long over
+            write(device, nav_bytes(counter=4))
+            assert await until(lambda: reader.counters == [2, 4], 1.0), reader.counters
+    finally:
+        device.unplug()
+
+
+async def test_a_false_header_claiming_a_long_frame_does_not_stop_the_reads(
+    tmp_path: Path,
+) -> None:
+    """A false header that claims 255 bytes: the wait for its rest is cut at the longest frame
+    the unit sends, and the reads go on. (The decoder keeps the frames inside the claimed
+    length until it is in, by design: here the third good frame completes it.)"""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device)
+    try:
+        async with running(reader):
+            write(device, b"\xeb\x90\xff\xd1")  # 255 bytes announced, none follow
+            await asyncio.sleep(0.05)
+            for k in (5, 6, 7):
+                write(device, nav_bytes(counter=k))
+                await asyncio.sleep(0.005)
+            assert await until(lambda: reader.counters == [5, 6, 7], 1.0), reader.counters
+    finally:
+        device.unplug()
+
+
+async def test_max_latency_delivers_every_frame_in_order(tmp_path: Path) -> None:
+    """``max_latency = 50``: frames written one by one, some in pieces, all arrive, in order,
+    none lost, and the last within 1 s of being written."""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device, max_latency=50)
+    try:
+        async with running(reader):
+            for k in range(1, 41):
+                frame = nav_bytes(counter=k)
+                if k % 3:
+                    write(device, frame)
+                else:
+                    write(device, frame[:50])
+                    await asyncio.sleep(0.001)
+                    write(device, frame[50:])
+                await asyncio.sleep(0.005)
+            assert await until(lambda: len(reader.counters) >= 40, 1.0), reader.counters
+            assert reader.counters == list(range(1, 41))
+    finally:
+        device.unplug()
+
+
+async def test_max_latency_reads_a_lone_frame(tmp_path: Path) -> None:
+    """A quiet port after a burst: the next frame still comes, within 1 s."""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device, max_latency=20)
+    try:
+        async with running(reader):
+            write(device, nav_bytes(counter=1))
+            assert await until(lambda: reader.counters == [1], 1.0)
+            await asyncio.sleep(0.1)
+            write(device, nav_bytes(counter=2))
+            assert await until(lambda: reader.counters == [1, 2], 1.0)
+    finally:
+        device.unplug()
+
+
+# -- low latency ---------------------------------------------------------------------------------
+
+
+def test_low_latency_leaves_a_pty_alone(tmp_path: Path, caplog) -> None:
+    """A pty has neither setting: nothing is done and nothing said above debug."""
+    device = PtyDevice(tmp_path / "pty")
+    try:
+        assert device.slave is not None
+        with pytest.raises(OSError):
+            fcntl.ioctl(device.slave, TIOCGSERIAL, bytes(72))  # no serial_struct to change
+        with caplog.at_level(logging.DEBUG, "navbridge"):
+            assert set_low_latency(device.slave, device.path) is None
+        assert not [r for r in caplog.records if r.levelno >= logging.INFO]
+    finally:
+        device.unplug()
+
+
+async def test_the_link_on_a_pty_says_nothing_of_low_latency(tmp_path: Path, caplog) -> None:
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device)
+    try:
+        with caplog.at_level(logging.INFO, "navbridge"):
+            async with running(reader):
+                write(device, nav_bytes(counter=1))
+                assert await until(lambda: reader.counters == [1], 1.0)
+        said = [r.getMessage() for r in caplog.records]
+        assert not [m for m in said if "latency" in m], said
+        assert not [r for r in caplog.records if r.levelno >= logging.WARNING], said
+    finally:
+        device.unplug()
+
+
+def fake_ftdi(root: Path, timer: str) -> Path:
+    """A sysfs tree with ftdi_sio's latency_timer for ttyUSB0, and a device path named so.
+    There is no FTDI adapter on the machines the tests run on: a fake sysfs root is the only
+    way to exercise the attribute."""
+    attribute = root / "sys" / "class" / "tty" / "ttyUSB0" / "device" / "latency_timer"
+    attribute.parent.mkdir(parents=True)
+    attribute.write_text(timer)
+    node = root / "dev" / "ttyUSB0"
+    node.parent.mkdir()
+    node.touch()
+    return attribute
+
+
+def test_low_latency_sets_the_latency_timer(tmp_path: Path) -> None:
+    attribute = fake_ftdi(tmp_path, "16\n")
+    device = PtyDevice(tmp_path / "pty")  # the ioctl fails on it: the attribute does the work
+    try:
+        assert device.slave is not None
+        done = set_low_latency(device.slave, str(tmp_path / "dev" / "ttyUSB0"), tmp_path / "sys")
+        assert done == "low latency on (latency timer 16 -> 1 ms)"
+        assert attribute.read_text().strip() == "1"
+    finally:
+        device.unplug()
+
+
+def test_low_latency_already_on_says_nothing(tmp_path: Path) -> None:
+    attribute = fake_ftdi(tmp_path, "1\n")
+    device = PtyDevice(tmp_path / "pty")
+    try:
+        assert device.slave is not None
+        path = str(tmp_path / "dev" / "ttyUSB0")
+        assert set_low_latency(device.slave, path, tmp_path / "sys") is None
+        assert attribute.read_text().strip() == "1"
+    finally:
+        device.unplug()
+
+
+# -- the keys ------------------------------------------------------------------------------------
+
+
+def test_the_keys_default_and_take_their_range(tmp_path: Path) -> None:
+    assert load_config().serial.low_latency is True
+    assert load_config().serial.max_latency == 0
+    config = write_config(tmp_path, "[serial]\nlow_latency = false\nmax_latency = 1000\n")
+    serial = load_config(config).serial
+    assert (serial.low_latency, serial.max_latency) == (False, 1000)
+
+
+@pytest.mark.parametrize(
+    ("line", "key"),
+    [
+        ("max_latency = -1", "serial.max_latency"),
+        ("max_latency = 1001", "serial.max_latency"),
+        ("max_latency = 'soon'", "serial.max_latency"),
+        ("low_latency = 'maybe'", "serial.low_latency"),
+        ("low_latency = 2", "serial.low_latency"),
+    ],
+)
+def test_bad_values_name_the_key(tmp_path: Path, line: str, key: str) -> None:
+    config = write_config(tmp_path, f"[serial]\n{line}\n")
+    with pytest.raises(ConfigError, match=key):
+        load_config(config)
+
+
+def test_a_bad_value_exits_78_with_one_line(tmp_path: Path) -> None:
+    config = write_config(tmp_path, "[serial]\nmax_latency = 5000\n", "bad.toml")
+    result = navbridge("check-config", str(config))
+    assert result.returncode == EX_CONFIG
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert "serial.max_latency: 5000 is not a number at least 0 and at most 1000" in lines[0]
+
+
+def test_the_keys_are_documented() -> None:
+    repo = Path(__file__).resolve().parent.parent
+    example = (repo / "config" / "navbridge.toml").read_text()
+    service = (repo / "docs" / "service.md").read_text()
+    for key in ("low_latency", "max_latency"):
+        assert f"\n{key} = " in example, key
+        assert key in service, key
