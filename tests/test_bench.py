@@ -180,6 +180,19 @@ def test_adapter_modes_are_validated() -> None:
         schedule("whole", 10, 200.0, 9600)
 
 
+@pytest.mark.parametrize("module", ["navbridge.bench", "navbridge.bench.adapters"])
+def test_a_line_too_slow_for_the_rate_is_one_line_not_a_traceback(module: str) -> None:
+    run = subprocess.run(
+        [sys.executable, "-m", module, "--baud", "115200", "--rate", "200"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert run.returncode == 2
+    assert "Traceback" not in run.stderr
+    assert "115200 baud cannot carry 122-byte frames at 200 Hz (at most 94)" in run.stderr
+
+
 def test_the_readme_table_is_the_benchmark_output() -> None:
     """The README's performance table is bench/results.md as the benchmark wrote it."""
     results = (REPO / "bench" / "results.md").read_text()

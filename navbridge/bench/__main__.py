@@ -51,6 +51,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="the --adapters again with [serial] max_latency set to this (ms; 0: not run)",
     )
     args = p.parse_args(argv)
+    if args.adapters and (problem := adapters.line_problem(args.rate, args.baud)) is not None:
+        p.error(f"--baud {args.baud} with --rate {args.rate:g}: {problem}")
     args.ramp = [float(r) for r in args.ramp.split(",") if r.strip()]
     args.tight_frames = 2000  # the baseline before and after each ramp step: ~0.1 s each
     args.idle = 2.0

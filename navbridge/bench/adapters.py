@@ -66,6 +66,16 @@ Write = tuple[float, int]
 # -- the schedules ----------------------------------------------------------------------------
 
 
+def line_problem(rate: float, baud: int, size: int = FRAME_LENGTH) -> str | None:
+    """Why a line at ``baud`` cannot carry ``size``-byte frames at ``rate`` Hz; None if it can."""
+    if baud <= 0 or rate <= 0:
+        return "the baud and the rate must be positive"
+    if size * BITS_PER_BYTE * rate > baud:
+        most = baud / (size * BITS_PER_BYTE)
+        return f"{baud} baud cannot carry {size}-byte frames at {rate:g} Hz (at most {most:.0f})"
+    return None
+
+
 def schedule(
     mode: str, count: int, rate: float, baud: int, size: int = FRAME_LENGTH
 ) -> list[Write]:
@@ -73,8 +83,8 @@ def schedule(
     line at ``baud``, as ``mode``'s adapter delivers them; offsets cover every byte once."""
     byte_ns = BITS_PER_BYTE * 1e9 / baud
     period_ns = 1e9 / rate
-    if size * byte_ns > period_ns:
-        raise ValueError(f"{baud} baud cannot carry {size}-byte frames at {rate:g} Hz")
+    if (problem := line_problem(rate, baud, size)) is not None:
+        raise ValueError(problem)
     if mode == "whole":
         return [(k * period_ns + size * byte_ns, (k + 1) * size) for k in range(count)]
     if mode == "cp210x":
@@ -496,6 +506,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--quick", action="store_true", help="short steps: checks, not figures")
     args = p.parse_args(argv)
+    if (problem := line_problem(args.rate, args.baud)) is not None:
+        p.error(f"--baud {args.baud} with --rate {args.rate:g}: {problem}")
     seconds, warmup = (0.5, 0.2) if args.quick else (args.seconds, 1.0)
     with tempfile.TemporaryDirectory(prefix="navbridge-adapters-") as tmp:
         result = run(
