@@ -66,6 +66,10 @@ LONGEST_FRAME = 134
 _BITS_PER_BYTE = 10
 # The event loop's timers wake up to a millisecond late (epoll's timeout is in milliseconds).
 _TIMER_GRAIN = 0.001
+# Waits for the rest of a frame that found it short, in a row, before reading as the port
+# announces bytes instead; and reads that end a frame before waiting again.
+SHORT_WAITS = 3
+RETRY_WAIT_AFTER = 200
 
 
 class _Protocol(asyncio.Protocol):
@@ -274,6 +278,12 @@ class SerialLink:
         hold = max(self.max_latency - _TIMER_GRAIN, _TIMER_GRAIN) if self.max_latency else 0.0
         timer: asyncio.TimerHandle | None = None
         watching = False
+        # Frames until the wait for the rest of one is tried again, after waits that found
+        # the frame still short, SHORT_WAITS in a row: an adapter that holds bytes back (an
+        # FTDI's latency timer) makes every such wait one wake-up more, not fewer. 0: the
+        # waits pay, go on (one late now and then is the line's, not the adapter's).
+        untried = 0
+        short = 0
 
         def read(polled: bool) -> int | None:
             """One read, handed on; how many bytes, None when the session is over. ``polled``:
@@ -320,6 +330,7 @@ class SerialLink:
         def pull(polled: bool) -> None:
             """Read, then choose when to read next: at once when the port has more, after the
             rest of a frame begun has had time to arrive, or after max_latency."""
+            nonlocal untried, short
             got = read(polled)
             if got is None:
                 return
@@ -330,13 +341,21 @@ class SerialLink:
                     sleep(hold)
                 else:
                     watch()
-            elif polled and got and needed is not None and (rest := needed()) > 0:
+                return
+            rest = needed() if needed is not None else 0
+            if not polled:  # the end of a wait: did the rest of the frame come?
+                short = short + 1 if rest > 0 else 0
+                if short >= SHORT_WAITS:
+                    untried, short = RETRY_WAIT_AFTER, 0  # the adapter holds it back
+            if polled and rest > 0 and untried == 0:
                 # The rest cannot be there sooner than the line carries it: no wake-up until
                 # then. After that wait the port is watched, so a frame that never completes
                 # (a cut cable) does not hold up the next.
                 sleep(min(rest, LONGEST_FRAME) * _BITS_PER_BYTE / self.baud)
-            else:
-                watch()
+                return
+            if polled and untried and rest == 0 and got:
+                untried -= 1  # a frame done without the wait
+            watch()
 
         def readable() -> None:
             pull(polled=True)
