@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -26,6 +26,7 @@ COMMAND_IDS: dict[str, int] = {
     "accept": mavlink.MAV_CMD_DO_ACCEPT_MAG_CAL,  # 42425
     "cancel": mavlink.MAV_CMD_DO_CANCEL_MAG_CAL,  # 42426
 }
+ACTION_OF: dict[int, str] = {command: action for action, command in COMMAND_IDS.items()}
 
 
 class CommandError(ValueError):
@@ -77,6 +78,12 @@ def parse_magcal_command(payload: bytes) -> MagCalRequest:
         return _request(MagCalCommandPayload(action=data.strip().lower()))  # type: ignore[arg-type]
     if not isinstance(data, dict):
         raise CommandError("not start, cancel, accept or a JSON object")
+    return magcal_request(data)
+
+
+def magcal_request(data: dict[str, Any]) -> MagCalRequest:
+    """The MAG_CAL command a JSON object asks for (cmd/magcal's, the web console's body);
+    CommandError when it is not one."""
     if isinstance(data.get("action"), str):
         data["action"] = data["action"].strip().lower()
     try:

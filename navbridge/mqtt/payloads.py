@@ -25,9 +25,10 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from navbridge import __version__
-from navbridge.core.state import Snapshot
+from navbridge.core.state import CalibrationCommand, Snapshot
 from navbridge.mavlink.dialect import mavlink
 from navbridge.mavlink.gpstime import GpsTime
+from navbridge.mqtt.commands import ACTION_OF
 from navbridge.nav.frames import (
     NAV_FRAME_ID,
     NAV_LAYOUT,
@@ -465,6 +466,15 @@ def command_result(action: str, result: int, source: str, unix_now: float) -> di
         "source": source,
         "time": iso_utc(unix_now),
     }
+
+
+def last_command(command: CalibrationCommand, unix_now: float) -> dict[str, Any] | None:
+    """The magcal payload's ``last_command`` for a MAG_CAL command and its answer; None for
+    any other command."""
+    action = ACTION_OF.get(command.command)
+    if action is None:
+        return None
+    return command_result(action, command.result, command.source, unix_now)
 
 
 def magcal_payload(

@@ -31,9 +31,9 @@ from navbridge.core.state import CalibrationChanged, MqttCounts, StateSource
 from navbridge.mavlink.gpstime import nav_gps_time
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.request_limit import RequestLimiter
-from navbridge.mqtt.commands import COMMAND_IDS, CommandError, parse_magcal_command
+from navbridge.mqtt.commands import CommandError, parse_magcal_command
 from navbridge.mqtt.payloads import (
-    command_result,
+    last_command,
     magcal_payload,
     mav_result_name,
     nav_payload,
@@ -51,7 +51,6 @@ log = logging.getLogger("navbridge.mqtt")
 # A MAG_CAL command from outside MAVLink (command, params, source) -> MAV_RESULT, its output
 # applied by the daemon.
 Calibrate = Callable[[int, list[float], str], int]
-_ACTION_OF = {command: action for action, command in COMMAND_IDS.items()}
 _SHOWN_PAYLOAD = 60  # characters of a rejected command shown in the log
 # A dashboard's start, cancel and accept, a script's retries: a handful at a time. MQTT does not
 # say who published, so there is one bucket for the topic.
@@ -179,11 +178,10 @@ class MqttService:
         the next status."""
         if not isinstance(event, CalibrationChanged):
             return
-        cmd = event.command
-        if cmd is not None and cmd.command in _ACTION_OF:
-            self._last_command = command_result(
-                _ACTION_OF[cmd.command], cmd.result, cmd.source, self.wall_clock()
-            )
+        if event.command is not None and (
+            answered := last_command(event.command, self.wall_clock())
+        ):
+            self._last_command = answered
         self._schedule_magcal()
 
     def _schedule_magcal(self) -> None:

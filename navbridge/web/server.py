@@ -29,8 +29,8 @@ from navbridge.capture.recording import CannotRecord, Recorded, Recording
 from navbridge.config import WEB_DEFAULT_HOST, WebConfig
 from navbridge.config_errors import ConfigError
 from navbridge.core.state import CalibrationChanged, Snapshot
-from navbridge.mqtt.commands import COMMAND_IDS, CommandError, parse_magcal_command
-from navbridge.mqtt.payloads import command_result, mav_result_name, versions
+from navbridge.mqtt.commands import ACTION_OF, CommandError, magcal_request
+from navbridge.mqtt.payloads import last_command, mav_result_name, versions
 from navbridge.nav.frames import NavFrame
 from navbridge.web import views
 from navbridge.web.auth import SESSION_COOKIE, SESSION_LIFETIME, Auth, is_loopback, origin_matches
@@ -42,7 +42,6 @@ STATIC = Path(__file__).parent / "static"
 QUEUE = 16  # messages waiting for one page: over a second of states at 10 Hz
 LOG_LINES = 50  # kept for "the last log lines"
 HEARTBEAT = 10.0  # s: a page that answers no ping for this long is closed
-_ACTION_OF = {command: action for action, command in COMMAND_IDS.items()}
 _MAX_BODY = 4096  # bytes of a command's JSON
 
 
@@ -167,11 +166,9 @@ class WebConsole:
         """The core's events, to every page at once; never raises into the Bridge."""
         try:
             if isinstance(event, CalibrationChanged) and event.command is not None:
-                cmd = event.command
-                if cmd.command in _ACTION_OF:
-                    self._last_command = command_result(
-                        _ACTION_OF[cmd.command], cmd.result, cmd.source, self.wall_clock()
-                    )
+                answered = last_command(event.command, self.wall_clock())
+                if answered is not None:
+                    self._last_command = answered
             if self.pages:
                 self._offer(json.dumps(_event_message(event), allow_nan=False))
         except Exception as exc:
@@ -311,8 +308,8 @@ class WebConsole:
         return web.json_response(state, dumps=_dumps)
 
     async def _ws(self, request: web.Request) -> web.StreamResponse:
-        if not origin_matches(request.headers.get("Origin"), request.host):
-            return _error(403, "the page's origin is not this console's")
+        if (foreign := _foreign(request)) is not None:
+            return foreign
         if len(self.pages) >= self.config.max_clients:
             return _error(503, f"{self.config.max_clients} pages are open already (max_clients)")
         ws = web.WebSocketResponse(heartbeat=HEARTBEAT, max_msg_size=_MAX_BODY)
@@ -340,8 +337,8 @@ class WebConsole:
     # -- commands -------------------------------------------------------------------------------
 
     async def _login(self, request: web.Request) -> web.Response:
-        if not origin_matches(request.headers.get("Origin"), request.host):
-            return _error(403, "the page's origin is not this console's")
+        if (foreign := _foreign(request)) is not None:
+            return foreign
         if not self.auth.required:
             return _error(400, "no password is set (web.password_file)")
         body = await _json(request)
@@ -369,8 +366,8 @@ class WebConsole:
         return response
 
     async def _logout(self, request: web.Request) -> web.Response:
-        if not origin_matches(request.headers.get("Origin"), request.host):
-            return _error(403, "the page's origin is not this console's")
+        if (foreign := _foreign(request)) is not None:
+            return foreign
         self.auth.logout(request.cookies.get(SESSION_COOKIE))
         response = web.Response(status=204)
         response.del_cookie(SESSION_COOKIE, path="/")
@@ -382,8 +379,8 @@ class WebConsole:
         """``handler`` of a command's JSON body, behind the checks every command passes."""
 
         async def checked(request: web.Request) -> web.Response:
-            if not origin_matches(request.headers.get("Origin"), request.host):
-                return _error(403, "the page's origin is not this console's")
+            if (foreign := _foreign(request)) is not None:
+                return foreign
             if self.read_only:
                 return _error(
                     403,
@@ -401,7 +398,7 @@ class WebConsole:
 
     async def _calibration(self, body: dict[str, Any]) -> web.Response:
         try:
-            request = parse_magcal_command(json.dumps(body).encode())
+            request = magcal_request(body)
         except CommandError as exc:
             return _error(400, str(exc))
         result = self.bridge.calibrate(request.command, list(request.params), "web")
@@ -500,6 +497,13 @@ def _dumps(value: Any) -> str:
     return json.dumps(value, allow_nan=False)
 
 
+def _foreign(request: web.Request) -> web.Response | None:
+    """The 403 for a request whose Origin is not this console's (every command and WebSocket)."""
+    if origin_matches(request.headers.get("Origin"), request.host):
+        return None
+    return _error(403, "the page's origin is not this console's")
+
+
 def _error(status: int, message: str) -> web.Response:
     return web.json_response({"error": message}, status=status)
 
@@ -520,7 +524,7 @@ def _event_message(event: object) -> dict[str, Any]:
             fields[name] = value
         elif name == "command" and value is not None:  # CalibrationChanged's CalibrationCommand
             fields[name] = {
-                "action": _ACTION_OF.get(value.command),
+                "action": ACTION_OF.get(value.command),
                 "result": mav_result_name(value.result),
                 "source": value.source,
             }
