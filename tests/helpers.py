@@ -7,6 +7,7 @@ listening on a real UDP socket.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import dataclasses
 import http.client
@@ -20,7 +21,7 @@ import termios
 import threading
 import time
 import tty
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import AsyncIterator, Callable, Iterable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,7 @@ from prometheus_client.parser import text_string_to_metric_families
 from pymavlink import mavutil
 from uart import misread
 
+from navbridge.adapters.serial import SerialLink
 from navbridge.bench.children import die_with_parent
 from navbridge.config import Config, DeviceConfig, MavlinkConfig, RatesConfig, core_settings
 from navbridge.core.commands import CommandHandler
@@ -568,3 +570,31 @@ TAIL_SITTER = dict(
     pitch2=VERTICAL[1],
     yaw2=VERTICAL[2],
 )
+
+
+# -- a SerialLink in the test's own event loop ---------------------------------------------
+
+
+@contextlib.asynccontextmanager
+async def running(link: SerialLink, connected: bool = True) -> AsyncIterator[asyncio.Task[None]]:
+    """``link.run()`` as a task for the block; entered once the link is up, unless told not to
+    wait (``connected=False``); cancelled at its end."""
+    task = asyncio.create_task(link.run())
+    try:
+        if connected:
+            assert await until(lambda: link.connected), "the link never connected"
+        yield task
+    finally:
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await task
+
+
+async def until(condition: Callable[[], bool], timeout: float = 5.0) -> bool:
+    """Whether ``condition`` came true within ``timeout`` s, the loop running meanwhile."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        await asyncio.sleep(0.005)
+    return True

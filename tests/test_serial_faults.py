@@ -18,7 +18,6 @@ import os
 import termios
 import threading
 import time
-from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 
 import pytest
@@ -28,6 +27,8 @@ from helpers import (
     drain,
     isclose,
     nav_bytes,
+    running,
+    until,
     until_flowing,
     wait_for,
     write_config,
@@ -227,31 +228,6 @@ def test_a_device_that_does_not_read_never_stalls_the_frames(start_daemon, devic
             time.sleep(0.05)
     assert device.received.startswith(b"\xeb\x90\x07\xcc\x01\x4f\x02")  # the start came first
     assert device.received.count(b"\xeb\x90\x07\xcc\x04") >= 4  # then the queued polls
-
-
-@contextlib.asynccontextmanager
-async def running(link: SerialLink, connected: bool = True) -> AsyncIterator[asyncio.Task[None]]:
-    """``link.run()`` as a task for the block; entered once the link is up, unless told not to
-    wait (``connected=False``); cancelled at its end."""
-    task = asyncio.create_task(link.run())
-    try:
-        if connected:
-            assert await until(lambda: link.connected), "the link never connected"
-        yield task
-    finally:
-        task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await task
-
-
-async def until(condition: Callable[[], bool], timeout: float = 5.0) -> bool:
-    """Whether ``condition`` came true within ``timeout`` s, the loop running meanwhile."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        await asyncio.sleep(0.01)
-    return True
 
 
 async def test_writes_to_a_device_that_never_reads_are_bounded(tmp_path: Path) -> None:

@@ -10,16 +10,13 @@ by hand (the figures are in the closing note of the work).
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import fcntl
 import logging
 import os
-import time
-from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 
 import pytest
-from helpers import PtyDevice, nav_bytes, navbridge, write_config
+from helpers import PtyDevice, nav_bytes, navbridge, running, until, write_config
 
 from navbridge.adapters.low_latency import TIOCGSERIAL, set_low_latency
 from navbridge.adapters.serial import SerialLink
@@ -46,27 +43,6 @@ class Reader:
         for frame in self.decoder.feed(data):
             assert isinstance(frame, NavFrame)
             self.counters.append(frame.counter)
-
-
-@contextlib.asynccontextmanager
-async def running(reader: Reader) -> AsyncIterator[None]:
-    task = asyncio.create_task(reader.link.run())
-    try:
-        assert await until(lambda: reader.link.connected), "the link never connected"
-        yield
-    finally:
-        task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await task
-
-
-async def until(condition: Callable[[], bool], timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        await asyncio.sleep(0.002)
-    return True
 
 
 def write(device: PtyDevice, data: bytes) -> None:
@@ -108,7 +84,7 @@ async def test_a_frame_split_at_every_point_decodes_once(tmp_path: Path) -> None
     device = PtyDevice(tmp_path / "pty")
     reader = Reader(device)
     try:
-        async with running(reader):
+        async with running(reader.link):
             length = len(nav_bytes())
             expected = []
             for cut in range(1, length):
@@ -130,7 +106,7 @@ async def test_a_frame_in_many_pieces_decodes_once(tmp_path: Path) -> None:
     device = PtyDevice(tmp_path / "pty")
     reader = Reader(device)
     try:
-        async with running(reader):
+        async with running(reader.link):
             for byte in nav_bytes(counter=7):
                 write(device, bytes([byte]))
                 await asyncio.sleep(0.0002)
@@ -146,7 +122,7 @@ async def test_a_truncated_frame_does_not_hold_up_the_next(tmp_path: Path, kept:
     device = PtyDevice(tmp_path / "pty")
     reader = Reader(device)
     try:
-        async with running(reader):
+        async with running(reader.link):
             write(device, nav_bytes(counter=1)[:kept])
             write(device, nav_bytes(counter=2))
             assert await until(lambda: reader.counters == [2], 1.0), reader.counters
@@ -167,7 +143,7 @@ async def test_a_false_header_claiming_a_long_frame_does_not_stop_the_reads(
     device = PtyDevice(tmp_path / "pty")
     reader = Reader(device)
     try:
-        async with running(reader):
+        async with running(reader.link):
             write(device, b"\xeb\x90\xff\xd1")  # 255 bytes announced, none follow
             await asyncio.sleep(0.05)
             for k in (5, 6, 7):
@@ -184,7 +160,7 @@ async def test_max_latency_delivers_every_frame_in_order(tmp_path: Path) -> None
     device = PtyDevice(tmp_path / "pty")
     reader = Reader(device, max_latency=50)
     try:
-        async with running(reader):
+        async with running(reader.link):
             for k in range(1, 41):
                 frame = nav_bytes(counter=k)
                 if k % 3:
@@ -205,7 +181,7 @@ async def test_max_latency_reads_a_lone_frame(tmp_path: Path) -> None:
     device = PtyDevice(tmp_path / "pty")
     reader = Reader(device, max_latency=20)
     try:
-        async with running(reader):
+        async with running(reader.link):
             write(device, nav_bytes(counter=1))
             assert await until(lambda: reader.counters == [1], 1.0)
             await asyncio.sleep(0.1)
@@ -237,7 +213,7 @@ async def test_the_link_on_a_pty_says_nothing_of_low_latency(tmp_path: Path, cap
     reader = Reader(device)
     try:
         with caplog.at_level(logging.INFO, "navbridge"):
-            async with running(reader):
+            async with running(reader.link):
                 write(device, nav_bytes(counter=1))
                 assert await until(lambda: reader.counters == [1], 1.0)
         said = [r.getMessage() for r in caplog.records]
