@@ -60,15 +60,22 @@ def start_daemon(tmp_path: Path) -> Iterator[Callable[..., Daemon]]:
 
 
 @pytest.fixture
-def broker(tmp_path: Path) -> Iterator[Broker]:
-    """A real mosquitto broker, running; the test is skipped where mosquitto is not installed."""
+def absent_broker(tmp_path: Path) -> Iterator[Broker]:
+    """A real mosquitto broker, not running yet: ``start()`` it when the test wants it; the
+    test is skipped where mosquitto is not installed."""
     binary = mosquitto_binary()
     if binary is None:
         pytest.skip("mosquitto is not installed (apt-get install mosquitto): no broker to test")
     b = Broker(binary, tmp_path)
-    b.start()
     yield b
     b.stop()
+
+
+@pytest.fixture
+def broker(absent_broker: Broker) -> Broker:
+    """A real mosquitto broker, running."""
+    absent_broker.start()
+    return absent_broker
 
 
 @pytest_asyncio.fixture(scope="session", loop_scope="session")

@@ -12,13 +12,13 @@ import json
 import math
 import signal
 import time
-from collections.abc import AsyncIterator, Iterator
+from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from helpers import Daemon, PtyDevice, nav_bytes, nav_frame, wait_for, write_config
-from mqtt_broker import Broker, Received, Subscriber, free_port, mosquitto_binary
+from mqtt_broker import Received, Subscriber, free_port
 
 from navbridge.config import ConfigError, MqttConfig, load_config
 from navbridge.mavlink.gpstime import frame_gps_time
@@ -43,17 +43,6 @@ CANCEL_FRAME = bytes.fromhex("EB 90 07 CC 02 50 02")
 
 # ---------------------------------------------------------------------------------------------
 # Fixtures and helpers
-
-
-@pytest.fixture
-def absent_broker(tmp_path: Path) -> Iterator[Broker]:
-    """A broker that is not running yet: ``start()`` it when the test wants it."""
-    binary = mosquitto_binary()
-    if binary is None:
-        pytest.skip("mosquitto is not installed (apt-get install mosquitto): no broker to test")
-    b = Broker(binary, tmp_path)
-    yield b
-    b.stop()
 
 
 @pytest.fixture

@@ -384,6 +384,19 @@ async def test_a_rate_set_on_the_page_is_the_parameter_a_ground_station_reads(co
 # -- safety: daemons of their own --------------------------------------------------------------
 
 
+def own_console(
+    start_daemon: Any, tmp_path: Path, web: str, listen: str, reach: str = "127.0.0.1"
+) -> Daemon:
+    """A daemon of the test's own on the simulator, ``web`` the lines of its [web] section,
+    its console on ``listen`` (--web); returned once it answers HTTP on ``reach``."""
+    config = write_config(tmp_path, f"[web]\n{web}")
+    daemon = start_daemon(
+        "run", "--config", str(config), "--simulate", "--out", "udp:127.0.0.1:9", "--web", listen
+    )
+    wait_for_http(reach, int(listen.rsplit(":", 1)[-1]), daemon)
+    return daemon
+
+
 def non_loopback_address() -> str:
     """An address of this machine beyond loopback, or 0.0.0.0 (every address) when none."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -397,19 +410,10 @@ def non_loopback_address() -> str:
 
 async def test_beyond_loopback_without_a_password_is_read_only(start_daemon, tmp_path: Path):
     host, port = non_loopback_address(), free_tcp_port()
-    config = write_config(tmp_path, f"[web]\nrecordings = '{tmp_path}/recordings'\n")
-    daemon = start_daemon(
-        "run",
-        "--config",
-        str(config),
-        "--simulate",
-        "--out",
-        "udp:127.0.0.1:9",
-        "--web",
-        f"{host}:{port}",
-    )
     reach = "127.0.0.1" if host == "0.0.0.0" else host
-    wait_for_http(reach, port, daemon)
+    daemon = own_console(
+        start_daemon, tmp_path, f"recordings = '{tmp_path}/recordings'\n", f"{host}:{port}", reach
+    )
     url = f"http://{reach}:{port}"
     origin = {"Origin": url}
     async with aiohttp.ClientSession() as session:
@@ -434,21 +438,8 @@ async def test_beyond_loopback_without_a_password_is_read_only(start_daemon, tmp
 async def test_with_a_password_commands_need_a_session_cookie(start_daemon, tmp_path: Path):
     (tmp_path / "password").write_text("correct horse\n")
     port = free_tcp_port()
-    config = write_config(
-        tmp_path,
-        f"[web]\npassword_file = '{tmp_path}/password'\nrecordings = '{tmp_path}/rec'\n",
-    )
-    daemon = start_daemon(
-        "run",
-        "--config",
-        str(config),
-        "--simulate",
-        "--out",
-        "udp:127.0.0.1:9",
-        "--web",
-        str(port),  # a port alone: loopback
-    )
-    wait_for_http("127.0.0.1", port, daemon)
+    web = f"password_file = '{tmp_path}/password'\nrecordings = '{tmp_path}/rec'\n"
+    daemon = own_console(start_daemon, tmp_path, web, str(port))  # a port alone: loopback
     url = f"http://127.0.0.1:{port}"
     origin = {"Origin": url}
     # unsafe: the jar keeps cookies of an IP address (127.0.0.1), as a browser does.
