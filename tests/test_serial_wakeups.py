@@ -13,6 +13,7 @@ import asyncio
 import fcntl
 import logging
 import os
+import select
 from pathlib import Path
 
 import pytest
@@ -77,6 +78,16 @@ def test_needed_after_noise_and_a_false_header() -> None:
 # -- the real link on a pty --------------------------------------------------------------------
 
 
+@pytest.fixture(params=["epoll", "loop"])
+def port_watch(request, monkeypatch) -> str:
+    """The port watched through its own epoll (Linux), and through the loop's add_reader and
+    remove_reader, as where there is no epoll (macOS): the link reads the same either way."""
+    if request.param == "loop":
+        monkeypatch.delattr(select, "epoll")
+    return request.param
+
+
+@pytest.mark.usefixtures("port_watch")
 async def test_a_frame_split_at_every_point_decodes_once(tmp_path: Path) -> None:
     """Each frame in two writes, cut at every byte boundary in turn, the second after the
     first has been read (the link then waits out the rest at the line's rate); a third frame of
@@ -115,6 +126,7 @@ async def test_a_frame_in_many_pieces_decodes_once(tmp_path: Path) -> None:
         device.unplug()
 
 
+@pytest.mark.usefixtures("port_watch")
 @pytest.mark.parametrize("kept", [3, 4, 60, 121])
 async def test_a_truncated_frame_does_not_hold_up_the_next(tmp_path: Path, kept: int) -> None:
     """A frame cut short (a cable pulled mid-frame, a unit reset), then a good frame: the good

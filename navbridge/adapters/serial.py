@@ -151,6 +151,55 @@ class _FdWriter:
             self._buf.clear()
 
 
+class _PortWatch:
+    """The loop's watch of a device's descriptor, turned on and off once or twice a frame.
+
+    On Linux through an epoll of the port's own, given to the loop once: turning the watch off
+    and on is then one epoll_ctl each, where the loop's remove_reader and add_reader cost about
+    100 µs a frame more on the benchmark's machine (docs/performance.md, "Reading the port").
+    A watch that is off still tells a hang-up (epoll always reports EPOLLHUP and EPOLLERR).
+    Elsewhere (kqueue) it is the loop's add_reader and remove_reader.
+    """
+
+    def __init__(
+        self, loop: asyncio.AbstractEventLoop, fd: int, readable: Callable[[], None]
+    ) -> None:
+        self._loop = loop
+        self._fd = fd
+        self._readable = readable
+        self._epoll = select.epoll() if hasattr(select, "epoll") else None
+        if self._epoll is not None:
+            self._epoll.register(fd, 0)
+            loop.add_reader(self._epoll.fileno(), readable)
+        self._on = False
+
+    def on(self) -> None:
+        if self._on:
+            return
+        if self._epoll is not None:
+            self._epoll.modify(self._fd, select.EPOLLIN)
+        else:
+            self._loop.add_reader(self._fd, self._readable)
+        self._on = True
+
+    def off(self) -> None:
+        if not self._on:
+            return
+        if self._epoll is not None:
+            self._epoll.modify(self._fd, 0)
+        else:
+            self._loop.remove_reader(self._fd)
+        self._on = False
+
+    def close(self) -> None:
+        if self._epoll is not None:
+            self._loop.remove_reader(self._epoll.fileno())
+            self._epoll.close()
+        elif self._on:
+            self._loop.remove_reader(self._fd)
+        self._on = False
+
+
 class SerialLink:
     """The connection to the device, kept open for as long as ``run()`` runs."""
 
@@ -277,7 +326,6 @@ class SerialLink:
         needed = self._needed
         hold = max(self.max_latency - _TIMER_GRAIN, _TIMER_GRAIN) if self.max_latency else 0.0
         timer: asyncio.TimerHandle | None = None
-        watching = False
         # Frames until the wait for the rest of one is tried again, after waits that found
         # the frame still short, SHORT_WAITS in a row: an adapter that holds bytes back (an
         # FTDI's latency timer) makes every such wait one wake-up more, not fewer. 0: the
@@ -365,17 +413,14 @@ class SerialLink:
             timer = None
             pull(polled=False)
 
-        def watch() -> None:
-            nonlocal watching
-            if not watching:
-                loop.add_reader(fd, readable)
-                watching = True
+        port_watch = _PortWatch(loop, fd, readable)
+        watch = port_watch.on
 
         def sleep(seconds: float) -> None:
-            nonlocal watching, timer
-            if watching:
-                loop.remove_reader(fd)
-                watching = False
+            nonlocal timer
+            port_watch.off()
+            if timer is not None:  # a hang-up is told even while not watched
+                timer.cancel()
             timer = loop.call_later(seconds, woken)
 
         fd_writer = _FdWriter(loop, fd, MAX_PENDING_WRITE)
@@ -392,8 +437,7 @@ class SerialLink:
         try:
             return await lost
         finally:
-            if watching:
-                loop.remove_reader(fd)
+            port_watch.close()
             if timer is not None:
                 timer.cancel()
             self._down()
