@@ -104,7 +104,11 @@ def assert_adapter_runs(adapters: dict, figures: dict) -> None:
     plain = [s for s in adapters["steps"] if not s["max_latency_ms"]]
     held = [s for s in adapters["steps"] if s["max_latency_ms"]]
     assert [s["mode"] for s in plain] == list(MODES)
+    # Each mode's figures are its rounds' together (the modes taken in turn).
+    per_round = round(adapters["rate_hz"] * adapters["seconds"] / adapters["rounds"])
+    assert adapters["rounds"] == 2
     for s in adapters["steps"]:
+        assert s["sent"] == 2 * per_round, s
         assert s["wakeups_per_frame"] > 0, s
         assert s["sent"] == s["delivered"] + s["lost"] and s["delivered"] > 0, s
         assert s["baud"] == DEFAULT_BAUD and s["rate_hz"] == 200.0

@@ -61,6 +61,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         args.seconds, args.ramp, args.ramp_seconds = 0.5, [1000.0], 0.3
         args.frames, args.repeat, args.idle, args.warmup = 400, 1, 0.2, 0.2
         args.tight_frames = 200
+    args.rounds = 2 if args.quick else adapters.ROUNDS  # two: the stretches still add up
     return args
 
 
@@ -111,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.baud,
                 args.warmup,
                 args.max_latency,
+                rounds=args.rounds,
             ).as_dict()
         print(f"navbridge bench: the floors (bare relays) at {args.rate:g} Hz ...", flush=True)
         floor_result = floor.measure(args.rate, args.seconds)

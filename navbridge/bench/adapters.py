@@ -57,6 +57,7 @@ LATE_NS = 100_000  # a write called this late or later counts as late
 WRITER_PRIORITY = 10  # SCHED_FIFO's, of 1..99: above every normal task, below the kernel's
 EX_CONFIG = 78  # the daemon's exit status for a configuration it rejects
 MAX_LATENCY_MS = 20.0
+ROUNDS = 5
 _PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
 
 # One write of a schedule: (ns after the step's start, end offset in the step's bytes).
@@ -198,14 +199,26 @@ def _realtime() -> Iterator[bool]:
         _timer_slack(old_slack)
 
 
-def step(
-    bench: DaemonBench,
-    mode: str,
-    rate: float,
-    seconds: float,
-    baud: int,
-    max_latency_ms: float = 0.0,
-) -> AdapterStep:
+@dataclass
+class _Delivery:
+    """What one stretch of one mode measured, raw: stretches of a mode add up to its step."""
+
+    sent: int
+    delivered: int
+    writes: int
+    cpu_ns: int
+    wall_ns: int
+    switches: int
+    latencies: list[float]  # ms, from the write of each delivered frame's last byte
+    line: list[float]  # ms, from its last byte on the line
+    holds: list[float]  # ms, the adapter's hold of each frame's last byte
+    errors: list[int]  # ns, how late each os.write was called
+    writer_realtime: bool
+
+
+def _deliver(
+    bench: DaemonBench, mode: str, rate: float, seconds: float, baud: int, max_latency_ms: float
+) -> _Delivery:
     """``seconds`` of frames at ``rate`` Hz into ``bench``'s pty as ``mode`` delivers them."""
     count = max(1, round(rate * seconds))
     first = bench._next_k
@@ -260,39 +273,55 @@ def step(
             bench.poller.poll(20)
             _attitudes(list(bench.gcs.receive()), first, count, arrived)
     wall_ns = time.monotonic_ns() - start_mono
-    cpu = cpu_ns(pid) - cpu_before
-    switches = voluntary_switches(pid) - switches_before
-
-    latencies = sorted((t - written_wall[i]) / 1e6 for i, t in arrived.items())
-    line = sorted(
-        (t - (start_mono + wall_offset + line_end_ns[i])) / 1e6 for i, t in arrived.items()
+    return _Delivery(
+        sent=count,
+        delivered=len(arrived),
+        writes=len(errors),
+        cpu_ns=cpu_ns(pid) - cpu_before,
+        wall_ns=wall_ns,
+        switches=voluntary_switches(pid) - switches_before,
+        latencies=[(t - written_wall[i]) / 1e6 for i, t in arrived.items()],
+        line=[(t - (start_mono + wall_offset + line_end_ns[i])) / 1e6 for i, t in arrived.items()],
+        holds=[(written_mono[i] - start_mono - line_end_ns[i]) / 1e6 for i in range(count)],
+        errors=errors,
+        writer_realtime=writer_realtime,
     )
-    holds = [(written_mono[i] - start_mono - line_end_ns[i]) / 1e6 for i in range(count)]
-    errors.sort()
+
+
+def summary(
+    mode: str, rate: float, baud: int, max_latency_ms: float, runs: list[_Delivery]
+) -> AdapterStep:
+    """One mode's step from its stretches: their sums, and percentiles of all their frames."""
+    sent = sum(r.sent for r in runs)
+    delivered = sum(r.delivered for r in runs)
+    cpu = sum(r.cpu_ns for r in runs)
+    latencies = sorted(x for r in runs for x in r.latencies)
+    line = sorted(x for r in runs for x in r.line)
+    errors = sorted(x for r in runs for x in r.errors)
     return AdapterStep(
         mode=mode,
         max_latency_ms=max_latency_ms,
         rate_hz=rate,
         baud=baud,
-        sent=count,
-        delivered=len(arrived),
-        lost=count - len(arrived),
-        writes_per_frame=len(errors) / count,
-        wakeups_per_frame=switches / count,
-        cpu_us_per_frame=cpu / 1e3 / count,
-        cpu_share=cpu / wall_ns,
+        sent=sent,
+        delivered=delivered,
+        lost=sent - delivered,
+        writes_per_frame=sum(r.writes for r in runs) / sent,
+        wakeups_per_frame=sum(r.switches for r in runs) / sent,
+        cpu_us_per_frame=cpu / 1e3 / sent,
+        cpu_share=cpu / sum(r.wall_ns for r in runs),
         latency_ms_p50=_percentile(latencies, 0.50),
         latency_ms_p99=_percentile(latencies, 0.99),
         latency_ms_max=latencies[-1] if latencies else float("nan"),
         line_latency_ms_p50=_percentile(line, 0.50),
         line_latency_ms_p99=_percentile(line, 0.99),
         line_latency_ms_max=line[-1] if line else float("nan"),
-        hold_ms_max=max(holds),
+        hold_ms_max=max(x for r in runs for x in r.holds),
         writer_error_us_p50=_percentile(errors, 0.50) / 1e3,
         writer_error_us_p99=_percentile(errors, 0.99) / 1e3,
         writer_error_us_max=errors[-1] / 1e3,
         writer_late=sum(e >= LATE_NS for e in errors),
-        writer_realtime=writer_realtime,
+        writer_realtime=all(r.writer_realtime for r in runs),
     )
 
 
@@ -320,6 +349,7 @@ class AdapterResult:
     baud: int
     modes: list[str]
     max_latency_ms: float  # of the second daemon's runs (0: none)
+    rounds: int  # the modes in turn, this many times, each for seconds / rounds
     steps: list[AdapterStep] = field(default_factory=list)
     max_latency_note: str = ""  # why the max_latency runs are missing, when they are
     daemon_code: str = ""  # the tree whose daemon ran, and its commit
@@ -367,11 +397,14 @@ def run(
     warmup_seconds: float = 1.0,
     max_latency_ms: float = MAX_LATENCY_MS,
     daemon_path: Path | None = None,
+    rounds: int = ROUNDS,
 ) -> AdapterResult:
-    """Each of ``modes`` for ``seconds`` at ``rate`` Hz, one after the other in one daemon
-    whose port is set to ``baud``; then, when ``max_latency_ms``, the same in a second daemon
-    with ``[serial] max_latency`` set, skipped with a note if that daemon rejects the key."""
-    result = AdapterResult(rate, seconds, baud, list(modes), max_latency_ms)
+    """Each of ``modes`` for ``seconds`` at ``rate`` Hz in one daemon whose port is set to
+    ``baud``, in ``rounds`` stretches that take the modes in turn (the host's load, which drifts
+    over seconds, then weighs on every mode alike); then, when ``max_latency_ms``, the same in
+    a second daemon with ``[serial] max_latency`` set, skipped with a note if that daemon
+    rejects the key."""
+    result = AdapterResult(rate, seconds, baud, list(modes), max_latency_ms, rounds)
     result.daemon_code = _code(daemon_path)
     runs = [0.0] + ([max_latency_ms] if max_latency_ms else [])
     for held in runs:
@@ -392,9 +425,12 @@ def run(
                     raise
             if not rejected:
                 bench.warm_up(rate, warmup_seconds)
-                for mode in modes:
-                    bench._pause(0.3)
-                    result.steps.append(step(bench, mode, rate, seconds, baud, held))
+                runs: dict[str, list[_Delivery]] = {mode: [] for mode in modes}
+                for _ in range(rounds):
+                    for mode in modes:
+                        bench._pause(0.3)
+                        runs[mode].append(_deliver(bench, mode, rate, seconds / rounds, baud, held))
+                result.steps += [summary(m, rate, baud, held, runs[m]) for m in modes]
         finally:
             status = bench.close()
         if rejected:
@@ -442,7 +478,8 @@ def table(result: dict[str, Any]) -> list[str]:
     whole = plain.get("whole")
     lines = [
         f"Frames delivered as USB serial adapters do, {result['rate_hz']:g} Hz at "
-        f"{result['baud']} baud, {result['seconds']:g} s each, one daemon for the modes "
+        f"{result['baud']} baud, {result['seconds']:g} s each in {result['rounds']} rounds "
+        "that take the modes in turn, one daemon for the modes "
         "(docs/performance.md): `whole` a frame per write; `cp210x` "
         f"{CP210X_CHUNKS} chunks a frame at the line's timing; `ftdi16`, `ftdi1` 62-byte "
         "packets and the latency timer at 16 or 1 ms. Latency from the write of the frame's "
@@ -508,7 +545,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if (problem := line_problem(args.rate, args.baud)) is not None:
         p.error(f"--baud {args.baud} with --rate {args.rate:g}: {problem}")
-    seconds, warmup = (0.5, 0.2) if args.quick else (args.seconds, 1.0)
+    seconds, warmup, rounds = (0.5, 0.2, 2) if args.quick else (args.seconds, 1.0, ROUNDS)
     with tempfile.TemporaryDirectory(prefix="navbridge-adapters-") as tmp:
         result = run(
             Path(tmp),
@@ -519,6 +556,7 @@ def main(argv: list[str] | None = None) -> int:
             warmup,
             args.max_latency,
             args.daemon_path,
+            rounds,
         ).as_dict()
     text = "\n".join(table(result)) + "\n"
     if args.out is not None:
