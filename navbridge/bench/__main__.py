@@ -61,7 +61,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         args.seconds, args.ramp, args.ramp_seconds = 0.5, [1000.0], 0.3
         args.frames, args.repeat, args.idle, args.warmup = 400, 1, 0.2, 0.2
         args.tight_frames = 200
-    args.rounds = 2 if args.quick else adapters.ROUNDS  # two: the stretches still add up
+    # Two rounds with --quick: the stretches are still added up.
+    args.rounds, args.settle = (
+        (2, 0.1) if args.quick else (adapters.ROUNDS, adapters.SETTLE_SECONDS)
+    )
     return args
 
 
@@ -113,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.warmup,
                 args.max_latency,
                 rounds=args.rounds,
+                settle=args.settle,
             ).as_dict()
         print(f"navbridge bench: the floors (bare relays) at {args.rate:g} Hz ...", flush=True)
         floor_result = floor.measure(args.rate, args.seconds)

@@ -58,6 +58,9 @@ WRITER_PRIORITY = 10  # SCHED_FIFO's, of 1..99: above every normal task, below t
 EX_CONFIG = 78  # the daemon's exit status for a configuration it rejects
 MAX_LATENCY_MS = 20.0
 ROUNDS = 5
+# Before each stretch, its mode unmeasured for this long: the reader settles to the delivery
+# (after waits that find frames short it reads per piece for 200 frames, 1 s at 200 Hz).
+SETTLE_SECONDS = 1.2
 _PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
 
 # One write of a schedule: (ns after the step's start, end offset in the step's bytes).
@@ -398,12 +401,14 @@ def run(
     max_latency_ms: float = MAX_LATENCY_MS,
     daemon_path: Path | None = None,
     rounds: int = ROUNDS,
+    settle: float = SETTLE_SECONDS,
 ) -> AdapterResult:
     """Each of ``modes`` for ``seconds`` at ``rate`` Hz in one daemon whose port is set to
     ``baud``, in ``rounds`` stretches that take the modes in turn (the host's load, which drifts
-    over seconds, then weighs on every mode alike); then, when ``max_latency_ms``, the same in
-    a second daemon with ``[serial] max_latency`` set, skipped with a note if that daemon
-    rejects the key."""
+    over seconds, then weighs on every mode alike), each after ``settle`` seconds of its mode
+    not measured (the reader adapts to how its port delivers); then, when ``max_latency_ms``,
+    the same in a second daemon with ``[serial] max_latency`` set, skipped with a note if that
+    daemon rejects the key."""
     result = AdapterResult(rate, seconds, baud, list(modes), max_latency_ms, rounds)
     result.daemon_code = _code(daemon_path)
     runs = [0.0] + ([max_latency_ms] if max_latency_ms else [])
@@ -429,6 +434,7 @@ def run(
                 for _ in range(rounds):
                     for mode in modes:
                         bench._pause(0.3)
+                        _deliver(bench, mode, rate, settle, baud, held)  # not measured
                         runs[mode].append(_deliver(bench, mode, rate, seconds / rounds, baud, held))
                 result.steps += [summary(m, rate, baud, held, runs[m]) for m in modes]
         finally:
@@ -545,7 +551,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if (problem := line_problem(args.rate, args.baud)) is not None:
         p.error(f"--baud {args.baud} with --rate {args.rate:g}: {problem}")
-    seconds, warmup, rounds = (0.5, 0.2, 2) if args.quick else (args.seconds, 1.0, ROUNDS)
+    quick = (0.5, 0.2, 2, 0.1)
+    seconds, warmup, rounds, settle = (
+        quick if args.quick else (args.seconds, 1.0, ROUNDS, SETTLE_SECONDS)
+    )
     with tempfile.TemporaryDirectory(prefix="navbridge-adapters-") as tmp:
         result = run(
             Path(tmp),
@@ -557,6 +566,7 @@ def main(argv: list[str] | None = None) -> int:
             args.max_latency,
             args.daemon_path,
             rounds,
+            settle,
         ).as_dict()
     text = "\n".join(table(result)) + "\n"
     if args.out is not None:
