@@ -156,7 +156,8 @@ class _PortWatch:
 
     On Linux through an epoll of the port's own, given to the loop once: turning the watch off
     and on is then one epoll_ctl each, where the loop's remove_reader and add_reader cost about
-    100 µs a frame more on the benchmark's machine (docs/performance.md, "Reading the port").
+    100 µs a frame more on the benchmark's machine (docs/performance.md, "Reading the port,
+    before and after").
     A watch that is off still tells a hang-up (epoll always reports EPOLLHUP and EPOLLERR).
     Elsewhere (kqueue) it is the loop's add_reader and remove_reader.
     """
