@@ -44,6 +44,7 @@ from navbridge.bench.daemon import (
     cpu_ns,
     voluntary_switches,
 )
+from navbridge.bench.daemon import number as _n
 from navbridge.bench.stream import FRAME_LENGTH, MSG_ATTITUDE, FrameStream, attitude_k, packets
 
 MODES = ("whole", "cp210x", "ftdi16", "ftdi1")
@@ -470,12 +471,6 @@ def figures(result: dict[str, Any]) -> dict[str, Any]:
         out[f"{prefix}_latency_ms_p99"] = s["latency_ms_p99"]
         out[f"{prefix}_lost"] = s["lost"]
     return out
-
-
-def _n(value: float | None, digits: int = 1) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
-    return f"{value:,.{digits}f}"
 
 
 def table(result: dict[str, Any]) -> list[str]:

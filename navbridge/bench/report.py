@@ -4,7 +4,6 @@ as the Markdown table the README's performance section is made from."""
 from __future__ import annotations
 
 import json
-import math
 import os
 import platform
 import statistics
@@ -16,6 +15,7 @@ from typing import Any
 from navbridge.bench import adapters
 from navbridge.bench.core import CoreResult
 from navbridge.bench.daemon import DaemonResult
+from navbridge.bench.daemon import number as _n
 from navbridge.bench.floor import FloorResult
 from navbridge.bench.pages import WebRun
 
@@ -201,12 +201,6 @@ def targets(fig: dict[str, Any], ramp_reached_5000: bool) -> dict[str, bool]:
         "startup": fig["startup_s"] < TARGET_STARTUP_S,
         "rss": fig["peak_rss_mb"] < TARGET_RSS_MB,
     }
-
-
-def _n(value: float | None, digits: int = 1) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
-    return f"{value:,.{digits}f}"
 
 
 def _met(ok: bool) -> str:
