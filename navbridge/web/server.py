@@ -170,7 +170,7 @@ class WebConsole:
                 if answered is not None:
                     self._last_command = answered
             if self.pages:
-                self._offer(json.dumps(_event_message(event), allow_nan=False))
+                self._offer(_dumps(_event_message(event)))
         except Exception as exc:
             log.debug("web: event %s not sent: %s", type(event).__name__, exc, exc_info=True)
 
@@ -212,11 +212,11 @@ class WebConsole:
             return
         base = self.state()
         texts = {
-            logged_in: json.dumps(views.for_page(base, logged_in), allow_nan=False)
+            logged_in: _dumps(views.for_page(base, logged_in))
             for logged_in in {p.logged_in for p in self.pages}
         }
         for line in new:
-            self._offer(json.dumps({"type": "log", "line": line}))
+            self._offer(_dumps({"type": "log", "line": line}))
         for page in self.pages:
             page.offer(texts[page.logged_in])
 
