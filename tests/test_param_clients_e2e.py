@@ -48,6 +48,17 @@ def read_param(conn: Any, name: str) -> Any:
     return wait_for(conn, "PARAM_VALUE", 5.0, lambda m: m.param_id == name)
 
 
+def shown(mpx: Any, name: str) -> float:
+    """The value MAVProxy's `param show NAME` prints. MAVProxy may redraw its prompt straight
+    after the value, before the line's end ("SYSID_THISMAV    1.0Mode(0x00000000)> "), so the
+    value ends at the first character that cannot be part of a number. The terminal's echo of
+    the command is passed first, so an earlier "param set NAME 1" cannot be read as the value."""
+    mpx.sendline(f"param show {name}")
+    mpx.expect_exact(f"param show {name}")
+    mpx.expect(rf"{name}\s+([-+.\deE]+)[^-+.\deE]")
+    return float(mpx.match.group(1))
+
+
 def test_mavproxy_reads_integer_parameters_and_sets_them(start_daemon, device, gcs, tmp_path):
     probe, probe_port = gcs
     port = free_udp_port()
@@ -63,21 +74,15 @@ def test_mavproxy_reads_integer_parameters_and_sets_them(start_daemon, device, g
     try:
         mpx.expect("Detected vehicle 1:1")
         mpx.expect(r"Received \d+ parameters")
-        mpx.sendline("param show SYSID_THISMAV")
-        mpx.expect(r"SYSID_THISMAV\s+(\S+)\r?\n")
-        assert float(mpx.match.group(1)) == 1.0  # not 1.4e-45
-        mpx.sendline("param show SYSID_MAV_TYPE")
-        mpx.expect(r"SYSID_MAV_TYPE\s+(\S+)\r?\n")
-        assert float(mpx.match.group(1)) == mavlink.MAV_TYPE_GENERIC
+        assert shown(mpx, "SYSID_THISMAV") == 1.0  # not 1.4e-45
+        assert shown(mpx, "SYSID_MAV_TYPE") == mavlink.MAV_TYPE_GENERIC
 
         mpx.sendline("param set DEV_DUAL_ANTENNA 1")
         wait_for(probe, "HEARTBEAT")
         deadline = time.monotonic() + 10
         while read_param(probe, "DEV_DUAL_ANTENNA").param_value != 1.0:
             assert time.monotonic() < deadline, "MAVProxy's PARAM_SET never took effect"
-        mpx.sendline("param show DEV_DUAL_ANTENNA")
-        mpx.expect(r"DEV_DUAL_ANTENNA\s+(\S+)\r?\n")
-        assert float(mpx.match.group(1)) == 1.0
+        assert shown(mpx, "DEV_DUAL_ANTENNA") == 1.0
     finally:
         mpx.terminate(force=True)
 
