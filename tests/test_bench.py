@@ -22,7 +22,9 @@ from navbridge.bench.adapters import (
     MODES,
     parse_modes,
     schedule,
+    table,
 )
+from navbridge.bench.adapters import run as run_adapters
 from navbridge.bench.floor import build_c_relay
 from navbridge.bench.report import FIGURES, OPTIONAL_FIGURES
 from navbridge.bench.stream import FRAME_LENGTH
@@ -182,6 +184,28 @@ def test_adapter_modes_are_validated() -> None:
         parse_modes("whole,usb9")
     with pytest.raises(ValueError, match="cannot carry"):
         schedule("whole", 10, 200.0, 9600)
+
+
+def test_adapter_runs_go_on_without_a_daemon_that_rejects_max_latency(tmp_path: Path) -> None:
+    # A daemon that exits 78 on the key (an older tree's; here, a value out of range) is
+    # skipped with a note, and the daemon beside it is measured all the same.
+    result = run_adapters(
+        tmp_path,
+        200.0,
+        0.2,
+        ["whole"],
+        warmup_seconds=0.2,
+        max_latency_ms=-5,
+        rounds=1,
+        settle=0.05,
+    ).as_dict()
+    assert [(s["mode"], s["max_latency_ms"]) for s in result["steps"]] == [("whole", 0.0)]
+    assert result["steps"][0]["delivered"] > 0
+    note = result["max_latency_note"]
+    assert note.startswith("not run: the daemon under test rejects `[serial] max_latency` (exit 78")
+    assert "max_latency" in note.split("(exit 78: ", 1)[1], note  # its own line, naming the key
+    assert "bench.toml" in note and str(tmp_path) not in note
+    assert f"`max_latency = -5`: {note}." in table(result)
 
 
 @pytest.mark.parametrize("module", ["navbridge.bench", "navbridge.bench.adapters"])

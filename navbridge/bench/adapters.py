@@ -353,7 +353,7 @@ class AdapterResult:
     baud: int
     modes: list[str]
     max_latency_ms: float  # of the second daemon's runs (0: none)
-    rounds: int  # the modes in turn, this many times, each for seconds / rounds
+    rounds: int  # every daemon and mode in turn, this many times, each for seconds / rounds
     steps: list[AdapterStep] = field(default_factory=list)
     max_latency_note: str = ""  # why the max_latency runs are missing, when they are
     daemon_code: str = ""  # the tree whose daemon ran, and its commit
@@ -404,49 +404,52 @@ def run(
     rounds: int = ROUNDS,
     settle: float = SETTLE_SECONDS,
 ) -> AdapterResult:
-    """Each of ``modes`` for ``seconds`` at ``rate`` Hz in one daemon whose port is set to
-    ``baud``, in ``rounds`` stretches that take the modes in turn (the host's load, which drifts
-    over seconds, then weighs on every mode alike), each after ``settle`` seconds of its mode
-    not measured (the reader adapts to how its port delivers); then, when ``max_latency_ms``,
-    the same in a second daemon with ``[serial] max_latency`` set, skipped with a note if that
-    daemon rejects the key."""
+    """Each of ``modes`` for ``seconds`` at ``rate`` Hz in a daemon whose port is set to
+    ``baud`` and, when ``max_latency_ms``, the same in a second daemon with ``[serial]
+    max_latency`` set, skipped with a note if that daemon rejects the key. Both daemons run side
+    by side, and ``rounds`` stretches take every daemon and mode in turn (the host's load, which
+    drifts over seconds, then weighs on each alike), each after ``settle`` seconds of its mode not
+    measured (the reader adapts to how its port delivers). A daemon that is not being sent
+    frames sleeps: only its heartbeats wake it."""
     result = AdapterResult(rate, seconds, baud, list(modes), max_latency_ms, rounds)
     result.daemon_code = _code(daemon_path)
-    runs = [0.0] + ([max_latency_ms] if max_latency_ms else [])
-    for held in runs:
-        where = workdir / f"max_latency_{held:g}"
-        where.mkdir(parents=True, exist_ok=True)
-        extra = f"max_latency = {held:g}\n" if held else ""
-        bench = DaemonBench(
-            where, where / "daemon.log", baud=baud, serial_extra=extra, daemon_path=daemon_path
-        )
-        config = where / "bench.toml"  # DaemonBench's; named without the temporary path
-        rejected = False
-        try:
+    benches: dict[float, DaemonBench] = {}
+    try:
+        for held in [0.0] + ([max_latency_ms] if max_latency_ms else []):
+            where = workdir / f"max_latency_{held:g}"
+            where.mkdir(parents=True, exist_ok=True)
+            extra = f"max_latency = {held:g}\n" if held else ""
+            benches[held] = DaemonBench(
+                where, where / "daemon.log", baud=baud, serial_extra=extra, daemon_path=daemon_path
+            )
+        for held, bench in list(benches.items()):
             try:
                 bench.wait_heartbeat()
             except RuntimeError:
-                rejected = bool(held) and bench.proc.poll() == EX_CONFIG
-                if not rejected:
+                if not (held and bench.proc.poll() == EX_CONFIG):
                     raise
-            if not rejected:
-                bench.warm_up(rate, warmup_seconds)
-                runs: dict[str, list[_Delivery]] = {mode: [] for mode in modes}
-                for _ in range(rounds):
-                    for mode in modes:
-                        bench._pause(0.3)
-                        _deliver(bench, mode, rate, settle, baud, held)  # not measured
-                        runs[mode].append(_deliver(bench, mode, rate, seconds / rounds, baud, held))
-                result.steps += [summary(m, rate, baud, held, runs[m]) for m in modes]
-        finally:
-            status = bench.close()
-        if rejected:
-            result.max_latency_note = (
-                f"not run: the daemon under test rejects `[serial] max_latency` (exit "
-                f"{EX_CONFIG}: {_last_log_line(bench.log_path).replace(str(config), 'bench.toml')})"
-            )
-        elif status != 0:
-            raise RuntimeError(f"the daemon exited with {status}; see {bench.log_path}")
+                line = _last_log_line(bench.log_path).replace(str(bench.config), "bench.toml")
+                result.max_latency_note = (
+                    f"not run: the daemon under test rejects `[serial] max_latency` "
+                    f"(exit {EX_CONFIG}: {line})"
+                )
+                del benches[held]
+                bench.close()
+        for bench in benches.values():
+            bench.warm_up(rate, warmup_seconds)
+        runs = {(held, mode): [] for held in benches for mode in modes}
+        for _ in range(rounds):
+            for (held, mode), stretches in runs.items():
+                bench = benches[held]
+                bench._pause(0.3)
+                _deliver(bench, mode, rate, settle, baud, held)  # not measured
+                stretches.append(_deliver(bench, mode, rate, seconds / rounds, baud, held))
+        result.steps = [summary(m, rate, baud, h, stretches) for (h, m), stretches in runs.items()]
+    finally:
+        statuses = {held: bench.close() for held, bench in benches.items()}
+    for held, status in statuses.items():
+        if status != 0:
+            raise RuntimeError(f"the daemon exited with {status}; see {benches[held].log_path}")
     return result
 
 
@@ -477,10 +480,11 @@ def table(result: dict[str, Any]) -> list[str]:
     """The adapter modes as Markdown lines: one row per mode and daemon."""
     plain = {s["mode"]: s for s in result["steps"] if not s["max_latency_ms"]}
     whole = plain.get("whole")
+    turns = " and the daemons without and with max_latency" if result["max_latency_ms"] else ""
     lines = [
         f"Frames delivered as USB serial adapters do, {result['rate_hz']:g} Hz at "
         f"{result['baud']} baud, {result['seconds']:g} s each in {result['rounds']} rounds "
-        "that take the modes in turn, one daemon for the modes "
+        f"that take the modes{turns} in turn "
         "(docs/performance.md): `whole` a frame per write; `cp210x` "
         f"{CP210X_CHUNKS} chunks a frame at the line's timing; `ftdi16`, `ftdi1` 62-byte "
         "packets and the latency timer at 16 or 1 ms. Latency from the write of the frame's "

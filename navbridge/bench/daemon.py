@@ -208,7 +208,7 @@ class DaemonBench:
         self.log_path = log
         self.pty = Pty()
         self.gcs = GroundStation()
-        config = workdir / "bench.toml"
+        self.config = config = workdir / "bench.toml"
         config.write_text(
             "summary_interval = 0\n"
             f"[serial]\nport = {self.pty.path!r}\nbaud = {baud}\n{serial_extra}"
