@@ -48,6 +48,8 @@ import serial_asyncio_fast
 
 from navbridge.adapters.low_latency import set_low_latency
 from navbridge.config import SerialConfig
+from navbridge.nav.decoder import FROM_DEVICE
+from navbridge.nav.framing import BITS_PER_BYTE
 
 log = logging.getLogger("navbridge.serial")
 
@@ -61,9 +63,7 @@ MAX_EMPTY_READS = 1000
 _DRAIN_POLL = 0.01
 # The longest frame the unit sends (NAV with the second attitude): a wait for the rest of a
 # frame is never longer than this many bytes take, whatever length a false header claims.
-LONGEST_FRAME = 134
-# Bits on the line per byte: 8N1.
-_BITS_PER_BYTE = 10
+LONGEST_FRAME = max(length for kind in FROM_DEVICE.values() for length in kind.lengths)
 # The event loop's timers wake up to a millisecond late (epoll's timeout is in milliseconds).
 _TIMER_GRAIN = 0.001
 # Waits for the rest of a frame that found it short, in a row, before reading as the port
@@ -400,7 +400,7 @@ class SerialLink:
                 # The rest cannot be there sooner than the line carries it: no wake-up until
                 # then. After that wait the port is watched, so a frame that never completes
                 # (a cut cable) does not hold up the next.
-                sleep(min(rest, LONGEST_FRAME) * _BITS_PER_BYTE / self.baud)
+                sleep(min(rest, LONGEST_FRAME) * BITS_PER_BYTE / self.baud)
                 return
             if polled and untried and rest == 0 and got:
                 untried -= 1  # a frame done without the wait

@@ -61,9 +61,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         args.seconds, args.ramp, args.ramp_seconds = 0.5, [1000.0], 0.3
         args.frames, args.repeat, args.idle, args.warmup = 400, 1, 0.2, 0.2
         args.tight_frames = 200
-    # Two rounds with --quick: the stretches are still added up.
     args.rounds, args.settle = (
-        (2, 0.1) if args.quick else (adapters.ROUNDS, adapters.SETTLE_SECONDS)
+        (adapters.QUICK_ROUNDS, adapters.QUICK_SETTLE_SECONDS)
+        if args.quick
+        else (adapters.ROUNDS, adapters.SETTLE_SECONDS)
     )
     return args
 

@@ -45,11 +45,11 @@ from navbridge.bench.daemon import (
     voluntary_switches,
 )
 from navbridge.bench.daemon import number as _n
-from navbridge.bench.stream import FRAME_LENGTH, MSG_ATTITUDE, FrameStream, attitude_k, packets
+from navbridge.bench.stream import FRAME_LENGTH, MSG_ATTITUDE, attitude_k, packets
+from navbridge.nav.framing import BITS_PER_BYTE
 
 MODES = ("whole", "cp210x", "ftdi16", "ftdi1")
 DEFAULT_BAUD = 460800
-BITS_PER_BYTE = 10
 CP210X_CHUNKS = 4
 FTDI_PACKET = 62  # data bytes in a full-speed FTDI packet (64 less 2 status bytes)
 FTDI_LATENCY_MS = {"ftdi16": 16.0, "ftdi1": 1.0}
@@ -62,6 +62,8 @@ ROUNDS = 5
 # Before each stretch, its mode unmeasured for this long: the reader settles to the delivery
 # (after waits that find frames short it reads per piece for 200 frames, 1 s at 200 Hz).
 SETTLE_SECONDS = 1.2
+# --quick: two rounds, so that the stretches are still added up; a short settle.
+QUICK_ROUNDS, QUICK_SETTLE_SECONDS = 2, 0.1
 _PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
 
 # One write of a schedule: (ns after the step's start, end offset in the step's bytes).
@@ -224,10 +226,8 @@ def _deliver(
     bench: DaemonBench, mode: str, rate: float, seconds: float, baud: int, max_latency_ms: float
 ) -> _Delivery:
     """``seconds`` of frames at ``rate`` Hz into ``bench``'s pty as ``mode`` delivers them."""
-    count = max(1, round(rate * seconds))
-    first = bench._next_k
-    bench._next_k += count
-    frames = FrameStream(rate).frames(first, count)
+    first, frames = bench.fresh_frames(rate, seconds)
+    count = len(frames)
     data = memoryview(b"".join(frames))
     plan = schedule(mode, count, rate, baud)
     line_end_ns = [k * 1e9 / rate + FRAME_LENGTH * BITS_PER_BYTE * 1e9 / baud for k in range(count)]
@@ -441,7 +441,7 @@ def run(
         for _ in range(rounds):
             for (held, mode), stretches in runs.items():
                 bench = benches[held]
-                bench._pause(0.3)
+                bench.pause(0.3)
                 _deliver(bench, mode, rate, settle, baud, held)  # not measured
                 stretches.append(_deliver(bench, mode, rate, seconds / rounds, baud, held))
         result.steps = [summary(m, rate, baud, h, stretches) for (h, m), stretches in runs.items()]
@@ -550,7 +550,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if (problem := line_problem(args.rate, args.baud)) is not None:
         p.error(f"--baud {args.baud} with --rate {args.rate:g}: {problem}")
-    quick = (0.5, 0.2, 2, 0.1)
+    quick = (0.5, 0.2, QUICK_ROUNDS, QUICK_SETTLE_SECONDS)
     seconds, warmup, rounds, settle = (
         quick if args.quick else (args.seconds, 1.0, ROUNDS, SETTLE_SECONDS)
     )

@@ -252,7 +252,7 @@ class DaemonBench:
         """CPU share of one core while no frames arrive."""
         pid = self.proc.pid
         before, t0 = cpu_ns(pid), time.monotonic_ns()
-        self._pause(seconds)
+        self.pause(seconds)
         return (cpu_ns(pid) - before) / (time.monotonic_ns() - t0)
 
     def warm_up(self, rate: float, seconds: float) -> None:
@@ -275,13 +275,18 @@ class DaemonBench:
 
     # -- one rate ---------------------------------------------------------------------------
 
-    def step(self, rate: float, seconds: float, keep: bool = False) -> Step:
-        """``seconds`` of frames at ``rate`` Hz; ``keep``: keep the datagrams for pymavlink."""
-        stream = FrameStream(rate)
+    def fresh_frames(self, rate: float, seconds: float) -> tuple[int, list[bytes]]:
+        """``seconds`` of frames at ``rate`` Hz, numbered on from those sent before (each
+        frame's number comes back in its ATTITUDE): the first one's number, and the frames."""
         count = max(1, round(rate * seconds))
         first = self._next_k
         self._next_k += count
-        frames = stream.frames(first, count)
+        return first, FrameStream(rate).frames(first, count)
+
+    def step(self, rate: float, seconds: float, keep: bool = False) -> Step:
+        """``seconds`` of frames at ``rate`` Hz; ``keep``: keep the datagrams for pymavlink."""
+        first, frames = self.fresh_frames(rate, seconds)
+        count = len(frames)
         sizes = [len(f) for f in frames]
         written_ns = [0] * count
         arrived_ns: dict[int, int] = {}
@@ -418,7 +423,8 @@ class DaemonBench:
             except BlockingIOError:
                 time.sleep(0.001)
 
-    def _pause(self, seconds: float) -> None:
+    def pause(self, seconds: float) -> None:
+        """``seconds`` without frames, the datagrams that come meanwhile read and dropped."""
         deadline = time.monotonic() + seconds
         while (left := deadline - time.monotonic()) > 0:
             self.poller.poll(max(1, int(left * 1000)))
@@ -496,7 +502,7 @@ def run(
         result.max_lossless_hz = rate if main.lost == 0 else 0.0
         result.ramp_stopped = f"the ramp ended at its last rate ({ramp[-1]:g} Hz)" if ramp else ""
         for hz in ramp:
-            bench._pause(0.2)
+            bench.pause(0.2)
             before = tight_baseline() if tight_baseline is not None else None
             step = bench.step(hz, ramp_seconds)
             if tight_baseline is not None and before is not None:

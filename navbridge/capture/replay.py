@@ -28,11 +28,11 @@ import time
 from collections.abc import Callable, Iterator
 
 from navbridge.capture.navcap import Capture
+from navbridge.nav.framing import BITS_PER_BYTE
 
 log = logging.getLogger("navbridge.replay")
 
 RAW_CHUNK = 64  # bytes per chunk of a raw dump: about what a UART's FIFO hands over at once
-BITS_PER_BYTE = 10  # 8N1: start bit, 8 data bits, stop bit
 DEFAULT_BAUD = 115200
 _YIELD_EVERY = 64  # events between yields to the event loop at full speed
 # The pace at which a replay ticks the Bridge on the capture's clock, which the scheduler's

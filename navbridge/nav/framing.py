@@ -12,6 +12,7 @@ import zlib
 HEADER = b"\xeb\x90"
 MIN_FRAME_LENGTH = 6  # header, length, id, checksum: an empty payload
 MAX_FRAME_LENGTH = 255  # N is one byte
+BITS_PER_BYTE = 10  # on the line, 8N1: start bit, 8 data bits, stop bit
 
 
 def checksum(data: bytes | bytearray | memoryview) -> int:
