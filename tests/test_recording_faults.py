@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import drain, nav_bytes, until_flowing
+from helpers import drain, nav_bytes, until_flowing, wait_for
 
 from navbridge.capture.recorder import Recorder
 from navbridge.capture.tlog import TlogWriter
@@ -47,8 +47,17 @@ def test_a_recording_past_the_disk_s_room_stops_and_the_bridge_goes_on(
     for i in range(20):
         device.write(nav_bytes(counter=2000 + i, roll=0.5 + 0.01 * i))
         time.sleep(0.02)
-    after = [m for m in drain(conn, 1.0) if m.get_type() == "ATTITUDE"]
-    assert [round(m.roll, 4) for m in after][-20:] == [round(0.5 + 0.01 * i, 4) for i in range(20)]
+    # Read until the last of them: on a loaded machine the ground station's parsing may still
+    # be working through the first 300 frames' messages.
+    expected = [round(0.5 + 0.01 * i, 4) for i in range(20)]
+    rolls: list[float] = []
+
+    def seen(msg: object) -> bool:
+        rolls.append(round(msg.roll, 4))  # type: ignore[attr-defined]
+        return rolls[-1] == expected[-1]
+
+    wait_for(conn, "ATTITUDE", 15.0, seen)
+    assert [roll for roll in rolls if roll >= 0.5] == expected
     assert daemon.stop() == 0, daemon.log
 
     log = daemon.log
