@@ -166,37 +166,8 @@ async def run_daemon(
     """
     loop = asyncio.get_running_loop()
     accept_errors = summarise_accept_errors(loop)  # one line per interval, not a traceback each
-    stop = asyncio.Event()
-    hurry = asyncio.Event()
-    status = 0
-    slow_stop: asyncio.TimerHandle | None = None
-
-    def on_stop(sig: signal.Signals) -> None:
-        nonlocal status, slow_stop
-        if not stop.is_set():
-            log.info("%s: stopping", sig.name)
-            stop.set()
-            slow_stop = loop.call_later(STOP_REPORT, _report_slow_stop)
-        elif not hurry.is_set():
-            # An impatient second Ctrl-C: the stop's waits are cut short, and the status
-            # (128 + the signal, as a shell reports one) says the stop was.
-            log.warning("%s again: stopping at once", sig.name)
-            hurry.set()
-            status = 128 + sig
-
-    def on_hangup() -> None:
-        if stop.is_set():
-            log.info("SIGHUP: stopping: nothing is reloaded")
-            return  # the files are being closed, none are to be opened
-        notifier.notify("RELOADING=1")
-        _reload(recording)
-        notifier.ready(bridge.status_text())
-
     notifier = Notifier()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        _on_signal(loop, sig, on_stop, sig)
-    # Until the bridge is built there is nothing to reload: a SIGHUP is said and ignored.
-    _on_signal(loop, signal.SIGHUP, log.info, "SIGHUP: starting: nothing to reload yet")
+    signals = _Signals(loop, notifier, recording)
 
     sim_task: asyncio.Task | None = None
     if simulate is not None:
@@ -207,34 +178,18 @@ async def run_daemon(
         log.info("simulated NAV device on %s: %s", port, simulate.vehicle_text())
 
     if replay is not None:
-        replay.on_end = stop.set
+        replay.on_end = signals.stop.set
     bridge = Bridge(config, source=replay)
     bridge.loop_lag = loop_lag
     if recording is not None:
         recording.attach(bridge)
-    _on_signal(loop, signal.SIGHUP, on_hangup)
+    signals.reload_with(bridge)
     metrics: MetricsServer | None = None
     try:
         await bridge.open_endpoints()
         metrics = await open_metrics(bridge)
         await open_web(bridge)
-        log.info(
-            "navbridge up: %s at %d baud -> %d endpoint(s), system %d component %d (%s)",
-            bridge.serial.port,
-            bridge.serial.baud,
-            len(bridge.endpoints),
-            bridge.core.system_id,
-            bridge.core.component_id,
-            config.mavlink.identity,
-        )
-        log.info("%s", bridge.core.authority.describe())
-        if config.device.attitude_base != "primary":
-            log.info(
-                "attitude: ATTITUDE reports the %s base, AHRS2 the primary (134-byte frames)",
-                config.device.attitude_base,
-            )
-        if bridge.signing is not None:
-            log.info("%s", bridge.signing.describe(config.mavlink))
+        _say_up(bridge, config)
         # What start-up built (pymavlink's dialect, pydantic's models: ~40k objects) lives as
         # long as the daemon: out of the collector's sight, a full collection takes microseconds
         # instead of stalling a frame for milliseconds.
@@ -242,7 +197,7 @@ async def run_daemon(
         if loop_lag is not None:
             loop_lag.started()  # the longest pass from now on: the bridge's, not start-up's
         notifier.ready(bridge.status_text())
-        await bridge.run(stop, notifier, hurry)
+        await bridge.run(signals.stop, notifier, signals.hurry)
     finally:
         # Stopped: a signal from now on has nothing left to do.
         for sig in _SIGNALS:
@@ -260,10 +215,77 @@ async def run_daemon(
             sim_task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await sim_task
-        if slow_stop is not None:
-            slow_stop.cancel()
+        signals.close()
     log.info("navbridge stopped")
-    return status
+    return signals.status
+
+
+class _Signals:
+    """SIGTERM and SIGINT: a stop, and a second one hurries it (status 128 + the signal);
+    SIGHUP: said and ignored until :meth:`reload_with` gives it a bridge to reload."""
+
+    def __init__(
+        self, loop: asyncio.AbstractEventLoop, notifier: Notifier, recording: Recording | None
+    ) -> None:
+        self._loop = loop
+        self._notifier = notifier
+        self._recording = recording
+        self.stop = asyncio.Event()
+        self.hurry = asyncio.Event()
+        self.status = 0
+        self._slow_stop: asyncio.TimerHandle | None = None
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            _on_signal(loop, sig, self._on_stop, sig)
+        # Until the bridge is built there is nothing to reload: a SIGHUP is said and ignored.
+        _on_signal(loop, signal.SIGHUP, log.info, "SIGHUP: starting: nothing to reload yet")
+
+    def reload_with(self, bridge: Bridge) -> None:
+        _on_signal(self._loop, signal.SIGHUP, self._on_hangup, bridge)
+
+    def _on_stop(self, sig: signal.Signals) -> None:
+        if not self.stop.is_set():
+            log.info("%s: stopping", sig.name)
+            self.stop.set()
+            self._slow_stop = self._loop.call_later(STOP_REPORT, _report_slow_stop)
+        elif not self.hurry.is_set():
+            # An impatient second Ctrl-C: the stop's waits are cut short, and the status
+            # (128 + the signal, as a shell reports one) says the stop was.
+            log.warning("%s again: stopping at once", sig.name)
+            self.hurry.set()
+            self.status = 128 + sig
+
+    def _on_hangup(self, bridge: Bridge) -> None:
+        if self.stop.is_set():
+            log.info("SIGHUP: stopping: nothing is reloaded")
+            return  # the files are being closed, none are to be opened
+        self._notifier.notify("RELOADING=1")
+        _reload(self._recording)
+        self._notifier.ready(bridge.status_text())
+
+    def close(self) -> None:
+        if self._slow_stop is not None:
+            self._slow_stop.cancel()
+
+
+def _say_up(bridge: Bridge, config: Config) -> None:
+    """What start-up says once everything is open."""
+    log.info(
+        "navbridge up: %s at %d baud -> %d endpoint(s), system %d component %d (%s)",
+        bridge.serial.port,
+        bridge.serial.baud,
+        len(bridge.endpoints),
+        bridge.core.system_id,
+        bridge.core.component_id,
+        config.mavlink.identity,
+    )
+    log.info("%s", bridge.core.authority.describe())
+    if config.device.attitude_base != "primary":
+        log.info(
+            "attitude: ATTITUDE reports the %s base, AHRS2 the primary (134-byte frames)",
+            config.device.attitude_base,
+        )
+    if bridge.signing is not None:
+        log.info("%s", bridge.signing.describe(config.mavlink))
 
 
 _SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
