@@ -48,7 +48,7 @@ from navbridge.state_watch import StateWatch
 
 if TYPE_CHECKING:
     from navbridge.adapters.loop_lag import LoopLag
-    from navbridge.capture.replay import ReplaySource
+    from navbridge.capture.replay import Replay
     from navbridge.mqtt.service import MqttService
     from navbridge.web.server import WebConsole
 
@@ -76,7 +76,7 @@ class Bridge:
         config: Config,
         clock: Callable[[], float] = time.monotonic,
         wall_clock: Callable[[], float] = time.time,
-        source: ReplaySource | None = None,
+        source: Replay | None = None,
     ) -> None:
         """``source``: a replayed capture as the bytes from the device, in the serial port's
         place (capture/replay.py); the Bridge then runs on the capture's clocks."""
@@ -98,7 +98,7 @@ class Bridge:
                 mav, core.system_id, core.component_id, clock(), wall_clock()
             )
             self.signing.state.attach(core.encoder)
-        self.serial: SerialLink | ReplaySource
+        self.serial: SerialLink | Replay
         if source is None:
             self.serial = SerialLink(
                 config.serial.port,

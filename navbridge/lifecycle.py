@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from navbridge.adapters.loop_lag import LoopLag
     from navbridge.adapters.metrics import MetricsServer
     from navbridge.capture.recording import Recording
-    from navbridge.capture.replay import ReplaySource
+    from navbridge.capture.replay import Replay
     from navbridge.sim.serve import SimulatorOptions
 
 log = logging.getLogger("navbridge")
@@ -152,7 +152,7 @@ async def run_daemon(
     config: Config,
     simulate: SimulatorOptions | None = None,
     recording: Recording | None = None,
-    replay: ReplaySource | None = None,
+    replay: Replay | None = None,
     loop_lag: LoopLag | None = None,
 ) -> int:
     """The whole daemon until SIGTERM/SIGINT; returns the exit status: 0, or 128 + the

@@ -92,7 +92,7 @@ def router(tmp_path: Path) -> Iterator[Callable[[str], Path]]:
                 stderr=subprocess.STDOUT,
             )
         started.append(proc)
-        want = conf.count("[UdpEndpoint")
+        want = conf.count("[UdpLink")
         deadline = time.monotonic() + 10
         while log.read_text(errors="replace").count("Opened UDP") < want:
             assert proc.poll() is None, f"the router stopped: {log.read_text(errors='replace')}"
@@ -138,7 +138,7 @@ def test_recommended_router_listens_and_navbridge_sends(router, start_daemon):
     assert endpoint.startswith("udp:")
     gcs, gcs_port = ground_station()
     try:
-        router(f"{ini}\n[UdpEndpoint gcs]\nMode = Normal\nAddress = 127.0.0.1\nPort = {gcs_port}\n")
+        router(f"{ini}\n[UdpLink gcs]\nMode = Normal\nAddress = 127.0.0.1\nPort = {gcs_port}\n")
         start_daemon("run", "--simulate", "--out", endpoint)
         answers_through_the_router(gcs)  # the ground station has sent nothing before this
     finally:
@@ -155,8 +155,8 @@ def test_router_sending_reaches_navbridge_once_a_ground_station_speaks(router, s
     speaker = mavutil.mavlink_connection(f"udpout:127.0.0.1:{speaker_port}", source_system=254)
     try:
         router(
-            f"{ini}\n[UdpEndpoint listener]\nMode = Normal\nAddress = 127.0.0.1\n"
-            f"Port = {listener_port}\n\n[UdpEndpoint speaker]\nMode = Server\n"
+            f"{ini}\n[UdpLink listener]\nMode = Normal\nAddress = 127.0.0.1\n"
+            f"Port = {listener_port}\n\n[UdpLink speaker]\nMode = Server\n"
             f"Address = 127.0.0.1\nPort = {speaker_port}\n"
         )
         start_daemon("run", "--simulate", "--out", endpoint)
@@ -183,7 +183,7 @@ def test_batched_datagrams_pass_the_router_whole(router, start_daemon, device):
     gcs.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
     try:
         log = router(
-            f"{ini}\n[UdpEndpoint gcs]\nMode = Normal\nAddress = 127.0.0.1\nPort = {gcs_port}\n"
+            f"{ini}\n[UdpLink gcs]\nMode = Normal\nAddress = 127.0.0.1\nPort = {gcs_port}\n"
         )
         start_daemon("run", "--serial", device.path, "--out", endpoint)
         until_flowing(gcs, device)

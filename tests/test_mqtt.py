@@ -568,7 +568,7 @@ def test_a_slow_broker_costs_the_serial_path_only_the_oldest_nav_messages(tmp_pa
     for counter in range(1, 501):  # 10 s of 50 Hz frames
         bridge.on_serial_data(nav_bytes(counter=counter))
         now[0] += 0.02
-    outbox = bridge.mqtt.link.outbox
+    outbox = bridge.mqtt.broker.outbox
     assert 99 <= outbox.accepted <= 101  # decimated to 10 Hz
     assert len(outbox) == 25  # the newest 25 kept
     assert outbox.dropped == outbox.accepted - 25

@@ -231,14 +231,14 @@ def test_bad_run_tool_flags_are_one_line(tmp_path, args, status, words) -> None:
 
 async def test_the_replay_link_runs_the_bridge_on_the_captures_time_line() -> None:
     from navbridge.capture.navcap import pack_header, pack_records
-    from navbridge.capture.replay import ReplaySource
+    from navbridge.capture.replay import Replay
 
     start_us = 1_500_000_000_000_000
     offsets = [0, 120_000, 130_000, 1_000_000]  # µs; a long quiet gap before the last chunk
     data = pack_header(start_us) + b"".join(
         pack_records(t, b"x%d" % i) for i, t in enumerate(offsets)
     )
-    link = ReplaySource(parse(data), "c.navcap", speed=None, tick_interval=0.05)
+    link = Replay(parse(data), "c.navcap", speed=None, tick_interval=0.05)
     seen: list[tuple[str, float, float]] = []
     link.on_data = lambda chunk: seen.append(("data", link.clock(), link.wall_clock()))
     link.on_tick = lambda: seen.append(("tick", link.clock(), link.wall_clock()))
@@ -261,7 +261,7 @@ async def test_the_replay_link_runs_the_bridge_on_the_captures_time_line() -> No
 async def test_a_bridge_handed_a_replay_reads_it_and_runs_on_its_clocks() -> None:
     """The replay is the Bridge's byte source from construction, not a link swapped in after."""
     from navbridge.capture.navcap import pack_header, pack_records
-    from navbridge.capture.replay import ReplaySource
+    from navbridge.capture.replay import Replay
     from navbridge.config import Config
     from navbridge.daemon import Bridge
 
@@ -270,7 +270,7 @@ async def test_a_bridge_handed_a_replay_reads_it_and_runs_on_its_clocks() -> Non
     data = pack_header(start_us) + b"".join(
         pack_records(t, nav_bytes(counter=i)) for i, t in enumerate(offsets)
     )
-    replay = ReplaySource(parse(data), "c.navcap", speed=None)
+    replay = Replay(parse(data), "c.navcap", speed=None)
     bridge = Bridge(Config(), source=replay)
     assert bridge.serial is replay
     sent: list[tuple[str, float]] = []

@@ -14,9 +14,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, Protocol
 
-from navbridge.adapters.mav_serial import SerialEndpointLink
+from navbridge.adapters.mav_serial import MavSerialLink
 from navbridge.adapters.tcp import TcpClient, TcpServer
-from navbridge.adapters.udp import Address, UdpEndpoint, peer_name
+from navbridge.adapters.udp import Address, UdpLink, peer_name
 from navbridge.addresses import MavEndpoint, SerialEndpoint
 from navbridge.config import MavlinkConfig
 from navbridge.core.state import EndpointState
@@ -53,12 +53,12 @@ def make_link(
     """The link of ``endpoint``, not open yet; ``reconnect_interval``: the NAV port's, which a
     serial endpoint's line shares."""
     if isinstance(endpoint, SerialEndpoint):
-        return SerialEndpointLink(endpoint, on_datagram, reconnect_interval, new_parser)
+        return MavSerialLink(endpoint, on_datagram, reconnect_interval, new_parser)
     if endpoint.kind == "tcp":
         return TcpClient(endpoint, on_datagram, clock, new_parser)
     if endpoint.kind == "tcpin":
         return TcpServer(endpoint, on_datagram, clock, mav.max_peers, new_parser)
-    return UdpEndpoint(endpoint, on_datagram, clock, mav.peer_timeout, mav.max_peers, new_parser)
+    return UdpLink(endpoint, on_datagram, clock, mav.peer_timeout, mav.max_peers, new_parser)
 
 
 def endpoint_state(link: Link) -> EndpointState:

@@ -37,7 +37,7 @@ def queue_limit(baud: int) -> int:
     return max(MIN_QUEUE, int(baud / BITS_PER_BYTE * QUEUE_SECONDS))
 
 
-class SerialEndpointLink:
+class MavSerialLink:
     """One serial MAVLink endpoint; ``send`` never blocks."""
 
     stream = True  # packets may be split across reads (adapters/endpoints.py: Link)
@@ -45,7 +45,7 @@ class SerialEndpointLink:
     def __init__(
         self,
         endpoint: SerialEndpoint,
-        on_datagram: Callable[[bytes, SerialEndpointLink, Address], None],
+        on_datagram: Callable[[bytes, MavSerialLink, Address], None],
         reconnect_interval: float = 1.0,
         new_parser: Callable[[], SignedParser] = robust_parser,
     ) -> None:

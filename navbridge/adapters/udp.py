@@ -7,7 +7,7 @@ timeout (mavlink-router's Server mode, pymavlink's ``udpin:``): nothing goes out
 station has sent something, typically its HEARTBEAT.
 
 Every datagram received is handed over raw; parsing MAVLink is the bridge's business, and so is
-saying who is a peer (:meth:`UdpEndpoint.heard`): only a sender of a valid MAVLink packet, so a
+saying who is a peer (:meth:`UdpLink.heard`): only a sender of a valid MAVLink packet, so a
 stray or hostile byte gets nothing back. A udpin endpoint sends to at most ``max_peers`` of them;
 a new one beyond that drops the one heard from longest ago (counted in ``peers_dropped``).
 Arrivals and departures are logged one line each while few, in summaries under a flood
@@ -32,7 +32,7 @@ Address = tuple  # (host, port) or (host, port, flowinfo, scope_id)
 
 
 class _Protocol(asyncio.DatagramProtocol):
-    def __init__(self, owner: UdpEndpoint) -> None:
+    def __init__(self, owner: UdpLink) -> None:
         self._owner = owner
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
@@ -43,7 +43,7 @@ class _Protocol(asyncio.DatagramProtocol):
         self._owner.send_errors += 1
 
 
-class UdpEndpoint:
+class UdpLink:
     """One MAVLink endpoint; ``send`` never blocks."""
 
     stream = False  # whole packets in each datagram (adapters/endpoints.py: Link)
@@ -51,7 +51,7 @@ class UdpEndpoint:
     def __init__(
         self,
         endpoint: Endpoint,
-        on_datagram: Callable[[bytes, UdpEndpoint, Address], None],
+        on_datagram: Callable[[bytes, UdpLink, Address], None],
         clock: Callable[[], float],
         peer_timeout: float = 10.0,
         max_peers: int = 16,

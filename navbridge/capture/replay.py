@@ -1,13 +1,13 @@
 """A capture as the daemon's byte source: ``navbridge run --replay FILE [--speed X|--max-speed]``.
 
-:class:`ReplaySource` is handed to the Bridge at construction in the serial link's place
+:class:`Replay` is handed to the Bridge at construction in the serial link's place
 (``Bridge(config, source=...)``): it has what the Bridge uses of :class:`SerialLink` (``run()``,
 ``write()``, ``drain()``, ``connected``, ``port``, ``baud`` and the counters). It feeds each
 recorded chunk to ``on_data`` at its recorded time, ``speed`` times as fast, or as fast as the
 event loop allows (``speed=None``).
 
 Time: the replay also keeps the *capture's* clocks, and the Bridge runs on them
-(:meth:`ReplaySource.clock`, :meth:`ReplaySource.wall_clock`). The translator's rate limiters,
+(:meth:`Replay.clock`, :meth:`Replay.wall_clock`). The translator's rate limiters,
 the device's silences, ``time_boot_ms`` and the GPS week resolved against the host's date then
 see what the live daemon saw, at any speed: a replay sends the same messages with the same
 values, and a tlog written from it carries the times of the recording. The source calls
@@ -40,7 +40,7 @@ _YIELD_EVERY = 64  # events between yields to the event loop at full speed
 TICK_INTERVAL = 0.05
 
 
-class ReplaySource:
+class Replay:
     """See the module docstring."""
 
     def __init__(

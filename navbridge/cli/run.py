@@ -31,7 +31,7 @@ from navbridge.offline.inputs import ToolError, read_capture
 
 if TYPE_CHECKING:
     from navbridge.capture.recording import Recording
-    from navbridge.capture.replay import ReplaySource
+    from navbridge.capture.replay import Replay
 
 DEFAULT_CONFIG = Path("/etc/navbridge/navbridge.toml")
 
@@ -263,7 +263,7 @@ def run(args: argparse.Namespace) -> int:
         raise blame(str(exc), origin, _flags(args)) from None
 
 
-def _replay(args: argparse.Namespace, config: Config) -> ReplaySource | None:
+def _replay(args: argparse.Namespace, config: Config) -> Replay | None:
     """The capture to replay as the serial source, read (and checked) now, so that a bad file
     fails before anything opens; None without --replay."""
     if args.replay is None:
@@ -273,11 +273,11 @@ def _replay(args: argparse.Namespace, config: Config) -> ReplaySource | None:
     if args.simulate or args.serial is not None:
         other = "--simulate" if args.simulate else "--serial"
         raise ToolError(f"--replay FILE is the serial source: drop {other}", EX_CONFIG)
-    from navbridge.capture.replay import ReplaySource
+    from navbridge.capture.replay import Replay
 
     capture = read_capture(args.replay)
     speed = None if args.max_speed else (args.speed or 1.0)
-    return ReplaySource(capture, str(args.replay), speed, config.serial.start_baud)
+    return Replay(capture, str(args.replay), speed, config.serial.start_baud)
 
 
 def _recording(config: Config) -> Recording | None:

@@ -1,8 +1,8 @@
-"""The MQTT link: the only module that talks to a broker (through aiomqtt).
+"""The broker connection: the only module that talks to a broker (through aiomqtt).
 
-``MqttLink`` keeps a connection for as long as ``run()`` runs. The bridge hands it ready-made
-payloads with ``offer_nav`` / ``offer_magcal``, which never block and never raise: nav messages
-wait in a bounded :class:`~navbridge.mqtt.outbox.Outbox` that drops the oldest, and the
+``BrokerConnection`` keeps a connection for as long as ``run()`` runs. The bridge hands it
+ready-made payloads with ``offer_nav`` / ``offer_magcal``, which never block and never raise:
+nav messages wait in a bounded :class:`~navbridge.mqtt.outbox.Outbox` that drops the oldest, and the
 calibration snapshot is latest-wins (each one is the whole state). While connected the link
 publishes them, republishes the retained ``status`` every :data:`STATUS_INTERVAL` seconds, and
 hands every message on ``cmd/magcal`` to a callback.
@@ -154,13 +154,13 @@ def _tls_context(settings: BrokerSettings) -> ssl.SSLContext | None:
 
 
 @dataclass(slots=True)
-class LinkStats:
+class BrokerStats:
     published: int = 0
     connects: int = 0
     errors: int = 0  # payloads that could not be serialised (a bug, never expected)
 
 
-class MqttLink:
+class BrokerConnection:
     """The broker connection; see the module docstring."""
 
     def __init__(
@@ -186,7 +186,7 @@ class MqttLink:
         self._wake = asyncio.Event()
         self._stop = asyncio.Event()
         self.connected = False
-        self.stats = LinkStats()
+        self.stats = BrokerStats()
 
     # -- the hot path: never blocks, never raises ---------------------------------------------
 

@@ -115,7 +115,7 @@ class MqttService:
         clock: Callable[[], float] = time.monotonic,
         wall_clock: Callable[[], float] = time.time,
     ) -> None:
-        from navbridge.mqtt.broker import MqttLink
+        from navbridge.mqtt.broker import BrokerConnection
 
         self.source = source
         self._calibrate = calibrate
@@ -132,7 +132,7 @@ class MqttService:
         self._magcal_scheduled = False
         self._magcal_published: dict[str, Any] | None = None
         self.command_limit = CommandLimit(log, "mqtt", f" on {_TOPIC}")
-        self.link = MqttLink(
+        self.broker = BrokerConnection(
             config,
             status=self.status,
             offline=offline_payload(self.device_id, self.versions),
@@ -155,7 +155,7 @@ class MqttService:
         except Exception as exc:  # never let MQTT disturb the serial path
             log.debug("mqtt: nav payload failed: %s", exc, exc_info=True)
             return
-        self.link.offer_nav(payload)
+        self.broker.offer_nav(payload)
 
     def status(self) -> dict[str, Any]:
         snapshot = self.source.snapshot()
@@ -172,13 +172,13 @@ class MqttService:
 
     def counts(self) -> MqttCounts:
         """This side's counters, for the state snapshot (the metrics read them there)."""
-        link = self.link
+        broker = self.broker
         return MqttCounts(
-            connected=link.connected,
-            published=link.stats.published,
-            dropped=link.outbox.dropped,
-            queued=len(link.outbox),
-            connects=link.stats.connects,
+            connected=broker.connected,
+            published=broker.stats.published,
+            dropped=broker.outbox.dropped,
+            queued=len(broker.outbox),
+            connects=broker.stats.connects,
             commands_refused=self.command_limit.refused,
         )
 
@@ -237,13 +237,13 @@ class MqttService:
         if unchanged == self._magcal_published:
             return
         self._magcal_published = unchanged
-        self.link.offer_magcal(payload)
+        self.broker.offer_magcal(payload)
 
     # -- running ------------------------------------------------------------------------------
 
     async def run(self) -> None:
-        await self.link.run()
+        await self.broker.run()
 
     def stop(self) -> None:
         self.command_limit.close()
-        self.link.stop()
+        self.broker.stop()
