@@ -7,16 +7,17 @@ around it (signals, start-up, the simulator) is lifecycle.py's.
     serial bytes -> Core's decoder -> Core.on_frames    -> Output -> every endpoint, observers
     endpoint datagrams             -> Core.on_datagram  -> Output -> every endpoint, 0xCC -> serial
 
-The periodic work (1 Hz messages, silence, calibration polls, the line watch, the state watch of
-state_watch.py) has no fixed tick: each sans-I/O part says when it next has something to do, and
-the scheduler sleeps until the earliest of those deadlines. What can bring a deadline forward
-wakes it: the serial port opening or closing, a command or parameter from a ground station, an
-MQTT command. An idle daemon wakes about once a second (the heartbeat), the rest riding on that.
+The periodic work (1 Hz messages, silence, calibration polls, the line watch, STATUS= and the
+summary of state_watch.py) has no fixed tick: each sans-I/O part says when it next has something to
+do, and the scheduler sleeps until the earliest of those deadlines. What can bring a deadline
+forward wakes it: the serial port opening or closing, a command or parameter from a ground station,
+an MQTT command. An idle daemon wakes about once a second (the heartbeat), the rest riding on that.
 
 Every Output is applied in one place (``Bridge._apply``), and its messages fanned out to every
 endpoint, within its caps, in one (``Bridge.send``). The observers (adapters/health.py: the
-journal and STATUS=; MQTT; the metrics; the web console) read the Bridge's snapshot
-(core/state.py), are told the core's events, and reach into nothing else.
+journal and STATUS=; MQTT; the web console) read the Bridge's snapshot (core/state.py), are
+told the core's events and handed its frames (both from each Output), and reach into nothing
+else; the metrics read the snapshot.
 """
 
 from __future__ import annotations
@@ -130,7 +131,7 @@ class Bridge:
         # Those told of the core's events (core/state.py), each of which reads the snapshot.
         self.health = Health(self)
         self.observers: list[Observer] = [self.health]
-        # MQTT when configured (navbridge/mqtt/): given each frame, run in run().
+        # MQTT when configured (navbridge/mqtt/): given the frames, run in run().
         self.mqtt: MqttService | None = None
         if config.mqtt.url:
             from navbridge.mqtt.service import MqttService
@@ -139,7 +140,7 @@ class Bridge:
                 config.mqtt, self, self.calibrate, clock=clock, wall_clock=wall_clock
             )
             self.observers.append(self.mqtt)
-        # The web console when configured (navbridge/web/): given each frame, run in run().
+        # The web console when configured (navbridge/web/): given the frames, run in run().
         self.web: WebConsole | None = None
         if config.web.listen:
             from navbridge.web.server import WebConsole
@@ -167,17 +168,7 @@ class Bridge:
         frames = self.core.decoder.feed(data)
         if not frames:
             return
-        now = self.clock()
-        unix_now = self.wall_clock()
-        out = self.core.on_frames(frames, now, unix_now)
-        self._apply(out)
-        if out.frames:  # after MAVLink: MQTT and the web console never delay it
-            mqtt = self.mqtt
-            for frame, valid in out.frames:
-                if mqtt is not None:
-                    mqtt.on_frame(frame, now, unix_now, valid)
-            if self.web is not None:
-                self.web.frame = out.frames[-1][0]  # the pages are sent it on their own timer
+        self._apply(self.core.on_frames(frames, self.clock(), self.wall_clock()))
 
     def send(self, messages: list[Message]) -> None:
         """Pack each message once and send the same bytes to every endpoint: together, in as
@@ -228,8 +219,10 @@ class Bridge:
 
     def _apply(self, out: Output) -> bool:
         """Every part's output, one way: the device first (a report that says "autosaved"
-        follows the 0x03 that saved it), then the observers (the journal is never behind the
-        ground stations), then the messages. Whether every 0xCC was written."""
+        follows the 0x03 that saved it), then the events to the observers (the journal is
+        never behind the ground stations), then the messages, then the frames to the
+        observers (MQTT and the web console never delay MAVLink). Whether every 0xCC was
+        written."""
         written = True
         for action in out.device:
             written = self.serial.write(encode_magcal_command(action)) and written
@@ -247,6 +240,9 @@ class Bridge:
             for observer in self.observers:
                 observer.on_event(event)
         self.send(out.messages)
+        if out.frames:
+            for observer in self.observers:
+                observer.on_frames(out.frames)
         return written
 
     def tick(self) -> None:
@@ -325,7 +321,6 @@ class Bridge:
         loop = asyncio.get_running_loop()
         watch = StateWatch(
             self.snapshot,
-            self._apply,
             self.health,
             notifier,
             self.config.summary_interval,

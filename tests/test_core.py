@@ -9,7 +9,14 @@ from helpers import BOOT, UNIX, nav_bytes, nav_frame
 
 from navbridge.config import Config, core_settings
 from navbridge.core.core import Core
-from navbridge.core.state import CalibrationChanged, DeviceNews, LinkState, Snapshot
+from navbridge.core.state import (
+    ActivityChanged,
+    AttitudeBaseChanged,
+    CalibrationChanged,
+    DeviceNews,
+    LinkState,
+    Snapshot,
+)
 from navbridge.mavlink.dialect import mavlink
 from navbridge.mavlink.signing import robust_parser
 from navbridge.nav.encoder import encode_magcal_status
@@ -74,8 +81,16 @@ def test_the_frames_of_one_read_keep_their_order_and_go_to_observers_when_asked(
     names = _names(out.messages)
     assert "ATTITUDE" in names and "MAG_CAL_PROGRESS" in names
     assert names.index("ATTITUDE") < names.index("MAG_CAL_PROGRESS")
-    assert [type(e) for e in out.events] == [CalibrationChanged]
-    assert len(out.frames) == 1 and out.frames[0][0] == core.decoder.feed(nav_bytes())[0]
+    # The first frame's changes (streaming now, its attitude base), then the calibration's.
+    assert [type(e) for e in out.events] == [
+        ActivityChanged,
+        AttitudeBaseChanged,
+        CalibrationChanged,
+    ]
+    (frame,) = out.frames
+    assert frame.frame == core.decoder.feed(nav_bytes())[0]
+    assert frame.now == BOOT + 0.2 and frame.unix_now == UNIX + 0.2
+    assert frame.position_valid  # the sample frame has a 3D fix
 
 
 def test_a_frame_that_changes_the_device_state_brings_its_news_first() -> None:

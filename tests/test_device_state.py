@@ -81,32 +81,53 @@ def _scrape(port: int, name: str) -> float:
     raise AssertionError(f"no {name} in the scrape")
 
 
+class Told:
+    """An observer of the Bridge: every event it was told, in order."""
+
+    def __init__(self) -> None:
+        self.events: list[object] = []
+
+    def on_event(self, event: object) -> None:
+        self.events.append(event)
+
+    def on_frames(self, frames: list) -> None:
+        pass
+
+    def take(self, kind: type) -> list:
+        events, self.events = self.events, []
+        return [e for e in events if isinstance(e, kind)]
+
+
 def test_the_snapshot_and_its_events_follow_the_timeout_in_force() -> None:
-    """In process: the Bridge's snapshot, and the events StateTracker draws from it."""
+    """In process: the Bridge's snapshot, and the events the core tells as the changes come."""
     from helpers import nav_bytes
 
     from navbridge.config import Config
-    from navbridge.core.state import SILENT, STREAMING, ActivityChanged, StateTracker
+    from navbridge.core.state import SILENT, STREAMING, ActivityChanged
     from navbridge.daemon import Bridge
 
     now = [100.0]
     bridge = Bridge(Config(), clock=lambda: now[0], wall_clock=lambda: 1.7e9 + now[0])
     bridge.serial.connected = True  # never run: no port
-    tracker = StateTracker()
+    told = Told()
+    bridge.observers.append(told)
     bridge.tick()
-    tracker.update(bridge.snapshot())
+    assert told.take(ActivityChanged) == []  # the first look is the baseline
     bridge.on_serial_data(nav_bytes())
-    bridge.tick()
-    opened = [e for e in tracker.update(bridge.snapshot()) if isinstance(e, ActivityChanged)]
+    # With the frame, not at a later look.
+    opened = told.take(ActivityChanged)
     assert [(e.before, e.after) for e in opened] == [("open", STREAMING)]
+    assert opened[0].device.frames == 1 and opened[0].device.fix_type == 3
     bridge.core.translator.silent_timeout = 10.0  # as DEV_SILENT_TMO sets it
     now[0] += 2.0
     bridge.tick()
     snapshot = bridge.snapshot()
     assert snapshot.activity == STREAMING and not snapshot.device.silent
     assert snapshot.last_frame_age == 2.0 and snapshot.device.silent_timeout == 10.0
-    assert tracker.update(snapshot) == []
+    assert told.take(ActivityChanged) == []
     now[0] += 8.0
     bridge.tick()
-    (event,) = tracker.update(bridge.snapshot())
+    (event,) = told.take(ActivityChanged)
     assert isinstance(event, ActivityChanged) and (event.before, event.after) == (STREAMING, SILENT)
+    assert event.device.silent and event.device.silent_timeout == 10.0
+    assert bridge.snapshot().activity == SILENT

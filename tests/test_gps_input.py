@@ -26,6 +26,7 @@ from helpers import (
 )
 
 from navbridge.config import ConfigError, DeviceConfig, MavlinkConfig, load_config
+from navbridge.core.baud import LineNote
 from navbridge.core.translate import Translator
 from navbridge.exits import EX_CONFIG
 from navbridge.mavlink.dialect import mavlink
@@ -231,7 +232,7 @@ def run_unit(t: Translator, hz: float, seconds: float, start: float) -> tuple[li
         if int(at * 4) != int((start + (i + 1) / hz) * 4):
             out = t.tick(at, UNIX, True, stats())
             texts += of_type(over_the_wire(out.messages), "STATUSTEXT")
-            notes += out.events
+            notes += [e for e in out.events if isinstance(e, LineNote)]
     return texts, notes, start + n / hz
 
 

@@ -35,6 +35,7 @@ from hypothesis import strategies as st
 from navbridge.adapters.health import event_line
 from navbridge.config import MavlinkConfig, RatesConfig
 from navbridge.core.messages import SENSORS_PRESENT
+from navbridge.core.state import DeviceNews
 from navbridge.core.translate import Translator
 from navbridge.mavlink.dialect import mavlink, message_of
 from navbridge.mavlink.identity import Identity
@@ -749,6 +750,21 @@ def _run(t: Translator, frames: Sequence[NavFrame], start: float = BOOT + 0.1) -
     return out
 
 
+def _run_told(t: Translator, frames: Sequence[NavFrame]) -> tuple[list, list]:
+    """``_run``, and the events the translator told, taken as the Core takes them: after each
+    frame, and with each tick's Output."""
+    msgs: list = []
+    events: list = []
+    for i, frame in enumerate(frames):
+        now = BOOT + 0.1 + i / 10
+        msgs += feed(t, frame, now=now)
+        events += t.watch.take()
+        out = t.tick(now + 0.01, UNIX, True, stats())
+        msgs += over_the_wire(out.messages)
+        events += out.events
+    return msgs, events
+
+
 def test_no_statustext_for_steady_frames() -> None:
     assert texts(_run(translator(), [nav()] * 50)) == []
 
@@ -812,8 +828,8 @@ def test_the_units_statustexts_are_the_journals_too_in_the_same_words() -> None:
     frames += [nav(state=1 | STATE_GYRO_FAULT, redundancy=base ^ 0b0000_1100)] * 5
     frames += [nav(state=2, redundancy=base)] * 3 + [nav(state=0, redundancy=base)] * 3
     t = translator()
-    msgs = _run(t, frames)
-    news = t.take_news().events
+    msgs, events = _run_told(t, frames)
+    news = [e for e in events if isinstance(e, DeviceNews)]
     assert (
         [f"NAV: {n.text}" for n in news]
         == texts(msgs)
@@ -835,7 +851,7 @@ def test_the_units_statustexts_are_the_journals_too_in_the_same_words() -> None:
         (logging.INFO, "device: gyro now internal #1"),
         (logging.WARNING, "device: AHRS re-initialising"),
     ]
-    assert t.take_news().events == []  # taken: told once
+    assert t.watch.take() == []  # taken: told once
 
 
 def test_gps_fix_lost_and_regained() -> None:

@@ -1,9 +1,10 @@
 """What the daemon says about itself, unattended: systemd's ``STATUS=`` text, one log line per
 change of state, and the periodic one-line summary for the journal.
 
-No I/O: it reads the device's state (core/state.py: a snapshot, and the events of its changes)
-and nothing of the daemon itself. Nothing here runs per frame; the daemon asks about once a
-second, and passes the calibration's events as they come. A refused parameter change (from a
+No I/O: it reads the device's state (core/state.py: a snapshot, and the events of its changes,
+which the core tells as they come) and nothing of the daemon itself. Nothing here runs per
+frame (its ``on_frames`` does nothing); the daemon asks for STATUS= and the summary about once a
+second. A refused parameter change (from a
 ground station or the web console) is a line too, but a flood of them is counted instead
 (log_summary.py keeps the time for that).
 """
@@ -23,9 +24,11 @@ from navbridge.core.state import (
     AttitudeBaseChanged,
     CalibrationChanged,
     DeviceNews,
+    DeviceState,
     FixChanged,
     Snapshot,
     StateSource,
+    TranslatedFrame,
 )
 from navbridge.log_summary import LogSummary
 from navbridge.mavlink.statustext import WARNING
@@ -75,15 +78,14 @@ def status_text(s: Snapshot) -> str:
     elif activity == SILENT:
         text = f"device silent for {s.last_frame_age or 0.0:.0f} s"
     else:
-        text = f"device connected, {_stream_text(s)}"
+        text = f"device connected, {_stream_text(s.device)}"
     magcal = s.calibration.state
     if magcal in ("waiting", "running"):
         text += f", compass calibration {magcal}"
     return text
 
 
-def _stream_text(s: Snapshot) -> str:
-    d = s.device
+def _stream_text(d: DeviceState) -> str:
     rate = d.frame_rate_hz
     parts = [f"{rate:.0f} Hz"] if rate else []  # unknown for the first second of frames
     fix = d.fix_type
@@ -96,9 +98,9 @@ def event_line(event: object) -> tuple[int, str] | None:
     """(log level, line) for an event of the device's state; None for one not worth a line."""
     if isinstance(event, ActivityChanged):
         if event.after == STREAMING:
-            return logging.INFO, f"device streaming: {_stream_text(event.snapshot)}"
+            return logging.INFO, f"device streaming: {_stream_text(event.device)}"
         if event.after == SILENT:
-            timeout = event.snapshot.device.silent_timeout
+            timeout = event.device.silent_timeout
             return logging.WARNING, f"device silent: no frame for {timeout:g} s"
         return None  # waiting/open: the serial adapter logs the port's own comings and goings
     if isinstance(event, FixChanged):
@@ -141,8 +143,6 @@ class Health:
 
     def on_event(self, event: object) -> None:
         if isinstance(event, CalibrationChanged):
-            # With the event, not on the periodic look: the journal's line comes with the
-            # ground station's report, not a second later.
             if self._magcal is None:
                 self._magcal = "idle"
             if event.state != self._magcal:
@@ -158,6 +158,9 @@ class Health:
         line = event_line(event)
         if line is not None:
             log.log(line[0], "%s", line[1])
+
+    def on_frames(self, frames: list[TranslatedFrame]) -> None:
+        pass  # nothing of the journal's is per frame
 
     def status_text(self, s: Snapshot | None = None) -> str:
         return status_text(s if s is not None else self.source.snapshot())

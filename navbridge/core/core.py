@@ -31,6 +31,7 @@ from navbridge.core.state import (
     MavlinkCounts,
     MqttCounts,
     Snapshot,
+    TranslatedFrame,
 )
 from navbridge.core.stream_control import StreamControl
 from navbridge.core.translate import Translator
@@ -95,7 +96,8 @@ class Core:
         )
         # The parts with periodic work, in the order their Outputs are joined.
         self.parts: list[Part] = [self.translator, self.magcal, self.line]
-        # Set when an observer wants the frames (MQTT, the web console): Output.frames.
+        # Set when an observer wants the frames (MQTT, the web console): Output.frames, which
+        # the daemon hands to every observer as it does the events.
         self.observe_frames = False
         self.inbound = InboundStats()
         self.messages_out: dict[str, int] = {}
@@ -104,27 +106,28 @@ class Core:
     # -- device -> ground stations ------------------------------------------------------------
 
     def on_frames(self, frames: list[Frame], now: float, unix_now: float) -> Output:
-        """The Output of the frames of one read: their messages in order, each frame's news
-        (a fault, a switch: events) before its messages go, the calibration's answers."""
+        """The Output of the frames of one read: their messages in order, the events of the
+        changes each frame brings (core/device_watch.py: a fault, a fix lost, the first frame
+        after a silence) before its messages go, the calibration's answers, and the frames for
+        the observers that want them."""
         translator = self.translator
         translate = translator.on_frame
+        watch = translator.watch
         observe = self.observe_frames
         out: Output | None = None
         for frame in frames:
             if isinstance(frame, NavFrame):
                 messages = translate(frame, now, unix_now)
-                if translator.news:
-                    news = translator.take_news()
-                    if out is None:
-                        out = news
-                    else:
-                        out.extend(news)
                 if out is None:
                     out = Output(messages)  # the usual one frame: its list as it is
                 else:
                     out.messages += messages
+                if watch.events:
+                    out.events += watch.take()
                 if observe:
-                    out.frames.append((frame, translator.position_valid))
+                    out.frames.append(
+                        TranslatedFrame(frame, translator.position_valid, now, unix_now)
+                    )
             elif isinstance(frame, MagCalStatus):
                 answer = self.magcal.on_status(frame, now)
                 if out is None:

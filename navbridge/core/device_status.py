@@ -1,12 +1,19 @@
-"""What the device's state byte, redundancy byte and fix say to MAVLink: HEARTBEAT's
-system_status, SYS_STATUS's sensor health, and the STATUSTEXTs their changes cause
-(docs/mavlink-mapping.md, "Out, at 1 Hz" and "STATUSTEXT, the link and silence"). The state
-and redundancy bytes' STATUSTEXTs are the journal's too: each goes with a DeviceNews of the
-same text."""
+"""What the device's state byte, redundancy byte, fix and attitude base say to MAVLink:
+HEARTBEAT's system_status, SYS_STATUS's sensor health, and the STATUSTEXTs their changes cause
+(docs/mavlink-mapping.md, "Out, at 1 Hz" and "STATUSTEXT, the link and silence"). The changes
+are found by core/device_watch.py, which calls these with each. The state and redundancy bytes'
+STATUSTEXTs are the journal's too: each goes with a DeviceNews of the same text."""
 
 from __future__ import annotations
 
+from navbridge.core.position import FIX_FOR_POSITION
 from navbridge.core.state import DeviceNews
+from navbridge.core.vertical import (
+    ATTITUDE_BASE_PRIMARY,
+    ATTITUDE_BASE_VERTICAL,
+    TEXT_NO_VERTICAL,
+    TEXT_VERTICAL,
+)
 from navbridge.mavlink.dialect import MAVLinkMessage
 from navbridge.mavlink.dialect import mavlink as _ml
 from navbridge.mavlink.statustext import CRITICAL, INFO, NOTICE, WARNING, statustext
@@ -65,13 +72,13 @@ def sensor_health(state: int, gps_healthy: bool) -> int:
     return health
 
 
-def _tell(text: str, severity: int, out: list[MAVLinkMessage], news: list[DeviceNews]) -> None:
+def _tell(text: str, severity: int, out: list[MAVLinkMessage], news: list[object]) -> None:
     out.append(statustext(f"NAV: {text}", severity))
     news.append(DeviceNews(text, severity))
 
 
 def state_news(
-    previous: int | None, state: int, out: list[MAVLinkMessage], news: list[DeviceNews]
+    previous: int | None, state: int, out: list[MAVLinkMessage], news: list[object]
 ) -> bool:
     """The STATUSTEXTs (and DeviceNews) of a new state byte (``previous`` None: the first
     frame's); True when the AHRS is re-initialising."""
@@ -108,7 +115,7 @@ def state_news(
 
 
 def redundancy_news(
-    previous: int | None, redundancy: int, out: list[MAVLinkMessage], news: list[DeviceNews]
+    previous: int | None, redundancy: int, out: list[MAVLinkMessage], news: list[object]
 ) -> None:
     """The STATUSTEXTs (and DeviceNews) of a new redundancy byte; the first frame's
     (``previous`` None) is the baseline."""
@@ -122,12 +129,28 @@ def redundancy_news(
             _tell(f"{selection.label} now {name}", NOTICE, out, news)
 
 
-def fix_news(previous: bool | None, has_fix: bool, fix: int, out: list[MAVLinkMessage]) -> None:
-    """The STATUSTEXT of a fix gained or lost; the first frame's (``previous`` None) is the
-    baseline."""
-    if previous is None:
+def fix_news(previous: int, fix: int, out: list[MAVLinkMessage]) -> None:
+    """The STATUSTEXT of a change of fix (gps_status) that gains or loses a position."""
+    has_fix = fix >= FIX_FOR_POSITION
+    if has_fix == (previous >= FIX_FOR_POSITION):
         return
     if has_fix:
         out.append(statustext(f"NAV: GPS {FIX_BY_STATUS[fix].kind} fix", INFO))
     else:
         out.append(statustext("NAV: GPS fix lost", WARNING))
+
+
+def attitude_news(
+    before: str | None, before_wanted: str | None, base: str, wanted: str, out: list[MAVLinkMessage]
+) -> None:
+    """The STATUSTEXT of a change of the base ATTITUDE reports (core/vertical.py) or of the one
+    asked for (``before_wanted`` None: a new choice, announced afresh): the frames carry no
+    vertical attitude although it is asked for, or they carry it again."""
+    if base != wanted:
+        out.append(statustext(TEXT_NO_VERTICAL, WARNING))
+    elif (
+        base == ATTITUDE_BASE_VERTICAL
+        and before == ATTITUDE_BASE_PRIMARY
+        and before_wanted == ATTITUDE_BASE_VERTICAL
+    ):
+        out.append(statustext(TEXT_VERTICAL, NOTICE))

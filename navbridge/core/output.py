@@ -3,8 +3,8 @@
 Every part has ``tick(now, unix_now, connected, stats) -> Output`` for what the passage of time
 brings (a part ignores the inputs it has no use for) and ``next_due(now) -> float | None`` for
 when it next has something to do (None: nothing until an event). The daemon applies an Output
-in one place: the device's commands first, then the events to observers, then the messages
-(and the frames for the observers that want them).
+in one place: the device's commands first, then the events to observers, then the messages,
+then the frames to the observers.
 """
 
 from __future__ import annotations
@@ -13,9 +13,10 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
+    from navbridge.core.state import TranslatedFrame
     from navbridge.mavlink.dialect import Message
     from navbridge.nav.decoder import DecoderStats
-    from navbridge.nav.frames import MagCalAction, NavFrame
+    from navbridge.nav.frames import MagCalAction
 
 
 @dataclass(slots=True)
@@ -28,9 +29,10 @@ class Output:
     """0xCC actions for the device."""
     events: list[Any] = field(default_factory=list)
     """For the observers: the events of core/state.py, the line watch's notes."""
-    frames: list[tuple[NavFrame, bool]] = field(default_factory=list)
-    """The frames translated, each with whether its position is one, for the observers that
-    want them (MQTT, the web console): after the messages, which they never delay."""
+    frames: list[TranslatedFrame] = field(default_factory=list)
+    """The frames translated, each with whether its position is one and when it was read, for
+    every observer (MQTT and the web console want them): after the messages, which they never
+    delay."""
 
     def __bool__(self) -> bool:
         return bool(self.messages or self.device or self.events or self.frames)

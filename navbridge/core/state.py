@@ -1,11 +1,12 @@
-"""The device's state, once: frozen snapshots for every reader, and the events of its changes.
+"""The device's state, once: frozen snapshots for every reader, the events of its changes and
+the frames, as the observers get them.
 
 MAVLink (the translator), MQTT, the metrics, systemd's STATUS= and the journal all read the same
 :class:`Snapshot` and the same events; none works out silence, rates or the fix for itself. The
 translator decides silence (with the timeout in force, DEV_SILENT_TMO included) and measures the
-frame rate; the snapshot only carries what it decided. No I/O and no clock: the daemon builds a
-snapshot with its ``now`` (:class:`StateSource`), and :class:`StateTracker` turns successive
-snapshots into events.
+frame rate; the snapshot only carries what it decided. The events are made where the changes are
+found, as they come (core/device_watch.py, core/magcal.py). No I/O and no clock: the daemon
+builds a snapshot with its ``now`` (:class:`StateSource`).
 """
 
 from __future__ import annotations
@@ -13,7 +14,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
+
+from navbridge.nav.frames import NavFrame
 
 # What the device is doing, in one word: the port not open, open but nothing heard, frames
 # arriving, frames stopped.
@@ -162,13 +165,18 @@ class StateSource(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class ActivityChanged:
+    """The port opened or was lost, the first frame came, the device fell silent or spoke
+    again: at the frame or tick that found it."""
+
     before: str
     after: str  # WAITING, OPEN, STREAMING, SILENT
-    snapshot: Snapshot
+    device: DeviceState  # as of the change
 
 
 @dataclass(frozen=True, slots=True)
 class FixChanged:
+    """A frame's fix (gps_status) differs from the frame's before it."""
+
     before: int | None
     after: int
     satellites: int | None
@@ -176,6 +184,9 @@ class FixChanged:
 
 @dataclass(frozen=True, slots=True)
 class AttitudeBaseChanged:
+    """The base ATTITUDE reports a frame in, or the base asked for, differs from the frame's
+    before it (``before`` None: the first frame, or a new choice)."""
+
     before: str | None
     after: str  # the base ATTITUDE reports now
     wanted: str  # the base asked for
@@ -208,38 +219,21 @@ class CalibrationChanged:
     command: CalibrationCommand | None = None
 
 
+class TranslatedFrame(NamedTuple):
+    """A NavFrame after MAVLink's work on it, for the observers that want the frames (MQTT, the
+    web console): with whether its lat/lon are a position (the translator's rule, so MQTT and
+    MAVLink agree) and when it was read."""
+
+    frame: NavFrame
+    position_valid: bool
+    now: float
+    unix_now: float
+
+
 class Observer(Protocol):
+    """Told the core's events as they come, and the frames of each read after MAVLink's work
+    on them (an empty ``on_frames`` for one that wants none)."""
+
     def on_event(self, event: object) -> None: ...
 
-
-@dataclass(frozen=True, slots=True)
-class _Seen:
-    activity: str
-    fix: int | None  # while streaming only
-    attitude: str | None
-
-
-class StateTracker:
-    """Successive snapshots in, the events of what changed between them out."""
-
-    def __init__(self) -> None:
-        self._seen: _Seen | None = None
-
-    def update(self, snapshot: Snapshot) -> list[object]:
-        """The events since the previous snapshot; none for the first (it is the baseline)."""
-        device = snapshot.device
-        activity = snapshot.activity
-        fix = device.fix_type if activity == STREAMING else None
-        seen = _Seen(activity, fix, device.attitude_base)
-        before, self._seen = self._seen, seen
-        if before is None:
-            return []
-        events: list[object] = []
-        if seen.activity != before.activity:
-            events.append(ActivityChanged(before.activity, seen.activity, snapshot))
-        elif seen.fix != before.fix and seen.fix is not None:
-            events.append(FixChanged(before.fix, seen.fix, device.satellites))
-        if seen.attitude != before.attitude and seen.attitude is not None:
-            wanted = device.attitude_wanted
-            events.append(AttitudeBaseChanged(before.attitude, seen.attitude, wanted))
-        return events
+    def on_frames(self, frames: list[TranslatedFrame]) -> None: ...

@@ -1,8 +1,9 @@
 """NAV frames to MAVLink messages (docs/mavlink-mapping.md): the schedule of every stream of the
 table (core/streams.py) and what the frames so far say. No I/O, no clock: ``on_frame`` answers a
 frame, ``tick`` the passage of time, ``next_due`` says when to tick next, and every time is passed
-in. Its parts: position.py (position, home), gpsclock.py, link.py (port, silence, frame rate),
-vertical.py (the vertical base) and device_status.py (status bits and their STATUSTEXTs)."""
+in. Its parts: position.py (position, home), gpsclock.py, link.py (frame rate), vertical.py (the
+vertical base) and device_watch.py, which finds every change of the device's state (status bits,
+fix, attitude base, port, silence) and makes its STATUSTEXTs and events."""
 
 from __future__ import annotations
 
@@ -10,16 +11,10 @@ import math
 from collections.abc import Callable
 
 from navbridge.core.baud import LineNote
-from navbridge.core.device_status import (
-    ahrs_class,
-    fix_news,
-    redundancy_news,
-    sensor_health,
-    state_news,
-    system_status,
-)
+from navbridge.core.device_status import ahrs_class
+from navbridge.core.device_watch import DeviceWatch
 from navbridge.core.gpsclock import GpsClock
-from navbridge.core.link import RATE_IDLE, FrameFloor, FrameRate, Link
+from navbridge.core.link import RATE_IDLE, FrameFloor, FrameRate
 from navbridge.core.output import Output
 from navbridge.core.position import (
     FIX_FOR_HOME,
@@ -31,7 +26,7 @@ from navbridge.core.position import (
 )
 from navbridge.core.position import MAX_FIX as _MAX_FIX
 from navbridge.core.settings import TranslatorSettings
-from navbridge.core.state import DeviceNews, DeviceState
+from navbridge.core.state import DeviceState
 from navbridge.core.streams import MAX_RATE_HZ, STREAMS, Stream
 from navbridge.core.unit import spare_imu
 from navbridge.core.vertical import (
@@ -41,7 +36,6 @@ from navbridge.core.vertical import (
     VerticalBase,
 )
 from navbridge.mavlink.dialect import Fields, MAVLinkMessage, Message, message_of
-from navbridge.mavlink.dialect import mavlink as _ml
 from navbridge.mavlink.gpstime import GpsTime, nav_gps_time
 from navbridge.mavlink.rates import RateLimiter
 from navbridge.mavlink.statustext import NOTICE, WARNING, statustext
@@ -110,8 +104,10 @@ class Translator:
         self._dual_antenna = settings.dual_antenna
         # The vertical base, while it is the one asked for.
         self._vertical: VerticalBase | None = None
+        self._wanted = ATTITUDE_BASE_PRIMARY
         if settings.attitude_base == ATTITUDE_BASE_VERTICAL:
             self._vertical = VerticalBase()
+            self._wanted = ATTITUDE_BASE_VERTICAL
 
         self.gps_id = settings.gps_id
         # The streams in use (an optional one only when enabled), in the table's order.
@@ -132,18 +128,14 @@ class Translator:
         self.lat_e7 = self.lon_e7 = 0  # the position last sent (0/0: none)
         self.stats = DecoderStats()
 
-        # The latest frame and what has been concluded from the frames so far.
+        # The latest frame and what has been concluded from the frames so far; the device's
+        # state, its changes and their events: the watch's (take its events with watch.take()).
         self._frame: NavFrame | None = None
-        self._frames_seen = 0
         self._last_frame_at: float | None = None
         self._fix = 0  # gps_status of the latest frame, undocumented values as 0
-        self._state: int | None = None  # state byte of the previous frame
-        self._redundancy: int | None = None
         self._streaming_since: float | None = None
         self._spare_imu_seen = False
-        # What the state and redundancy bytes' changes said, for the journal: take_news().
-        self.news: list[DeviceNews] = []
-        self._has_fix: bool | None = None
+        self.watch = DeviceWatch(settings.silent_timeout, boot_time, self.state)
         self._position_valid = False
         self._gps_trusted = False  # the clock fields mean something (a fix since silence)
         self._home_alt: float | None = None
@@ -156,8 +148,6 @@ class Translator:
         self._gps_clock = GpsClock()
 
         self._now = boot_time  # the latest time given, for boot_usec() and unix_usec()
-        self._link = Link(settings.silent_timeout, boot_time)
-        self._silent = False
         # No periodic message before this: PERIODIC_MIN_INTERVAL after the latest one.
         self._periodic_floor = -math.inf
 
@@ -217,24 +207,25 @@ class Translator:
     @property
     def attitude_base(self) -> str:
         """The base asked for: "primary" or "vertical" (core/vertical.py)."""
-        return ATTITUDE_BASE_PRIMARY if self._vertical is None else ATTITUDE_BASE_VERTICAL
+        return self._wanted
 
     @attitude_base.setter
     def attitude_base(self, base: str) -> None:
         if base not in ATTITUDE_BASES:
             raise ValueError(f"attitude base {base!r} is not one of {', '.join(ATTITUDE_BASES)}")
-        # A fallback is announced afresh under the new choice.
         self._vertical = VerticalBase() if base == ATTITUDE_BASE_VERTICAL else None
+        self._wanted = base
+        self.watch.wanted = None  # a new choice: a fallback is announced afresh under it
 
     @property
     def silent_timeout(self) -> float:
-        return self._link.silent_timeout
+        return self.watch.link.silent_timeout
 
     @silent_timeout.setter
     def silent_timeout(self, seconds: float) -> None:
         if not 0.0 < seconds < math.inf:
             raise ValueError(f"silent timeout {seconds} is not > 0")
-        self._link.silent_timeout = seconds
+        self.watch.link.silent_timeout = seconds
 
     @property
     def frame_rate(self) -> float:
@@ -252,15 +243,18 @@ class Translator:
     def on_frame(self, frame: NavFrame, now: float, unix_now: float) -> list[Message]:
         """The messages ``frame``, received at ``now``, causes."""
         out: list[Message] = []
-        if self._vertical:
-            frame = self._vertical.see(frame, out)
+        vertical = self._vertical
+        if vertical:
+            frame = vertical.see(frame)
+            base = vertical.in_use
+        else:
+            base = ATTITUDE_BASE_PRIMARY
         self._now = now
         self._frame = frame
-        self._frames_seen += 1
+        watch = self.watch
+        watch.frames += 1
         self._last_frame_at = now
         self._count_frame(now)
-        if self._silent:
-            self._resume(out)
         if self._streaming_since is None:
             self._streaming_since = now
 
@@ -268,15 +262,20 @@ class Translator:
         if not 0 <= fix <= _MAX_FIX:
             fix = 0
         self._fix = fix
-        if frame.state != self._state:
-            self._on_state_change(frame.state, out)
-        if frame.redundancy != self._redundancy:
-            self._on_redundancy_change(frame.redundancy, out)
-        has_fix = fix >= FIX_FOR_POSITION
-        if has_fix is not self._has_fix:
-            self._on_fix_change(has_fix, fix, out)
+        # The watch only for a frame that changes something it watches: these few comparisons
+        # are all the others cost.
+        wanted = self._wanted
+        if (
+            watch.silent
+            or frame.state != watch.state
+            or frame.redundancy != watch.redundancy
+            or fix != watch.fix
+            or base != watch.base
+            or wanted != watch.wanted
+        ):
+            self._see(frame, fix, base, wanted, out)
 
-        if has_fix:
+        if fix >= FIX_FOR_POSITION:
             self._position_valid = True
             self._gps_trusted = True
         lat = frame.lat
@@ -353,36 +352,16 @@ class Translator:
         return gps_heading(frame.HDT, frame.HDG_Dev, self._dual_antenna, self._fix)
 
     # -----------------------------------------------------------------------------------------
-    # Changes worth a STATUSTEXT (core/device_status.py)
+    # The device's changes (core/device_watch.py)
 
-    def _on_state_change(self, state: int, out: list[Message]) -> None:
-        previous, self._state = self._state, state
-        if state_news(previous, state, out, self.news):
+    def _see(self, frame: NavFrame, fix: int, base: str, wanted: str, out: list[Message]) -> None:
+        if self.watch.see(frame, fix, base, wanted, out):
             # Re-initialising: the filter's position is not one until the next fix.
             self._position_valid = False
-
-    def _on_redundancy_change(self, redundancy: int, out: list[Message]) -> None:
-        previous, self._redundancy = self._redundancy, redundancy
-        redundancy_news(previous, redundancy, out, self.news)
-        self._spare_imu_seen |= spare_imu(redundancy)
-
-    def take_news(self) -> Output:
-        """The DeviceNews of the frames since the last call, as events for the observers."""
-        news, self.news = self.news, []
-        return Output(events=news)
-
-    def _on_fix_change(self, has_fix: bool, fix: int, out: list[Message]) -> None:
-        previous, self._has_fix = self._has_fix, has_fix
-        fix_news(previous, has_fix, fix, out)
-
-    def _resume(self, out: list[Message]) -> None:
-        """The first frame after a silence (or after a reconnection)."""
-        self._silent = False
-        self._link.resume(out)
+        self._spare_imu_seen |= spare_imu(frame.redundancy)
 
     def _go_silent(self) -> None:
         """No frames: what the device says next may come from a rebooted unit."""
-        self._silent = True
         self._streaming_since = None
         for _, floor in self._floors:
             floor.restart()
@@ -403,10 +382,11 @@ class Translator:
         last = self._last_frame_at
         if last is not None and now - last >= RATE_IDLE:
             self._rate.idle()
-        if self._link.tick(now, connected, last, self._frame is not None, out):
+        watch = self.watch
+        if watch.tick(now, connected, last, out):
             self._go_silent()
-        events: list[LineNote] = []
-        if self._floors and self._frame is not None and not self._silent:
+        events: list[object] = watch.take()
+        if self._floors and self._frame is not None and not watch.silent:
             self._look_at_floors(now, out, events)
         # The floor as it was before this tick: messages due together all go out together.
         floor = self._periodic_floor
@@ -422,7 +402,7 @@ class Translator:
             self._periodic_floor = now + PERIODIC_MIN_INTERVAL
         return Output(out, events=events)
 
-    def _look_at_floors(self, now: float, out: list[Message], events: list[LineNote]) -> None:
+    def _look_at_floors(self, now: float, out: list[Message], events: list[object]) -> None:
         """A per-frame stream goes at most with every frame: a STATUSTEXT and a log line when
         the frames come too seldom for one that needs them (GPS_INPUT: ArduPilot calls its GPS
         unhealthy), and when they are enough again."""
@@ -430,7 +410,7 @@ class Translator:
             if not self.rate(stream.name):  # off: nothing to say of it
                 floor.restart()
                 continue
-            hz = floor.look(now, self._frames_seen, stream.frames_needed_hz)
+            hz = floor.look(now, self.watch.frames, stream.frames_needed_hz)
             if hz is None:
                 continue
             name, need = stream.message, stream.min_hz
@@ -469,24 +449,16 @@ class Translator:
                 due = slot
         if due < self._periodic_floor:
             due = self._periodic_floor
-        due = min(due, self._link.next_due(self._last_frame_at))
+        due = min(due, self.watch.link.next_due(self._last_frame_at))
         return None if due == math.inf else due
 
     def system_status(self) -> int:
-        """HEARTBEAT.system_status: CRITICAL also before the first frame, while the device is
-        silent and while the port is lost."""
-        frame = self._frame
-        if frame is None or self._silent or not self._link.connected:
-            return _ml.MAV_STATE_CRITICAL
-        return system_status(frame.state)
+        """HEARTBEAT.system_status, from the device's state (core/device_watch.py)."""
+        return self.watch.system_status()
 
     def sensor_health(self) -> int:
-        """SYS_STATUS's healthy sensors: none before the first frame, while the device is
-        silent and while the port is lost."""
-        frame = self._frame
-        if frame is None or self._silent or not self._link.connected:
-            return 0
-        return sensor_health(frame.state, self._fix >= FIX_FOR_HOME)
+        """SYS_STATUS's healthy sensors, from the device's state (core/device_watch.py)."""
+        return self.watch.sensor_health()
 
     def drop_rate(self) -> int:
         """SYS_STATUS.drop_rate_comm: frames dropped since the previous one, in 0.01 %."""
@@ -545,9 +517,9 @@ class Translator:
         if frame is not None:
             ahrs = AHRS_NAMES[ahrs_class(frame.state)]
         return DeviceState(
-            silent=self._silent or frame is None,  # a device never heard is silent too
-            silent_timeout=self._link.silent_timeout,
-            frames=self._frames_seen,
+            silent=self.watch.silent or frame is None,  # a device never heard is silent too
+            silent_timeout=self.watch.link.silent_timeout,
+            frames=self.watch.frames,
             last_frame_at=self._last_frame_at,
             frame_rate_hz=self._rate.hz,
             fix_type=self._fix if frame is not None else None,

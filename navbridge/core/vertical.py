@@ -6,8 +6,6 @@ from __future__ import annotations
 from dataclasses import fields
 from operator import attrgetter
 
-from navbridge.mavlink.dialect import MAVLinkMessage
-from navbridge.mavlink.statustext import NOTICE, WARNING, statustext
 from navbridge.mavlink.units import rates_in_base
 from navbridge.nav.frames import NavFrame
 
@@ -45,7 +43,7 @@ class VerticalBase:
 
     def __init__(self) -> None:
         # Whether the latest frame lacked the vertical attitude (None: no frame since the base
-        # was chosen), so that only a change is announced.
+        # was chosen).
         self.missing: bool | None = None
 
     @property
@@ -54,21 +52,17 @@ class VerticalBase:
         vertical attitude."""
         return ATTITUDE_BASE_PRIMARY if self.missing else ATTITUDE_BASE_VERTICAL
 
-    def see(self, frame: NavFrame, out: list[MAVLinkMessage]) -> NavFrame:
+    def see(self, frame: NavFrame) -> NavFrame:
         """``frame`` as seen from the vertical base: its two attitudes change places and the
         body rates are turned onto the vertical base's axes, so that every message made from
         roll/pitch/yaw reports the vertical base. A frame without one (116 or 122 bytes) is
-        left as it is: the primary base, announced when that starts and when it ends."""
+        left as it is: the primary base (core/device_watch.py announces the change)."""
         roll2 = frame.roll2
         pitch2 = frame.pitch2
         yaw2 = frame.yaw2
         if roll2 is None or pitch2 is None or yaw2 is None:
-            if self.missing is not True:
-                self.missing = True
-                out.append(statustext(TEXT_NO_VERTICAL, WARNING))
+            self.missing = True
             return frame
-        if self.missing:
-            out.append(statustext(TEXT_VERTICAL, NOTICE))
         self.missing = False
         primary = (frame.roll, frame.pitch, frame.yaw)
         p, q, r = rates_in_base(

@@ -1,12 +1,12 @@
 """MQTT, an observer of the core: frames in (decimated), status and calibration out, commands in.
 
-The daemon calls :meth:`MqttService.on_frame` for every NavFrame after the MAVLink work is done,
-with the translator's verdict on the position; when the frame is not due (decimation to
-``mqtt.rate``) that is one comparison. The status is made from the device's state snapshot
-(core/state.py), the same one MAVLink, the metrics and STATUS= read. A calibration snapshot is
-made on each CalibrationChanged event of the MagCalMachine, whichever side started the
-calibration, coalesced to one per event-loop turn, and only published when something other than
-the time changed.
+The daemon hands the observers each read's frames after the MAVLink work is done
+(:meth:`MqttService.on_frames`), each with the translator's verdict on its position; a frame not due
+(decimation to ``mqtt.rate``) costs one comparison. The status is made from the device's state
+snapshot (core/state.py), the same one MAVLink, the metrics and STATUS= read. A calibration snapshot
+is made on each CalibrationChanged event of the MagCalMachine, whichever side started the
+calibration, coalesced to one per event-loop turn, and only published when something other than the
+time changed.
 
 Commands on cmd/magcal pass the same kind of token bucket as MAVLink's requests
 (mavlink/request_limit.py), one of their own (:class:`CommandLimit`, as the web console's
@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from navbridge.core.state import CalibrationChanged, MqttCounts, StateSource
+from navbridge.core.state import CalibrationChanged, MqttCounts, StateSource, TranslatedFrame
 from navbridge.log_summary import LogSummary
 from navbridge.mavlink.gpstime import nav_gps_time
 from navbridge.mavlink.rates import RateLimiter
@@ -140,6 +140,11 @@ class MqttService:
         )
 
     # -- device -> broker ---------------------------------------------------------------------
+
+    def on_frames(self, frames: list[TranslatedFrame]) -> None:
+        """The frames of a read, from the core."""
+        for frame, valid, now, unix_now in frames:
+            self.on_frame(frame, now, unix_now, valid)
 
     def on_frame(self, frame: NavFrame, now: float, unix_now: float, valid: bool) -> None:
         """A frame; ``valid``: whether its lat/lon are a position, as the translator ruled (so

@@ -1,10 +1,10 @@
 """The web console's server (docs/web.md): aiohttp on the bridge's own event loop.
 
-An observer of the core like MQTT: the Bridge hands it the latest frame (one assignment per
-frame, nothing more on the serial path) and the core's events; a timer at ``[web] update_rate``
-builds one state (views.py) and offers it to every page. Each page has a bounded queue of its
-own, oldest dropped, and a task that writes it: a slow or vanished browser costs its queue and
-nothing else. Handlers call the Bridge's existing paths (``calibrate``, ``set_param``, the
+An observer of the core like MQTT: the Bridge hands it the core's events and each read's frames (it
+keeps the latest: one assignment per read, nothing more on the serial path); a timer at ``[web]
+update_rate`` builds one state (views.py) and offers it to every page. Each page has a bounded queue
+of its own, oldest dropped, and a task that writes it: a slow or vanished browser costs its queue
+and nothing else. Handlers call the Bridge's existing paths (``calibrate``, ``set_param``, the
 capture's ``Recording``) and hold no logic of their own.
 
 Who may ask what (docs/web.md, "Threat model"): a request whose Host is not one of the console's
@@ -31,7 +31,7 @@ from navbridge.addresses import parse_listen
 from navbridge.capture.recording import CannotRecord, Recorded, Recording
 from navbridge.config import WEB_DEFAULT_HOST, WebConfig
 from navbridge.config_errors import ConfigError
-from navbridge.core.state import CalibrationChanged, Snapshot
+from navbridge.core.state import CalibrationChanged, Snapshot, TranslatedFrame
 from navbridge.log_summary import LogSummary
 from navbridge.mavlink.request_limit import COMMAND_BURST, COMMAND_RATE
 from navbridge.mqtt.commands import CommandError, magcal_request
@@ -137,7 +137,7 @@ class WebConsole:
         # Beyond loopback without a password anyone on the network could command: nobody may.
         self.read_only = password is None and not is_loopback(self.host)
         self.recordings = RecordingsDir(config.recordings or state_dir / "recordings")
-        self.frame: NavFrame | None = None  # the latest, set by the Bridge per frame
+        self.frame: NavFrame | None = None  # the latest (on_frames)
         self.pages: set[pages.Page] = set()
         self._watched = asyncio.Event()  # set while a page is open: the pushes run
         self.dropped = 0  # by pages since closed
@@ -178,6 +178,10 @@ class WebConsole:
                 self._offer(dumps(pages.event_message(event)))
         except Exception as exc:
             log.debug("web: event %s not sent: %s", type(event).__name__, exc, exc_info=True)
+
+    def on_frames(self, frames: list[TranslatedFrame]) -> None:
+        """A read's frames: the latest is kept; the pages are sent it on their own timer."""
+        self.frame = frames[-1].frame
 
     # -- the state ------------------------------------------------------------------------------
 
