@@ -14,10 +14,12 @@ from navbridge.core.state import (
     AttitudeBaseChanged,
     CalibrationChanged,
     DeviceNews,
+    FixChanged,
     LinkState,
     Snapshot,
 )
 from navbridge.mavlink.dialect import mavlink
+from navbridge.mavlink.dialect import message_of as mavlink_message
 from navbridge.mavlink.signing import robust_parser
 from navbridge.nav.encoder import encode_magcal_status
 from navbridge.nav.frames import CompassCalState, MagCalAction, MagCalStatus
@@ -169,3 +171,61 @@ def test_a_value_that_fits_no_field_is_left_out_and_counted() -> None:
     assert len(packets) == 1
     snap = _snapshot(core, BOOT)
     assert snap.mavlink.pack_errors == 1 and dict(snap.mavlink.sent) == {"HEARTBEAT": 1}
+
+
+def _texts(messages: list) -> list[tuple[int, str]]:
+    return [
+        (m.severity, m.text)
+        for m in (mavlink_message(x) for x in messages)
+        if m.get_type() == "STATUSTEXT"
+    ]
+
+
+def test_each_change_is_told_as_it_comes_its_statustext_and_its_event_together() -> None:
+    # The frame that loses the fix, the tick that finds the device silent, the frame that ends
+    # the silence: each Output carries the STATUSTEXT and the event of that change, at once.
+    core = _core(device={"silent_timeout": 1.0})
+    core.tick(BOOT, UNIX, True)
+    core.on_frames(core.decoder.feed(nav_bytes()), BOOT + 0.1, UNIX)
+    lost = core.on_frames(core.decoder.feed(nav_bytes(gps_status=1)), BOOT + 0.2, UNIX)
+    assert _texts(lost.messages) == [(mavlink.MAV_SEVERITY_WARNING, "NAV: GPS fix lost")]
+    assert [(e.before, e.after) for e in lost.events if isinstance(e, FixChanged)] == [(3, 1)]
+    # The same fix again: nothing more to tell.
+    same = core.on_frames(core.decoder.feed(nav_bytes(gps_status=1)), BOOT + 0.3, UNIX)
+    assert same.events == [] and _texts(same.messages) == []
+
+    silent = core.tick(BOOT + 1.3, UNIX, True)
+    assert _texts(silent.messages) == [
+        (mavlink.MAV_SEVERITY_CRITICAL, "NAV: no data from device for 1 s")
+    ]
+    (went,) = silent.events
+    assert isinstance(went, ActivityChanged) and (went.before, went.after) == (
+        "streaming",
+        "silent",
+    )
+    back = core.on_frames(core.decoder.feed(nav_bytes()), BOOT + 2.0, UNIX)
+    assert _texts(back.messages)[0] == (mavlink.MAV_SEVERITY_NOTICE, "NAV: receiving device data")
+    came, fix = back.events
+    assert isinstance(came, ActivityChanged) and (came.before, came.after) == (
+        "silent",
+        "streaming",
+    )
+    assert isinstance(fix, FixChanged) and (fix.before, fix.after) == (1, 3)
+    assert (mavlink.MAV_SEVERITY_INFO, "NAV: GPS 3D fix") in _texts(back.messages)
+
+
+def test_heartbeat_and_sys_status_follow_the_state_the_events_tell() -> None:
+    # CRITICAL and no healthy sensor while silent; ACTIVE again with the frame that says so.
+    core = _core(device={"silent_timeout": 1.0})
+    core.tick(BOOT, UNIX, True)
+    core.on_frames(core.decoder.feed(nav_bytes()), BOOT + 0.1, UNIX)
+    translator = core.translator
+    assert translator.system_status() == mavlink.MAV_STATE_ACTIVE
+    assert translator.sensor_health() != 0
+    core.tick(BOOT + 1.2, UNIX, True)
+    assert translator.system_status() == mavlink.MAV_STATE_CRITICAL
+    assert translator.sensor_health() == 0
+    core.on_frames(core.decoder.feed(nav_bytes()), BOOT + 1.5, UNIX)
+    assert translator.system_status() == mavlink.MAV_STATE_ACTIVE
+    core.tick(BOOT + 1.6, UNIX, False)  # the port lost
+    assert translator.system_status() == mavlink.MAV_STATE_CRITICAL

@@ -131,3 +131,57 @@ def test_the_snapshot_and_its_events_follow_the_timeout_in_force() -> None:
     assert isinstance(event, ActivityChanged) and (event.before, event.after) == (STREAMING, SILENT)
     assert event.device.silent and event.device.silent_timeout == 10.0
     assert bridge.snapshot().activity == SILENT
+
+
+def test_the_journal_hears_of_a_lost_fix_with_the_frame_that_lost_it(caplog) -> None:
+    """In process: the journal's line comes with the frame, not at a later look."""
+    import logging
+
+    from helpers import nav_bytes
+
+    from navbridge.config import Config
+    from navbridge.daemon import Bridge
+
+    now = [100.0]
+    bridge = Bridge(Config(), clock=lambda: now[0], wall_clock=lambda: 1.7e9 + now[0])
+    bridge.serial.connected = True  # never run: no port
+    bridge.tick()
+    with caplog.at_level(logging.INFO, logger="navbridge"):
+        bridge.on_serial_data(nav_bytes())
+        now[0] += 0.01
+        bridge.on_serial_data(nav_bytes(gps_status=1, satellite_num=3))
+    lines = [(level, text) for name, level, text in caplog.record_tuples if name == "navbridge"]
+    assert lines == [
+        (logging.INFO, "device streaming: 3D fix, 14 satellites"),
+        (logging.WARNING, "GPS: no fix, 3 satellites"),
+    ]
+
+
+def test_every_observer_gets_the_frames_of_a_read_from_the_core(tmp_path) -> None:
+    """In process: a read's frames reach the observers as its events do, each with the
+    translator's verdict on its position and the time of the read; the web console keeps the
+    latest."""
+    from helpers import nav_bytes
+
+    from navbridge.config import Config
+    from navbridge.daemon import Bridge
+
+    now = [100.0]
+    config = Config.model_validate(
+        {"web": {"listen": "127.0.0.1:8080"}, "mavlink": {"state_dir": str(tmp_path)}}
+    )
+    # The console is made, never opened: nothing listens.
+    bridge = Bridge(config, clock=lambda: now[0], wall_clock=lambda: 1.7e9 + now[0])
+    bridge.serial.connected = True  # never run: no port
+    frames: list = []
+    told = Told()
+    told.on_frames = frames.extend  # type: ignore[method-assign]
+    bridge.observers.append(told)
+    bridge.tick()
+    bridge.on_serial_data(nav_bytes(gps_status=1) + nav_bytes(satellite_num=9))
+    assert [(f.frame.gps_status, f.position_valid, f.now) for f in frames] == [
+        (1, False, 100.0),
+        (3, True, 100.0),
+    ]
+    assert all(f.unix_now == 1.7e9 + 100.0 for f in frames)
+    assert bridge.web is not None and bridge.web.frame == frames[-1].frame
