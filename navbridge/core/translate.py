@@ -213,8 +213,9 @@ class Translator:
     def attitude_base(self, base: str) -> None:
         if base not in ATTITUDE_BASES:
             raise ValueError(f"attitude base {base!r} is not one of {', '.join(ATTITUDE_BASES)}")
-        self._vertical = VerticalBase() if base == ATTITUDE_BASE_VERTICAL else None
-        self._wanted = base
+        vertical = base == ATTITUDE_BASE_VERTICAL
+        self._vertical = VerticalBase() if vertical else None
+        self._wanted = ATTITUDE_BASE_VERTICAL if vertical else ATTITUDE_BASE_PRIMARY
         self.watch.wanted = None  # a new choice: a fallback is announced afresh under it
 
     @property
@@ -255,25 +256,23 @@ class Translator:
         watch.frames += 1
         self._last_frame_at = now
         self._count_frame(now)
-        if self._streaming_since is None:
-            self._streaming_since = now
 
         fix = frame.gps_status
         if not 0 <= fix <= _MAX_FIX:
             fix = 0
         self._fix = fix
         # The watch only for a frame that changes something it watches: these few comparisons
-        # are all the others cost.
-        wanted = self._wanted
+        # are all the others cost. (The bases are the constants of core/vertical.py; the base
+        # asked for changes only by the setter, which clears the watch's.)
         if (
             watch.silent
             or frame.state != watch.state
             or frame.redundancy != watch.redundancy
             or fix != watch.fix
-            or base != watch.base
-            or wanted != watch.wanted
+            or base is not watch.base
+            or watch.wanted is None
         ):
-            self._see(frame, fix, base, wanted, out)
+            self._see(frame, fix, base, now, out)
 
         if fix >= FIX_FOR_POSITION:
             self._position_valid = True
@@ -354,8 +353,10 @@ class Translator:
     # -----------------------------------------------------------------------------------------
     # The device's changes (core/device_watch.py)
 
-    def _see(self, frame: NavFrame, fix: int, base: str, wanted: str, out: list[Message]) -> None:
-        if self.watch.see(frame, fix, base, wanted, out):
+    def _see(self, frame: NavFrame, fix: int, base: str, now: float, out: list[Message]) -> None:
+        if self._streaming_since is None:  # the first frame, or the first after a silence
+            self._streaming_since = now
+        if self.watch.see(frame, fix, base, self._wanted, out):
             # Re-initialising: the filter's position is not one until the next fix.
             self._position_valid = False
         self._spare_imu_seen |= spare_imu(frame.redundancy)
