@@ -1,6 +1,6 @@
-"""The link to the device as the translator sees it: the serial port opening and lost, the
-device's silence, and the frame rate (docs/mavlink-mapping.md, "STATUSTEXT, the link and
-silence")."""
+"""The link to the device: the serial port opening and lost and the device's silence, found by
+the device watch's ticks (core/device_watch.py) with their STATUSTEXTs, and the frame rate
+(docs/mavlink-mapping.md, "STATUSTEXT, the link and silence")."""
 
 from __future__ import annotations
 
