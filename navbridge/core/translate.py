@@ -247,9 +247,6 @@ class Translator:
         vertical = self._vertical
         if vertical:
             frame = vertical.see(frame)
-            base = vertical.in_use
-        else:
-            base = ATTITUDE_BASE_PRIMARY
         self._now = now
         self._frame = frame
         watch = self.watch
@@ -262,17 +259,18 @@ class Translator:
             fix = 0
         self._fix = fix
         # The watch only for a frame that changes something it watches: these few comparisons
-        # are all the others cost. (The bases are the constants of core/vertical.py; the base
-        # asked for changes only by the setter, which clears the watch's.)
+        # are all the others cost. The base asked for changes only by the setter, which clears
+        # the watch's; the base in use only with the vertical one asked for (its values are
+        # core/vertical.py's constants).
         if (
             watch.silent
             or frame.state != watch.state
             or frame.redundancy != watch.redundancy
             or fix != watch.fix
-            or base is not watch.base
             or watch.wanted is None
+            or (vertical and vertical.in_use is not watch.base)
         ):
-            self._see(frame, fix, base, now, out)
+            self._see(frame, fix, now, out)
 
         if fix >= FIX_FOR_POSITION:
             self._position_valid = True
@@ -353,10 +351,10 @@ class Translator:
     # -----------------------------------------------------------------------------------------
     # The device's changes (core/device_watch.py)
 
-    def _see(self, frame: NavFrame, fix: int, base: str, now: float, out: list[Message]) -> None:
+    def _see(self, frame: NavFrame, fix: int, now: float, out: list[Message]) -> None:
         if self._streaming_since is None:  # the first frame, or the first after a silence
             self._streaming_since = now
-        if self.watch.see(frame, fix, base, self._wanted, out):
+        if self.watch.see(frame, fix, self._base_in_use(), self._wanted, out):
             # Re-initialising: the filter's position is not one until the next fix.
             self._position_valid = False
         self._spare_imu_seen |= spare_imu(frame.redundancy)
