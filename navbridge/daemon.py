@@ -241,8 +241,9 @@ class Bridge:
                 observer.on_event(event)
         self.send(out.messages)
         if out.frames:
+            now, unix_now = out.frames_at
             for observer in self.observers:
-                observer.on_frames(out.frames)
+                observer.on_frames(out.frames, now, unix_now)
         return written
 
     def tick(self) -> None:

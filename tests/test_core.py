@@ -89,10 +89,10 @@ def test_the_frames_of_one_read_keep_their_order_and_go_to_observers_when_asked(
         AttitudeBaseChanged,
         CalibrationChanged,
     ]
-    (frame,) = out.frames
-    assert frame.frame == core.decoder.feed(nav_bytes())[0]
-    assert frame.now == BOOT + 0.2 and frame.unix_now == UNIX + 0.2
-    assert frame.position_valid  # the sample frame has a 3D fix
+    ((frame, position_valid),) = out.frames
+    assert frame == core.decoder.feed(nav_bytes())[0]
+    assert position_valid  # the sample frame has a 3D fix
+    assert out.frames_at == (BOOT + 0.2, UNIX + 0.2)
 
 
 def test_a_frame_that_changes_the_device_state_brings_its_news_first() -> None:

@@ -86,12 +86,13 @@ class Told:
 
     def __init__(self) -> None:
         self.events: list[object] = []
+        self.frames: list[tuple] = []
 
     def on_event(self, event: object) -> None:
         self.events.append(event)
 
-    def on_frames(self, frames: list) -> None:
-        pass
+    def on_frames(self, frames: list, now: float, unix_now: float) -> None:
+        self.frames += [(frame, valid, now, unix_now) for frame, valid in frames]
 
     def take(self, kind: type) -> list:
         events, self.events = self.events, []
@@ -173,15 +174,12 @@ def test_every_observer_gets_the_frames_of_a_read_from_the_core(tmp_path) -> Non
     # The console is made, never opened: nothing listens.
     bridge = Bridge(config, clock=lambda: now[0], wall_clock=lambda: 1.7e9 + now[0])
     bridge.serial.connected = True  # never run: no port
-    frames: list = []
     told = Told()
-    told.on_frames = frames.extend  # type: ignore[method-assign]
     bridge.observers.append(told)
     bridge.tick()
     bridge.on_serial_data(nav_bytes(gps_status=1) + nav_bytes(satellite_num=9))
-    assert [(f.frame.gps_status, f.position_valid, f.now) for f in frames] == [
-        (1, False, 100.0),
-        (3, True, 100.0),
+    assert [(f.gps_status, valid, now, unix_now) for f, valid, now, unix_now in told.frames] == [
+        (1, False, 100.0, 1.7e9 + 100.0),
+        (3, True, 100.0, 1.7e9 + 100.0),
     ]
-    assert all(f.unix_now == 1.7e9 + 100.0 for f in frames)
-    assert bridge.web is not None and bridge.web.frame == frames[-1].frame
+    assert bridge.web is not None and bridge.web.frame == told.frames[-1][0]

@@ -159,7 +159,7 @@ class Health:
         if line is not None:
             log.log(line[0], "%s", line[1])
 
-    def on_frames(self, frames: list[TranslatedFrame]) -> None:
+    def on_frames(self, frames: list[TranslatedFrame], now: float, unix_now: float) -> None:
         pass  # nothing of the journal's is per frame
 
     def status_text(self, s: Snapshot | None = None) -> str:

@@ -31,7 +31,6 @@ from navbridge.core.state import (
     MavlinkCounts,
     MqttCounts,
     Snapshot,
-    TranslatedFrame,
 )
 from navbridge.core.stream_control import StreamControl
 from navbridge.core.translate import Translator
@@ -125,16 +124,18 @@ class Core:
                 if watch.events:
                     out.events += watch.take()
                 if observe:
-                    out.frames.append(
-                        TranslatedFrame(frame, translator.position_valid, now, unix_now)
-                    )
+                    out.frames.append((frame, translator.position_valid))
             elif isinstance(frame, MagCalStatus):
                 answer = self.magcal.on_status(frame, now)
                 if out is None:
                     out = answer
                 else:
                     out.extend(answer)
-        return Output() if out is None else out
+        if out is None:
+            return Output()
+        if out.frames:
+            out.frames_at = (now, unix_now)
+        return out
 
     def pack(
         self,

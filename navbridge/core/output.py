@@ -30,9 +30,10 @@ class Output:
     events: list[Any] = field(default_factory=list)
     """For the observers: the events of core/state.py, the line watch's notes."""
     frames: list[TranslatedFrame] = field(default_factory=list)
-    """The frames translated, each with whether its position is one and when it was read, for
-    every observer (MQTT and the web console want them): after the messages, which they never
-    delay."""
+    """The frames translated, each with whether its position is one, for every observer (MQTT
+    and the web console want them): after the messages, which they never delay."""
+    frames_at: tuple[float, float] = (0.0, 0.0)
+    """When ``frames`` were read: (now, unix_now)."""
 
     def __bool__(self) -> bool:
         return bool(self.messages or self.device or self.events or self.frames)
@@ -41,7 +42,9 @@ class Output:
         self.messages.extend(other.messages)
         self.device.extend(other.device)
         self.events.extend(other.events)
-        self.frames.extend(other.frames)
+        if other.frames:
+            self.frames.extend(other.frames)
+            self.frames_at = other.frames_at
 
 
 class Part(Protocol):

@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, NamedTuple, Protocol
+from typing import Any, Protocol
 
 from navbridge.nav.frames import NavFrame
 
@@ -219,21 +219,17 @@ class CalibrationChanged:
     command: CalibrationCommand | None = None
 
 
-class TranslatedFrame(NamedTuple):
-    """A NavFrame after MAVLink's work on it, for the observers that want the frames (MQTT, the
-    web console): with whether its lat/lon are a position (the translator's rule, so MQTT and
-    MAVLink agree) and when it was read."""
-
-    frame: NavFrame
-    position_valid: bool
-    now: float
-    unix_now: float
+# A NavFrame after MAVLink's work on it, for the observers that want the frames (MQTT, the web
+# console), with whether its lat/lon are a position (the translator's rule, so MQTT and MAVLink
+# agree). A plain pair: one is made per frame.
+TranslatedFrame = tuple[NavFrame, bool]
 
 
 class Observer(Protocol):
-    """Told the core's events as they come, and the frames of each read after MAVLink's work
-    on them (an empty ``on_frames`` for one that wants none)."""
+    """Told the core's events as they come, and the frames of each read (with the read's
+    ``now`` and ``unix_now``) after MAVLink's work on them; ``on_frames`` does nothing in one
+    that wants none."""
 
     def on_event(self, event: object) -> None: ...
 
-    def on_frames(self, frames: list[TranslatedFrame]) -> None: ...
+    def on_frames(self, frames: list[TranslatedFrame], now: float, unix_now: float) -> None: ...

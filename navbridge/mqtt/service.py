@@ -141,9 +141,9 @@ class MqttService:
 
     # -- device -> broker ---------------------------------------------------------------------
 
-    def on_frames(self, frames: list[TranslatedFrame]) -> None:
-        """The frames of a read, from the core."""
-        for frame, valid, now, unix_now in frames:
+    def on_frames(self, frames: list[TranslatedFrame], now: float, unix_now: float) -> None:
+        """The frames of a read, from the core, each with the translator's verdict."""
+        for frame, valid in frames:
             self.on_frame(frame, now, unix_now, valid)
 
     def on_frame(self, frame: NavFrame, now: float, unix_now: float, valid: bool) -> None:

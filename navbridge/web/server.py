@@ -179,9 +179,9 @@ class WebConsole:
         except Exception as exc:
             log.debug("web: event %s not sent: %s", type(event).__name__, exc, exc_info=True)
 
-    def on_frames(self, frames: list[TranslatedFrame]) -> None:
+    def on_frames(self, frames: list[TranslatedFrame], now: float, unix_now: float) -> None:
         """A read's frames: the latest is kept; the pages are sent it on their own timer."""
-        self.frame = frames[-1].frame
+        self.frame = frames[-1][0]
 
     # -- the state ------------------------------------------------------------------------------
 
