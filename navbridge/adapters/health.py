@@ -27,7 +27,7 @@ from navbridge.core.state import (
     DeviceState,
     FixChanged,
     Snapshot,
-    StateSource,
+    StateView,
     TranslatedFrame,
 )
 from navbridge.log_summary import LogSummary
@@ -127,8 +127,8 @@ def event_line(event: object) -> tuple[int, str] | None:
 class Health:
     """The journal's observer of the core's events, and the texts made from a snapshot."""
 
-    def __init__(self, source: StateSource) -> None:
-        self.source = source
+    def __init__(self, state: StateView) -> None:
+        self.state = state
         self._magcal: str | None = None
         self._mark: tuple[float, _Counters] | None = None
         # A ground station retries a refused PARAM_SET: the reason once, then a count.
@@ -163,7 +163,7 @@ class Health:
         pass  # nothing of the journal's is per frame
 
     def status_text(self, s: Snapshot | None = None) -> str:
-        return status_text(s if s is not None else self.source.snapshot())
+        return status_text(s if s is not None else self.state.snapshot())
 
     def summary_line(self, s: Snapshot) -> str:
         """The state and what happened since the previous summary (or since ``start``)."""

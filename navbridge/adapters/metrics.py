@@ -44,7 +44,7 @@ from prometheus_client.registry import Collector
 from navbridge import __version__
 from navbridge.addresses import parse_listen
 from navbridge.core.magcal import State as MagCalState
-from navbridge.core.state import Snapshot, StateSource
+from navbridge.core.state import Snapshot, StateView
 from navbridge.nav.frames import MAGCAL_COMMAND_ID, MAGCAL_STATUS_ID, NAV_FRAME_ID
 from navbridge.web.connections import SHUTDOWN_TIMEOUT, Gate, ServerLog
 
@@ -70,11 +70,11 @@ _INDEX = b'<html><body><a href="/metrics">/metrics</a></body></html>\n'
 class BridgeCollector(Collector):
     """Every navbridge_* metric, from one state snapshot per scrape."""
 
-    def __init__(self, source: StateSource) -> None:
-        self.source = source
+    def __init__(self, state: StateView) -> None:
+        self.state = state
 
     def collect(self) -> Iterator[Metric]:
-        snapshot = self.source.snapshot()
+        snapshot = self.state.snapshot()
         yield InfoMetricFamily("navbridge_build", "navbridge version", {"version": __version__})
         yield from self._serial(snapshot)
         yield from self._device(snapshot)
@@ -262,10 +262,10 @@ def _gauge(name: str, doc: str, value: float) -> GaugeMetricFamily:
     return GaugeMetricFamily(name, doc, value=float(value))
 
 
-def registry_for(source: StateSource) -> CollectorRegistry:
+def registry_for(state: StateView) -> CollectorRegistry:
     """The daemon's metrics and the process's (CPU, memory, open files, start time)."""
     registry = CollectorRegistry(auto_describe=False)
-    registry.register(BridgeCollector(source))
+    registry.register(BridgeCollector(state))
     ProcessCollector(registry=registry)
     return registry
 

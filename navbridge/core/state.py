@@ -6,7 +6,7 @@ MAVLink (the translator), MQTT, the metrics, systemd's STATUS= and the journal a
 translator decides silence (with the timeout in force, DEV_SILENT_TMO included) and measures the
 frame rate; the snapshot only carries what it decided. The events are made where the changes are
 found, as they come (core/device_watch.py, core/magcal.py). No I/O and no clock: the daemon
-builds a snapshot with its ``now`` (:class:`StateSource`).
+builds a snapshot with its ``now`` (:class:`StateView`).
 """
 
 from __future__ import annotations
@@ -154,7 +154,7 @@ class Snapshot:
         return self.device.last_frame_age(self.now)
 
 
-class StateSource(Protocol):
+class StateView(Protocol):
     """What an observer is given: the state as of now, read-only."""
 
     def snapshot(self) -> Snapshot: ...

@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from navbridge.core.state import CalibrationChanged, MqttCounts, StateSource, TranslatedFrame
+from navbridge.core.state import CalibrationChanged, MqttCounts, StateView, TranslatedFrame
 from navbridge.log_summary import LogSummary
 from navbridge.mavlink.gpstime import nav_gps_time
 from navbridge.mavlink.rates import RateLimiter
@@ -110,14 +110,14 @@ class MqttService:
     def __init__(
         self,
         config: MqttConfig,
-        source: StateSource,
+        state: StateView,
         calibrate: Calibrate,
         clock: Callable[[], float] = time.monotonic,
         wall_clock: Callable[[], float] = time.time,
     ) -> None:
         from navbridge.mqtt.broker import BrokerConnection
 
-        self.source = source
+        self.state = state
         self._calibrate = calibrate
         self.clock = clock
         self.wall_clock = wall_clock
@@ -163,7 +163,7 @@ class MqttService:
         self.broker.offer_nav(payload)
 
     def status(self) -> dict[str, Any]:
-        snapshot = self.source.snapshot()
+        snapshot = self.state.snapshot()
         # This side's counters as of now: the snapshot's may be from before this side was made.
         snapshot = dataclasses.replace(snapshot, mqtt=self.counts())
         return snapshot_status(
@@ -233,7 +233,7 @@ class MqttService:
         self._magcal_scheduled = False
         try:
             payload = magcal_payload(
-                self.source.snapshot().calibration.detail, self.wall_clock(), self._last_command
+                self.state.snapshot().calibration.detail, self.wall_clock(), self._last_command
             )
         except Exception as exc:
             log.debug("mqtt: magcal payload failed: %s", exc, exc_info=True)
