@@ -98,7 +98,6 @@ class Core:
         # Set when an observer wants the frames (MQTT, the web console): Output.frames.
         self.observe_frames = False
         self.inbound = InboundStats()
-        self.messages_out: dict[str, int] = {}
         self.pack_errors = 0  # messages dropped because a value did not fit its field
 
     # -- device -> ground stations ------------------------------------------------------------
@@ -144,11 +143,15 @@ class Core:
         packets, sent = self.packer.pack_all(messages, failed)
         if len(sent) != len(messages):
             self.pack_errors += len(messages) - len(sent)
-        counts = self.messages_out
-        for cls in sent:
-            name = cls.msgname
-            counts[name] = counts.get(name, 0) + 1
         return packets, sent
+
+    @property
+    def messages_out(self) -> dict[str, int]:
+        """Messages sent so far, by name (the packer counts them by class, as it packs)."""
+        counts: dict[str, int] = {}
+        for cls, n in self.packer.sent.items():
+            counts[cls.msgname] = counts.get(cls.msgname, 0) + n
+        return counts
 
     # -- ground stations -> device ------------------------------------------------------------
 
@@ -276,7 +279,7 @@ class Core:
                 odd_length=st.odd_length,
             ),
             mavlink=MavlinkCounts(
-                sent=MappingProxyType(dict(self.messages_out)),
+                sent=MappingProxyType(self.messages_out),
                 pack_errors=self.pack_errors,
                 datagrams_in=inbound.datagrams,
                 messages_in=inbound.messages,

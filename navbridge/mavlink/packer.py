@@ -47,6 +47,7 @@ class _Plan:
     """What packing one message class needs, computed once."""
 
     __slots__ = (
+        "arity",
         "defaults",
         "extra",
         "fields_order",
@@ -75,6 +76,7 @@ class _Plan:
         # The arguments' defaults (extension fields have them), for Fields that leave them out.
         parameters = list(inspect.signature(cls.__init__).parameters.values())[1:]
         self.defaults = tuple(p.default for p in parameters)
+        self.arity = len(self.defaults)
         self.extra = bytes((cls.crc_extra,))
         self.id_lo = cls.id & 0xFFFF
         self.id_hi = cls.id >> 16
@@ -141,15 +143,19 @@ class Packer:
     def __init__(self, mav: mavlink.MAVLink) -> None:
         self.mav = mav
         self._plans: dict[type, _Plan | None] = {}
+        # Packets made by pack_all, by class (the Core's counts of messages sent, by name).
+        self.sent: dict[type[MAVLinkMessage], int] = {}
 
     def pack(self, msg: Message) -> bytes:
         """``msg.pack(mav)``'s bytes; ``seq`` stays where it is, as pymavlink's pack leaves it."""
         mav = self.mav
         seq = mav.seq
+        sent = dict(self.sent)
         try:
             packets, _ = self.pack_all([msg], _reraise)
         finally:
             mav.seq = seq
+            self.sent = sent  # not sent: not counted
         return packets[0]
 
     def _pymavlink(self, msg: Message, seq: int) -> bytes:
@@ -167,20 +173,23 @@ class Packer:
         """Each message (a pymavlink message or :data:`Fields`) packed with the next ``seq``,
         which advances by one per packet, as pymavlink's ``send`` numbers them: (the packets,
         the class of each). A message with a value its field cannot hold (PACK_ERRORS) is
-        handed to ``failed`` (its class, the error), takes no ``seq`` and is left out.
+        handed to ``failed`` (its class, the error), takes no ``seq`` and is left out. Each
+        packet is counted in :attr:`sent`, by class.
         """
         mav = self.mav
         crc = _crc
         shortcut = not mav.signing.sign_outgoing
         plans = self._plans
+        counts = self.sent
         seq = mav.seq
         system = mav.srcSystem
         component = mav.srcComponent
+        pack_header = _HEADER.pack
         packets: list[bytes] = []
         classes: list[type[MAVLinkMessage]] = []
         try:
             for msg in messages:
-                if isinstance(msg, tuple):
+                if msg.__class__ is tuple:  # Fields
                     cls, values = msg
                 else:
                     cls = type(msg)
@@ -190,13 +199,13 @@ class Packer:
                 except KeyError:
                     plan = plans[cls] = _plan(cls)
                 try:
-                    if plan is None or not shortcut or crc is None:
+                    if plan is None or crc is None or not shortcut:
                         packet = self._pymavlink(msg, seq)
                     else:
                         if values is None:
                             payload = plan.pack_payload(*plan.values(msg))
                         elif plan.pack_fields:
-                            if len(values) < len(plan.defaults):
+                            if len(values) < plan.arity:
                                 values += plan.defaults[len(values) :]
                             order = plan.fields_order
                             if order is not None:
@@ -206,7 +215,7 @@ class Packer:
                             payload = plan.pack_payload(*plan.values(cls(*values)))
                         # MAVLink 2 drops trailing zeros; pymavlink keeps at least one byte.
                         body = payload.rstrip(b"\0") or payload[:1]
-                        tail = _HEADER.pack(
+                        tail = pack_header(
                             len(body), 0, 0, seq, system, component, plan.id_lo, plan.id_hi
                         )
                         tail += body
@@ -218,6 +227,7 @@ class Packer:
                 seq = (seq + 1) & 0xFF
                 packets.append(packet)
                 classes.append(cls)
+                counts[cls] = counts.get(cls, 0) + 1
         finally:
             mav.seq = seq  # also for the packets made before an error
         return packets, classes

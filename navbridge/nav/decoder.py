@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from zlib import adler32
 
 from navbridge.nav.frames import (
     COMPASS_LAYOUT,
@@ -152,7 +153,9 @@ class FrameDecoder:
                 and data[0] == _HEADER_0
                 and data[1] == _HEADER_1
                 and length >= ftype.min_length
-                and checksum(data[:-2]) == (data[-2] | data[-1] << 8)
+                # framing.checksum of all but the checksum's two bytes, without their copy: a
+                # frame's N is one byte, so Adler-32's low half is 1 + its bytes' sum, unreduced.
+                and (adler32(data) & 0xFFFF) - 1 - data[-2] - data[-1] == (data[-2] | data[-1] << 8)
             ):
                 if length not in ftype.lengths:
                     stats.odd_length += 1
