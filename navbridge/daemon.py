@@ -41,7 +41,7 @@ from navbridge.core.endpoint_limits import EndpointCaps, endpoint_caps
 from navbridge.core.output import Output
 from navbridge.core.state import LinkState, Observer, Snapshot
 from navbridge.mavlink.dialect import MAVLinkMessage, Message
-from navbridge.mavlink.packer import datagrams
+from navbridge.mavlink.packer import DATAGRAM_LIMIT, datagrams
 from navbridge.mavlink.signing import SignedParser, robust_parser
 from navbridge.nav.encoder import encode_magcal_command
 from navbridge.state_watch import StateWatch
@@ -193,7 +193,13 @@ class Bridge:
         batch = self._batch
         uncapped = self._uncapped
         if uncapped:
-            for datagram in datagrams(packets) if batch else packets:
+            if not batch or len(packets) <= 1:
+                out = packets
+            elif sum(map(len, packets)) <= DATAGRAM_LIMIT:
+                out = [b"".join(packets)]  # a frame's messages: datagrams()'s usual answer
+            else:
+                out = datagrams(packets)
+            for datagram in out:
                 for ep in uncapped:
                     ep.send(datagram)
         capped = self._capped

@@ -89,6 +89,14 @@ class Core:
         self.encoder = mavlink.MAVLink(None, self.system_id, self.component_id)
         # pymavlink's bytes without its per-message objects (pymavlink itself when signing).
         self.packer = Packer(self.encoder)
+        # Each message packed once, numbered as pymavlink's send() would (routers count gaps in
+        # seq as lost packets), and counted: (the packets, the class of each). A message a value
+        # of which fits no field is left out, counted and handed to ``failed``. The packer's own
+        # method: a frame's messages pass through no further call.
+        self.pack: Callable[
+            [list[Message], Callable[[type[MAVLinkMessage], Exception], None]],
+            tuple[list[bytes], list[type[MAVLinkMessage]]],
+        ] = self.packer.pack_all
         # A fixed rate is watched for garbage; "auto" is searched for (core/baud.py).
         self.line: BaudHunter | WrongBaudDetector = (
             BaudHunter() if settings.baud is None else WrongBaudDetector(settings.baud)
@@ -98,7 +106,6 @@ class Core:
         # Set when an observer wants the frames (MQTT, the web console): Output.frames.
         self.observe_frames = False
         self.inbound = InboundStats()
-        self.pack_errors = 0  # messages dropped because a value did not fit its field
 
     # -- device -> ground stations ------------------------------------------------------------
 
@@ -132,18 +139,10 @@ class Core:
                     out.extend(answer)
         return Output() if out is None else out
 
-    def pack(
-        self,
-        messages: list[Message],
-        failed: Callable[[type[MAVLinkMessage], Exception], None],
-    ) -> tuple[list[bytes], list[type[MAVLinkMessage]]]:
-        """Each message packed once, numbered as pymavlink's send() would (routers count gaps
-        in seq as lost packets), and counted: (the packets, the class of each). A message a
-        value of which fits no field is left out, counted and handed to ``failed``."""
-        packets, sent = self.packer.pack_all(messages, failed)
-        if len(sent) != len(messages):
-            self.pack_errors += len(messages) - len(sent)
-        return packets, sent
+    @property
+    def pack_errors(self) -> int:
+        """Messages dropped because a value did not fit its field."""
+        return self.packer.failed
 
     @property
     def messages_out(self) -> dict[str, int]:

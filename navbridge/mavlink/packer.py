@@ -143,19 +143,21 @@ class Packer:
     def __init__(self, mav: mavlink.MAVLink) -> None:
         self.mav = mav
         self._plans: dict[type, _Plan | None] = {}
-        # Packets made by pack_all, by class (the Core's counts of messages sent, by name).
+        # Packets made by pack_all, by class (the Core's counts of messages sent, by name), and
+        # the messages it left out because a value did not fit.
         self.sent: dict[type[MAVLinkMessage], int] = {}
+        self.failed = 0
 
     def pack(self, msg: Message) -> bytes:
         """``msg.pack(mav)``'s bytes; ``seq`` stays where it is, as pymavlink's pack leaves it."""
         mav = self.mav
         seq = mav.seq
-        sent = dict(self.sent)
+        sent, failed = dict(self.sent), self.failed
         try:
             packets, _ = self.pack_all([msg], _reraise)
         finally:
             mav.seq = seq
-            self.sent = sent  # not sent: not counted
+            self.sent, self.failed = sent, failed  # not sent: not counted
         return packets[0]
 
     def _pymavlink(self, msg: Message, seq: int) -> bytes:
@@ -173,8 +175,8 @@ class Packer:
         """Each message (a pymavlink message or :data:`Fields`) packed with the next ``seq``,
         which advances by one per packet, as pymavlink's ``send`` numbers them: (the packets,
         the class of each). A message with a value its field cannot hold (PACK_ERRORS) is
-        handed to ``failed`` (its class, the error), takes no ``seq`` and is left out. Each
-        packet is counted in :attr:`sent`, by class.
+        handed to ``failed`` (its class, the error), takes no ``seq``, is left out and counted
+        in :attr:`failed`. Each packet is counted in :attr:`sent`, by class.
         """
         mav = self.mav
         crc = _crc
@@ -222,6 +224,7 @@ class Packer:
                         # The checksum covers header and payload, then crc_extra.
                         packet = _MAGIC_V2 + tail + _CRC.pack(crc(plan.extra, crc(tail, 0xFFFF)))
                 except PACK_ERRORS as exc:
+                    self.failed += 1
                     failed(cls, exc)
                     continue
                 seq = (seq + 1) & 0xFF
