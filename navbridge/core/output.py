@@ -9,7 +9,7 @@ in one place: the device's commands first, then the events to observers, then th
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
@@ -18,19 +18,33 @@ if TYPE_CHECKING:
     from navbridge.nav.frames import MagCalAction, NavFrame
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, init=False)
 class Output:
     """What one call produced, each list in order."""
 
-    messages: list[Message] = field(default_factory=list)
+    messages: list[Message]
     """MAVLink for every endpoint: pymavlink messages, or Fields (mavlink/dialect.py)."""
-    device: list[MagCalAction] = field(default_factory=list)
+    device: list[MagCalAction]
     """0xCC actions for the device."""
-    events: list[Any] = field(default_factory=list)
+    events: list[Any]
     """For the observers: the events of core/state.py, the line watch's notes."""
-    frames: list[tuple[NavFrame, bool]] = field(default_factory=list)
+    frames: list[tuple[NavFrame, bool]]
     """The frames translated, each with whether its position is one, for the observers that
     want them (MQTT, the web console): after the messages, which they never delay."""
+
+    # Written out: one is made for every frame, and dataclass's default factories cost a call
+    # each where a list display costs none.
+    def __init__(
+        self,
+        messages: list[Message] | None = None,
+        device: list[MagCalAction] | None = None,
+        events: list[Any] | None = None,
+        frames: list[tuple[NavFrame, bool]] | None = None,
+    ) -> None:
+        self.messages = [] if messages is None else messages
+        self.device = [] if device is None else device
+        self.events = [] if events is None else events
+        self.frames = [] if frames is None else frames
 
     def __bool__(self) -> bool:
         return bool(self.messages or self.device or self.events or self.frames)
