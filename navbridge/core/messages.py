@@ -110,10 +110,9 @@ class Source(Protocol):
     lat_e7: int  # the position as reported: 0/0 while there is none
     lon_e7: int
     stats: DecoderStats  # the decoder's counters, as of the latest tick or request
+    home_alt: float | None  # None until home is set
 
-    # Read-only: the translator keeps them behind properties.
-    @property
-    def home_alt(self) -> float | None: ...
+    # Read-only: the translator keeps it behind a property.
     @property
     def fix(self) -> int: ...  # gps_status, undocumented values as 0
 

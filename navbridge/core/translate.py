@@ -146,7 +146,8 @@ class Translator:
         self._has_fix: bool | None = None
         self._position_valid = False
         self._gps_trusted = False  # the clock fields mean something (a fix since silence)
-        self._home_alt: float | None = None
+        # Read by the builders for every frame: an attribute, not a property's call.
+        self.home_alt: float | None = None
         self._home: Home | None = None
 
         # GPS time: the frame whose clock fields last changed, resolved lazily at 1 Hz.
@@ -209,10 +210,6 @@ class Translator:
     def fix(self) -> int:
         """gps_status of the latest frame, undocumented values as 0."""
         return self._fix
-
-    @property
-    def home_alt(self) -> float | None:
-        return self._home_alt
 
     @property
     def attitude_base(self) -> str:
@@ -282,7 +279,7 @@ class Translator:
         lat = frame.lat
         lon = frame.lon
         alt = frame.alt
-        home = self._home_alt
+        home = self.home_alt
         if self._position_valid and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0:
             lat_e7 = round(lat * 1e7)
             lon_e7 = round(lon * 1e7)
@@ -316,7 +313,7 @@ class Translator:
     ) -> float:
         """Home is here: kept for the run, and announced (as the vehicle) at once, so that a
         ground station need not ask."""
-        self._home_alt = alt
+        self.home_alt = alt
         self._home = home_at(lat_e7, lon_e7, alt)
         if self.identity.is_vehicle:
             # Beside an autopilot, home is the autopilot's to announce; ours only on request.
@@ -554,7 +551,7 @@ class Translator:
             satellites=frame.satellite_num if frame is not None else None,
             ahrs=ahrs,
             position_valid=self._position_valid,
-            home_alt=self._home_alt,
+            home_alt=self.home_alt,
             gps_time_known=self._gps_clock.known,
             attitude_base=self._base_in_use() if frame is not None else None,
             attitude_wanted=self.attitude_base,
