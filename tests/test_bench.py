@@ -379,3 +379,18 @@ def _running(pid: int) -> bool:
             return f.read().rsplit(")", 1)[1].split()[0] != "Z"
     except FileNotFoundError:
         return False
+
+
+def test_versus_times_each_tree_in_a_process_of_its_own_and_refuses_what_is_not_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from navbridge.bench import versus
+
+    assert (
+        versus.main([str(REPO), "--rounds", "1", "--frames", "200", "--repeat", "1", "--no-daemon"])
+        == 0
+    )
+    medians = capsys.readouterr().out.split("medians of 1 rounds")[1].splitlines()[1:]
+    assert len(medians) == 2 and all(" in process " in line and " µs (" in line for line in medians)
+    assert versus.main([str(tmp_path), "--rounds", "1", "--no-daemon"]) == 2
+    assert "not a tree of navbridge" in capsys.readouterr().err
