@@ -89,6 +89,14 @@ class Core:
         self.encoder = mavlink.MAVLink(None, self.system_id, self.component_id)
         # pymavlink's bytes without its per-message objects (pymavlink itself when signing).
         self.packer = Packer(self.encoder)
+        # Each message packed once, numbered as pymavlink's send() would (routers count gaps in
+        # seq as lost packets), and counted: (the packets, the class of each). A message a value
+        # of which fits no field is left out, counted and handed to ``failed``. The packer's own
+        # method: a frame's messages pass through no further call.
+        self.pack: Callable[
+            [list[Message], Callable[[type[MAVLinkMessage], Exception], None]],
+            tuple[list[bytes], list[type[MAVLinkMessage]]],
+        ] = self.packer.pack_all
         # A fixed rate is watched for garbage; "auto" is searched for (core/baud.py).
         self.line: BaudHunter | WrongBaudDetector = (
             BaudHunter() if settings.baud is None else WrongBaudDetector(settings.baud)
@@ -99,8 +107,6 @@ class Core:
         # the daemon hands to every observer as it does the events.
         self.observe_frames = False
         self.inbound = InboundStats()
-        self.messages_out: dict[str, int] = {}
-        self.pack_errors = 0  # messages dropped because a value did not fit its field
 
     # -- device -> ground stations ------------------------------------------------------------
 
@@ -137,22 +143,18 @@ class Core:
             out.frames_at = (now, unix_now)
         return out
 
-    def pack(
-        self,
-        messages: list[Message],
-        failed: Callable[[type[MAVLinkMessage], Exception], None],
-    ) -> tuple[list[bytes], list[type[MAVLinkMessage]]]:
-        """Each message packed once, numbered as pymavlink's send() would (routers count gaps
-        in seq as lost packets), and counted: (the packets, the class of each). A message a
-        value of which fits no field is left out, counted and handed to ``failed``."""
-        packets, sent = self.packer.pack_all(messages, failed)
-        if len(sent) != len(messages):
-            self.pack_errors += len(messages) - len(sent)
-        counts = self.messages_out
-        for cls in sent:
-            name = cls.msgname
-            counts[name] = counts.get(name, 0) + 1
-        return packets, sent
+    @property
+    def pack_errors(self) -> int:
+        """Messages dropped because a value did not fit its field."""
+        return self.packer.failed
+
+    @property
+    def messages_out(self) -> dict[str, int]:
+        """Messages sent so far, by name (the packer counts them by class, as it packs)."""
+        counts: dict[str, int] = {}
+        for cls, n in self.packer.sent.items():
+            counts[cls.msgname] = counts.get(cls.msgname, 0) + n
+        return counts
 
     # -- ground stations -> device ------------------------------------------------------------
 
@@ -280,7 +282,7 @@ class Core:
                 odd_length=st.odd_length,
             ),
             mavlink=MavlinkCounts(
-                sent=MappingProxyType(dict(self.messages_out)),
+                sent=MappingProxyType(self.messages_out),
                 pack_errors=self.pack_errors,
                 datagrams_in=inbound.datagrams,
                 messages_in=inbound.messages,

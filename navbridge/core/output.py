@@ -9,7 +9,7 @@ then the frames to the observers.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
@@ -19,21 +19,36 @@ if TYPE_CHECKING:
     from navbridge.nav.frames import MagCalAction
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, init=False)
 class Output:
     """What one call produced, each list in order."""
 
-    messages: list[Message] = field(default_factory=list)
+    messages: list[Message]
     """MAVLink for every endpoint: pymavlink messages, or Fields (mavlink/dialect.py)."""
-    device: list[MagCalAction] = field(default_factory=list)
+    device: list[MagCalAction]
     """0xCC actions for the device."""
-    events: list[Any] = field(default_factory=list)
+    events: list[Any]
     """For the observers: the events of core/state.py, the line watch's notes."""
-    frames: list[TranslatedFrame] = field(default_factory=list)
+    frames: list[TranslatedFrame]
     """The frames translated, each with whether its position is one, for every observer (MQTT
     and the web console want them): after the messages, which they never delay."""
-    frames_at: tuple[float, float] = (0.0, 0.0)
+    frames_at: tuple[float, float]
     """When ``frames`` were read: (now, unix_now)."""
+
+    # Written out: one is made for every frame, and dataclass's default factories cost a call
+    # each where a list display costs none.
+    def __init__(
+        self,
+        messages: list[Message] | None = None,
+        device: list[MagCalAction] | None = None,
+        events: list[Any] | None = None,
+        frames: list[TranslatedFrame] | None = None,
+    ) -> None:
+        self.messages = [] if messages is None else messages
+        self.device = [] if device is None else device
+        self.events = [] if events is None else events
+        self.frames = [] if frames is None else frames
+        self.frames_at = (0.0, 0.0)
 
     def __bool__(self) -> bool:
         return bool(self.messages or self.device or self.events or self.frames)
