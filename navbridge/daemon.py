@@ -103,12 +103,12 @@ class Bridge:
         if source is None:
             self.serial = SerialLink(
                 config.serial.port,
-                core.line.baud,
+                core.baud,
                 on_data=self.on_serial_data,
                 on_connected=self._on_connected,
                 reconnect_interval=config.serial.reconnect_interval,
             )
-            self.serial.pace(core.decoder.needed, config.serial)
+            self.serial.pace(core.needed, config.serial)
         else:
             source.on_data = self.on_serial_data
             source.on_tick = self.tick  # on the capture's time line, which the scheduler's
@@ -165,7 +165,7 @@ class Bridge:
     def on_serial_data(self, data: bytes) -> None:
         for tap in self.serial_taps:
             tap(data)
-        frames = self.core.decoder.feed(data)
+        frames = self.core.feed(data)
         if not frames:
             return
         self._apply(self.core.on_frames(frames, self.clock(), self.wall_clock()))
@@ -259,7 +259,7 @@ class Bridge:
         connected = self.serial.connected
         self._apply(self.core.tick(now, unix_now, connected))
         if self.signing is not None:  # saves its timestamp: not sans-I/O, but the same shape
-            self._apply(self.signing.tick(now, unix_now, connected, self.core.decoder.stats))
+            self._apply(self.signing.tick(now, unix_now, connected, self.core.decoder_stats))
         self._set_baud()
 
     def next_due(self, now: float) -> float | None:
@@ -284,7 +284,7 @@ class Bridge:
     def _set_baud(self) -> None:
         # A replayed capture (capture/replay.py) stands in for the port and has no rate to set.
         set_baud = getattr(self.serial, "set_baud", None)
-        baud = self.core.line.baud
+        baud = self.core.baud
         if baud != self.serial.baud and set_baud is not None:
             set_baud(baud)
 
@@ -427,7 +427,7 @@ class Bridge:
 
     def _stop_calibration(self) -> bool:
         """The device's cancel for a calibration under way; whether one was written."""
-        out = self.core.magcal.stop()
+        out = self.core.stop_calibration()
         if not out.device:
             return False
         written = self._apply(out)

@@ -39,7 +39,7 @@ from navbridge.mavlink.dialect import MAVLinkMessage, Message, mavlink
 from navbridge.mavlink.packer import Packer
 from navbridge.mavlink.request_limit import RequestLimiter, is_request_for
 from navbridge.mavlink.signing import reset_parser
-from navbridge.nav.decoder import FrameDecoder
+from navbridge.nav.decoder import DecoderStats, FrameDecoder
 from navbridge.nav.frames import MagCalStatus, NavFrame
 
 if TYPE_CHECKING:
@@ -71,6 +71,10 @@ class Core:
         self.system_id = identity.system_id
         self.component_id = identity.component_id
         self.decoder = FrameDecoder()
+        # The frames a read completes, and what the frame begun still needs (the reader's
+        # pace): the decoder's own methods, so that a read passes through no further call.
+        self.feed: Callable[[bytes], list[Frame]] = self.decoder.feed
+        self.needed: Callable[[], int] = self.decoder.needed
         self.translator = Translator(settings.translator, boot_time=boot_time)
         self.magcal = MagCalMachine(settings.magcal)
         self.params = bridge_params(self.translator, self.magcal, identity)
@@ -228,6 +232,19 @@ class Core:
             return None
         refused = [e.reason for e in out.events if isinstance(e, ParamRefused)]
         return out, self.params.get(name), (refused[0] if refused else None)
+
+    def stop_calibration(self) -> Output:
+        """The device's cancel for a calibration under way (none: an empty Output), at a stop."""
+        return self.magcal.stop()
+
+    @property
+    def baud(self) -> int:
+        """The rate the port is to be at: the configured one, or the one being tried."""
+        return self.line.baud
+
+    @property
+    def decoder_stats(self) -> DecoderStats:
+        return self.decoder.stats
 
     # -- the time -----------------------------------------------------------------------------
 
