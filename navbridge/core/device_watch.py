@@ -1,9 +1,9 @@
 """The one place the device's changes are found: each the moment it comes, by one rule, told once.
 
 What a frame brings (its state byte, redundancy byte, fix, the attitude base it is reported in)
-and what a tick finds (the port opened or lost, the device silent, core/link.py) is compared
+and what a tick finds (the port opened or lost, the device silent, core/arrivals.py) is compared
 here with what came before. Each change makes, together, its STATUSTEXT for the ground stations
-(core/device_status.py, core/link.py) and its event for the observers (core/state.py: the
+(core/device_status.py, core/arrivals.py) and its event for the observers (core/state.py: the
 journal, MQTT, the web console), so the two never disagree. HEARTBEAT's system_status and
 SYS_STATUS's sensor health are read from the same state. No I/O and no clock: ``now`` is given.
 
@@ -24,7 +24,7 @@ from navbridge.core.device_status import (
     state_news,
     system_status,
 )
-from navbridge.core.link import Link
+from navbridge.core.arrivals import Silence
 from navbridge.core.position import FIX_FOR_HOME
 from navbridge.core.state import (
     OPEN,
@@ -64,7 +64,7 @@ class DeviceWatch:
     ) -> None:
         """``device_state``: the whole state as of now, which an ActivityChanged carries."""
         self._device_state = device_state
-        self.link = Link(silent_timeout, boot_time)
+        self.link = Silence(silent_timeout, boot_time)
         self.frames = 0  # NAV frames seen (the translator counts them)
         self.silent = False  # taken as silent (by a tick) and no frame since
         # WAITING, OPEN, STREAMING or SILENT as last told; None before the first look, which is
@@ -142,7 +142,7 @@ class DeviceWatch:
     def tick(
         self, now: float, connected: bool, last_frame_at: float | None, out: list[MAVLinkMessage]
     ) -> bool:
-        """What a tick at ``now`` finds of the port and of silence (core/link.py): its
+        """What a tick at ``now`` finds of the port and of silence (core/arrivals.py): its
         STATUSTEXTs to ``out``, the activity's change kept. True when the device is to be
         taken as silent from now on."""
         at = len(self.events)

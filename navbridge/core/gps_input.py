@@ -47,7 +47,7 @@ if TYPE_CHECKING:
 MIN_RATE_HZ = 5.0
 DEFAULT_RATE_HZ = 10.0
 # GPS_INPUT goes at most with every frame: frames slower than this keep it below ArduPilot's
-# 215 ms average, and the translator says so (core/link.py, FrameFloor).
+# 215 ms average, and the translator says so (core/arrivals.py, FrameFloor).
 HEALTHY_FRAME_RATE_HZ = 1000.0 / 215.0
 
 NO_FIX = mavlink.GPS_FIX_TYPE_NO_FIX

@@ -46,7 +46,7 @@ class Stream:
     min_hz: float = 0.0  # never slower than this, and never off unless ``may_be_off``
     may_be_off: bool = False
     # A per-frame stream goes at most with every frame: frames slower than this leave it too
-    # slow for its receiver, which the translator says (core/link.py, FrameFloor).
+    # slow for its receiver, which the translator says (core/arrivals.py, FrameFloor).
     frames_needed_hz: float = 0.0
     # Sent when this part of the frame changes (at most at the rate) and at least at
     # ``keepalive_hz`` (or the rate, if lower) even when nothing does.

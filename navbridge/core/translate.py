@@ -14,7 +14,7 @@ from navbridge.core.baud import LineNote
 from navbridge.core.device_status import ahrs_class
 from navbridge.core.device_watch import DeviceWatch
 from navbridge.core.gpsclock import GpsClock
-from navbridge.core.link import RATE_IDLE, FrameFloor, FrameRate
+from navbridge.core.arrivals import RATE_IDLE, FrameFloor, FrameRate
 from navbridge.core.output import Output
 from navbridge.core.position import (
     FIX_FOR_HOME,
@@ -227,7 +227,7 @@ class Translator:
 
     @property
     def frame_rate(self) -> float:
-        """Frames per second over the latest RATE_WINDOW (core/link.py)."""
+        """Frames per second over the latest RATE_WINDOW (core/arrivals.py)."""
         return self._rate.hz
 
     @property
@@ -437,7 +437,7 @@ class Translator:
         (``now`` is the present, for a schedule not started yet); None: nothing until the serial
         port opens. Nothing is booked, and the answer only changes with a frame, a tick or a
         change of rate or timeout. That is the earliest periodic slot, or what the link waits
-        for (core/link.py) if sooner."""
+        for (core/arrivals.py) if sooner."""
         due = math.inf
         for scheduled in self._periodic:
             slot = scheduled.limiter.next_due(now)

@@ -1,4 +1,4 @@
-"""The link to the device: the serial port opening and lost and the device's silence, found by
+"""How the frames arrive: the serial port opening and lost and the device's silence, found by
 the device watch's ticks (core/device_watch.py) with their STATUSTEXTs, and the frame rate
 (docs/mavlink-mapping.md, "STATUSTEXT, the link and silence")."""
 
@@ -82,7 +82,7 @@ class FrameFloor:
         return hz
 
 
-class Link:
+class Silence:
     """The serial port and the device's silence, as ticks find them."""
 
     __slots__ = ("_ref", "_tick", "connected", "port_opened", "silence_reported", "silent_timeout")
