@@ -25,9 +25,9 @@ that reads the port without locking it (ModemManager probing, a terminal) still 
 read that then finds nothing is not an unplug (only a hung-up tty is); it is said once.
 
 A device path is read once per frame, not once per piece of it that a USB adapter hands over:
-after a read that leaves a frame begun, the port is not watched until the rest of it can be
-there at the line's rate; ``[serial] max_latency`` reads it at most that often instead
-(:meth:`SerialLink.pace`; docs/service.md, "Reading the port").
+the port's termios VMIN makes the kernel hold the reader until the frame begun, or a whole
+frame, is in (adapters/fd_reader.py); ``[serial] max_latency`` reads it at most that often
+instead (:meth:`SerialLink.pace`; docs/service.md, "Reading the port").
 """
 
 from __future__ import annotations
@@ -38,7 +38,6 @@ import contextlib
 import fcntl
 import logging
 import os
-import select
 import struct
 import termios
 import urllib.parse
@@ -47,30 +46,16 @@ from collections.abc import Callable
 import serial
 import serial_asyncio_fast
 
+from navbridge.adapters.fd_reader import READ_SIZE, FdReader
 from navbridge.adapters.low_latency import set_low_latency
 from navbridge.config import SerialConfig
-from navbridge.nav.decoder import FROM_DEVICE
-from navbridge.nav.framing import BITS_PER_BYTE
 
 log = logging.getLogger("navbridge.serial")
 
-# How much one read may return; a 200 Hz stream of 134-byte frames is ~27 kB/s.
-_READ_SIZE = 4096
 # Bytes queued for the device beyond what the kernel took: ~580 7-byte commands.
 MAX_PENDING_WRITE = 4096
-# Reads in a row that return nothing from a port that has not hung up (see readable()).
-MAX_EMPTY_READS = 1000
 # How often drain() looks whether the written bytes have gone.
 _DRAIN_POLL = 0.01
-# The longest frame the unit sends (NAV with the second attitude): a wait for the rest of a
-# frame is never longer than this many bytes take, whatever length a false header claims.
-LONGEST_FRAME = max(length for kind in FROM_DEVICE.values() for length in kind.lengths)
-# The event loop's timers wake up to a millisecond late (epoll's timeout is in milliseconds).
-_TIMER_GRAIN = 0.001
-# Waits for the rest of a frame that found it short, in a row, before reading as the port
-# announces bytes instead; and reads that end a frame before waiting again.
-SHORT_WAITS = 3
-RETRY_WAIT_AFTER = 200
 
 
 class _Protocol(asyncio.Protocol):
@@ -150,56 +135,6 @@ class _FdWriter:
         if self._buf:
             self._loop.remove_writer(self._fd)
             self._buf.clear()
-
-
-class _PortWatch:
-    """The loop's watch of a device's descriptor, turned on and off once or twice a frame.
-
-    On Linux through an epoll of the port's own, given to the loop once: turning the watch off
-    and on is then one epoll_ctl each, where the loop's remove_reader and add_reader cost about
-    100 µs a frame more on the benchmark's machine (docs/performance.md, "Reading the port,
-    before and after").
-    A watch that is off still tells a hang-up (epoll always reports EPOLLHUP and EPOLLERR).
-    Elsewhere (kqueue) it is the loop's add_reader and remove_reader.
-    """
-
-    def __init__(
-        self, loop: asyncio.AbstractEventLoop, fd: int, readable: Callable[[], None]
-    ) -> None:
-        self._loop = loop
-        self._fd = fd
-        self._readable = readable
-        self._epoll = select.epoll() if hasattr(select, "epoll") else None
-        if self._epoll is not None:
-            self._epoll.register(fd, 0)
-            loop.add_reader(self._epoll.fileno(), readable)
-        self._on = False
-
-    def on(self) -> None:
-        if self._on:
-            return
-        if self._epoll is not None:
-            self._epoll.modify(self._fd, select.EPOLLIN)
-        else:
-            self._loop.add_reader(self._fd, self._readable)
-        self._on = True
-
-    def off(self) -> None:
-        if not self._on:
-            return
-        if self._epoll is not None:
-            self._epoll.modify(self._fd, 0)
-        else:
-            self._loop.remove_reader(self._fd)
-        self._on = False
-
-    def close(self) -> None:
-        if self._epoll is not None:
-            self._loop.remove_reader(self._epoll.fileno())
-            self._epoll.close()
-        elif self._on:
-            self._loop.remove_reader(self._fd)
-        self._on = False
 
 
 class SerialLink:
@@ -325,128 +260,19 @@ class SerialLink:
         """
         loop = asyncio.get_running_loop()
         port = await loop.run_in_executor(None, self._open_exclusive)
-        fd = port.fileno()
         lost: asyncio.Future[str] = loop.create_future()
-        received = self._received
-
-        empty_reads = 0  # in a row, of a port that has not hung up
-        needed = self._needed
-        hold = max(self.max_latency - _TIMER_GRAIN, _TIMER_GRAIN) if self.max_latency else 0.0
-        timer: asyncio.TimerHandle | None = None
-        # Frames until the wait for the rest of one is tried again, after waits that found
-        # the frame still short, SHORT_WAITS in a row: an adapter that holds bytes back (an
-        # FTDI's latency timer) makes every such wait one wake-up more, not fewer. 0: the
-        # waits pay, go on (one late now and then is the line's, not the adapter's).
-        untried = 0
-        short = 0
-
-        def read(polled: bool) -> int | None:
-            """One read, handed on; how many bytes, None when the session is over. ``polled``:
-            the port said it was readable (else a timer's read, which may find nothing)."""
-            nonlocal empty_reads
-            try:
-                data = os.read(fd, _READ_SIZE)
-            except (BlockingIOError, InterruptedError):
-                return 0
-            except OSError as exc:
-                if not lost.done():
-                    lost.set_result(f"read failed: {exc}")
-                return None
-            if data:
-                empty_reads = 0
-                received(data)
-                return len(data)
-            if not polled:
-                return 0  # a timer's read of a port with nothing new
-            # pyserial leaves a tty at VMIN=0, where a read that finds nothing returns 0 bytes,
-            # not EAGAIN: it does when another reader of the same tty took the bytes the poll
-            # announced. A hung-up tty (an unplugged adapter) also reads 0 bytes, but also
-            # polls as POLLHUP or POLLERR: that alone is the device gone. Endless empty reads of
-            # a port that never hangs up are a loss too, rather than a spinning loop.
-            empty_reads += 1
-            self.empty_reads += 1
-            if (_hung_up(fd) or empty_reads > MAX_EMPTY_READS) and not lost.done():
-                lost.set_result(
-                    "device reports readiness to read but returned no data "
-                    "(device disconnected or multiple access on port?)"
-                )
-                return None
-            if not self._shared_logged:
-                # What takes the bytes from under us is another reader of the same tty: the
-                # frames it gets are lost to the bridge. Said once per connection.
-                self._shared_logged = True
-                log.warning(
-                    "%s: bytes were taken before they could be read: another program is "
-                    "reading this port (ModemManager, gpsd, a terminal?); its frames are lost",
-                    self.port,
-                )
-            return 0
-
-        def pull(polled: bool) -> None:
-            """Read, then choose when to read next: at once when the port has more, after the
-            rest of a frame begun has had time to arrive, or after max_latency."""
-            nonlocal untried, short
-            got = read(polled)
-            if got is None:
-                return
-            if hold:
-                # Frames wait up to max_latency and go together; a quiet port (or one with
-                # more waiting than a read takes) is watched again.
-                if 0 < got < _READ_SIZE:
-                    sleep(hold)
-                else:
-                    watch()
-                return
-            rest = needed() if needed is not None else 0
-            if not polled:  # the end of a wait: did the rest of the frame come?
-                short = short + 1 if rest > 0 else 0
-                if short >= SHORT_WAITS:
-                    untried, short = RETRY_WAIT_AFTER, 0  # the adapter holds it back
-            if polled and rest > 0 and untried == 0:
-                # The rest cannot be there sooner than the line carries it: no wake-up until
-                # then. After that wait the port is watched, so a frame that never completes
-                # (a cut cable) does not hold up the next.
-                sleep(min(rest, LONGEST_FRAME) * BITS_PER_BYTE / self.baud)
-                return
-            if polled and untried and rest == 0 and got:
-                untried -= 1  # a frame done without the wait
-            watch()
-
-        def readable() -> None:
-            pull(polled=True)
-
-        def woken() -> None:
-            nonlocal timer
-            timer = None
-            pull(polled=False)
-
-        port_watch = _PortWatch(loop, fd, readable)
-        watch = port_watch.on
-
-        def sleep(seconds: float) -> None:
-            nonlocal timer
-            port_watch.off()
-            if timer is not None:  # a hang-up is told even while not watched
-                timer.cancel()
-            timer = loop.call_later(seconds, woken)
-
-        fd_writer = _FdWriter(loop, fd, self.max_pending_write)
+        reader = FdReader(self, loop, port, lost)
+        fd_writer = _FdWriter(loop, port.fileno(), self.max_pending_write)
         self._write = fd_writer.write
         self._unsent = fd_writer.unsent
         self._discard = fd_writer.discard
-
-        def apply_baud(baud: int) -> None:
-            port.baudrate = baud
-
-        self._apply_baud = apply_baud
+        self._apply_baud = reader.apply_baud
         self._up()
-        watch()
+        reader.start()
         try:
             return await lost
         finally:
-            port_watch.close()
-            if timer is not None:
-                timer.cancel()
+            reader.close()
             self._down()
             fd_writer.close()
             port.close()
@@ -512,7 +338,7 @@ class SerialLink:
         def reader() -> str:
             while not stop:
                 try:
-                    data = port.read(_READ_SIZE)
+                    data = port.read(READ_SIZE)
                 except (serial.SerialException, OSError) as exc:
                     return _reason(exc)
                 if data:
@@ -570,15 +396,6 @@ class SerialLink:
         if self.connected:
             self.connected = False
             self._on_connected(False)
-
-
-def _hung_up(fd: int) -> bool:
-    """Whether ``fd`` polls as hung up or in error (a tty whose device went away)."""
-    poller = select.poll()
-    poller.register(fd, select.POLLIN)
-    return any(
-        mask & (select.POLLHUP | select.POLLERR | select.POLLNVAL) for _, mask in poller.poll(0)
-    )
 
 
 def _reason(exc: BaseException | None) -> str:
