@@ -14,6 +14,8 @@ import fcntl
 import logging
 import os
 import select
+import termios
+import time
 from pathlib import Path
 
 import pytest
@@ -25,25 +27,30 @@ from navbridge.config import SerialConfig, load_config
 from navbridge.config_errors import ConfigError
 from navbridge.exits import EX_CONFIG
 from navbridge.nav.decoder import FrameDecoder
-from navbridge.nav.frames import NavFrame
+from navbridge.nav.encoder import encode_magcal_status
+from navbridge.nav.frames import NAV_LENGTH_LEGACY, CompassCalState, MagCalStatus, NavFrame
 
 BAUD = 460800
 
 
 class Reader:
     """A SerialLink on ``device`` paced by its own decoder, as the daemon's is: the counters of
-    the frames it decoded, in order."""
+    the NAV frames' counters it decoded, in order, and the calibration answers."""
 
     def __init__(self, device: PtyDevice, max_latency: float = 0.0) -> None:
         self.decoder = FrameDecoder()
         self.counters: list[int] = []
+        self.answers: list[MagCalStatus] = []
         self.link = SerialLink(device.path, BAUD, on_data=self._data, reconnect_interval=30.0)
         self.link.pace(self.decoder.needed, SerialConfig(port=device.path, max_latency=max_latency))
 
     def _data(self, data: bytes) -> None:
         for frame in self.decoder.feed(data):
-            assert isinstance(frame, NavFrame)
-            self.counters.append(frame.counter)
+            if isinstance(frame, MagCalStatus):
+                self.answers.append(frame)
+            else:
+                assert isinstance(frame, NavFrame)
+                self.counters.append(frame.counter)
 
 
 def write(device: PtyDevice, data: bytes) -> None:
@@ -199,6 +206,113 @@ async def test_max_latency_reads_a_lone_frame(tmp_path: Path) -> None:
             await asyncio.sleep(0.1)
             write(device, nav_bytes(counter=2))
             assert await until(lambda: reader.counters == [1, 2], 1.0)
+    finally:
+        device.unplug()
+
+
+# -- what the kernel holds (termios VMIN) must not be held for ever ------------------------------
+
+_COMPASS = CompassCalState(0.0, 0.0, 1.0, 0, 0b001, 2, 1, 40, bytes(10))  # step 1, 40 %
+ANSWER = encode_magcal_status(MagCalStatus((_COMPASS,) * 3))  # 87 bytes
+
+
+async def stream(device: PtyDevice, reader: Reader, counters: range) -> None:
+    """NAV frames one by one, each read before the next: the reader then expects whole ones."""
+    for k in counters:
+        write(device, nav_bytes(counter=k))
+        assert await until(lambda: reader.counters[-1:] == [k], 1.0), reader.counters  # noqa: B023
+
+
+async def test_a_lone_short_answer_is_read_when_nothing_follows(tmp_path: Path) -> None:
+    """The unit's calibration answer (87 bytes) after NAV frames (122), the stream stopped:
+    fewer bytes than a NAV frame, and none after them. It is still read."""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device)
+    try:
+        async with running(reader.link):
+            await stream(device, reader, range(1, 6))
+            write(device, ANSWER)
+            assert await until(lambda: len(reader.answers) == 1, 5.0)
+            assert reader.answers[0].compasses[0].completion_pct == 40
+            await stream(device, reader, range(6, 8))  # and the stream goes on when it comes back
+    finally:
+        device.unplug()
+
+
+@pytest.mark.parametrize("kept", [10, 60, 121])
+async def test_a_frame_cut_off_for_good_does_not_hold_up_the_next_frames(
+    tmp_path: Path, kept: int
+) -> None:
+    """A unit reset mid-frame: its NAV frame (122 bytes) cut off, the rest never sent, and the
+    unit back with shorter frames (116 bytes, an older firmware's). Each is read before the
+    next is sent, the last one too. (At least 6 bytes kept: the decoder rejects the cut frame
+    once its claimed 122 bytes are in, which with fewer takes the second short frame.)"""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device)
+    try:
+        async with running(reader.link):
+            await stream(device, reader, range(1, 4))
+            write(device, nav_bytes(counter=4)[:kept])
+            await asyncio.sleep(0.01)  # read on its own: the reader awaits the rest
+            for k in range(5, 9):
+                write(device, nav_bytes(NAV_LENGTH_LEGACY, counter=k))
+                assert await until(lambda: reader.counters[-1:] == [k], 5.0), reader.counters  # noqa: B023
+            assert reader.counters == [1, 2, 3, 5, 6, 7, 8]
+    finally:
+        device.unplug()
+
+
+async def test_the_port_reads_and_keeps_its_speed_after_a_baud_change(tmp_path: Path) -> None:
+    """``--baud auto`` changes the open port's speed: the reads go on, frames in pieces too,
+    and the port stays at the new speed (the reader's own termios changes must not put the old
+    one back)."""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device)
+    try:
+        async with running(reader.link):
+            await stream(device, reader, range(1, 4))
+            reader.link.set_baud(115200)
+            for k in range(4, 8):
+                frame = nav_bytes(counter=k)
+                for piece in (frame[:30], frame[30:61], frame[61:]):
+                    write(device, piece)
+                    await asyncio.sleep(0.002)
+                assert await until(lambda: reader.counters[-1:] == [k], 1.0), reader.counters  # noqa: B023
+            await stream(device, reader, range(8, 10))
+            assert reader.counters == list(range(1, 10))
+            assert device.slave is not None
+            speeds = termios.tcgetattr(device.slave)[4:6]
+            assert speeds == [termios.B115200, termios.B115200]
+    finally:
+        device.unplug()
+
+
+async def test_another_reader_of_the_port_is_reported(tmp_path: Path, caplog) -> None:
+    """Bytes the poll announced taken before the read (another program reading the tty, made
+    to happen here by flushing the port's input just before the read): said once, the link
+    stays up, and frames go on being read."""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device)
+    link = reader.link
+    loop = asyncio.get_running_loop()
+    try:
+        async with running(link):
+            await stream(device, reader, range(1, 4))
+            assert device.slave is not None
+            slave = device.slave
+            for k in range(4, 7):
+                write(device, nav_bytes(counter=k))
+                time.sleep(0.05)  # without yielding: the bytes wait for the loop's next poll
+                loop.call_soon(termios.tcflush, slave, termios.TCIFLUSH)  # runs before the read
+                await asyncio.sleep(0)
+                await asyncio.sleep(0.05)
+            await stream(device, reader, range(7, 9))
+            assert reader.counters == [1, 2, 3, 7, 8]
+            assert link.empty_reads >= 1
+            assert link.connected and link.connects == 1
+        said = [r.getMessage() for r in caplog.records]
+        assert len([m for m in said if "another program is reading" in m]) == 1, said
+        assert not any("reconnecting" in m for m in said)
     finally:
         device.unplug()
 
