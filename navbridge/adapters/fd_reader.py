@@ -29,15 +29,12 @@ import os
 import select
 import termios
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
+
+import serial
 
 from navbridge.nav.decoder import FROM_DEVICE
 from navbridge.nav.framing import BITS_PER_BYTE, HEADER, MIN_FRAME_LENGTH
-
-if TYPE_CHECKING:
-    import serial
-
-    from navbridge.adapters.serial import SerialLink
 
 log = logging.getLogger("navbridge.serial")
 
@@ -111,13 +108,26 @@ class _PortWatch:
         self._on = False
 
 
+class Link(Protocol):
+    """What a reader takes from its SerialLink (adapters/serial.py), and counts on it."""
+
+    port: str
+    baud: int
+    max_latency: float
+    empty_reads: int
+    _needed: Callable[[], int] | None
+    _shared_logged: bool
+
+    def _received(self, data: bytes) -> None: ...
+
+
 class FdReader:
     """One session's reads of a device path's descriptor, each handed to ``link._received``;
     ``lost`` is given why the session is over. ``start()`` once, ``close()`` at the end."""
 
     def __init__(
         self,
-        link: SerialLink,
+        link: Link,
         loop: asyncio.AbstractEventLoop,
         port: serial.Serial,
         lost: asyncio.Future[str],

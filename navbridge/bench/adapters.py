@@ -62,7 +62,9 @@ EX_CONFIG = 78  # the daemon's exit status for a configuration it rejects
 MAX_LATENCY_MS = 20.0
 ROUNDS = 5
 # Before each stretch, its mode unmeasured for this long: the reader settles to the delivery
-# (after waits that find frames short it reads per piece for 200 frames, 1 s at 200 Hz).
+# (it learns the frame's length and its fallback's margin in a few frames; the timed reader of
+# 5e91470 and before, after waits that found frames short, read per piece for 200 frames, 1 s
+# at 200 Hz).
 SETTLE_SECONDS = 1.2
 # --quick: two rounds, so that the stretches are still added up; a short settle.
 QUICK_ROUNDS, QUICK_SETTLE_SECONDS = 2, 0.1
