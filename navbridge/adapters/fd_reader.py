@@ -45,6 +45,7 @@ MAX_EMPTY_READS = 1000
 # The longest frame the unit sends (NAV with the second attitude): VMIN is never more, whatever
 # length a false header claims.
 LONGEST_FRAME = max(length for kind in FROM_DEVICE.values() for length in kind.lengths)
+_HEADER_0, _HEADER_1 = HEADER
 # The event loop's timers wake up to a millisecond late (epoll's timeout is in milliseconds).
 _TIMER_GRAIN = 0.001
 # n_tty hands a read over in pieces of this many bytes when VMIN is more (kernels 5.11 on): a
@@ -146,13 +147,13 @@ class FdReader:
         self._watch = _PortWatch(loop, self._fd, self._readable)
         # VMIN's bookkeeping, when it is ours to set (a paced tty without max_latency): the
         # port's termios (changed in VMIN only), the VMIN set, a whole frame's length as last
-        # seen, the bytes of a frame's header the decoder holds after a read that left no frame
-        # begun (the length is the third byte), and the fallback's margin.
+        # seen, what the frame begun needed after the last read, the bytes of a next frame's
+        # header that read ended with (its length is the third byte), and the fallback's margin.
         self._attrs: list[Any] | None = None
         self._vmin = 0
         self._frame = 0
-        self._pending = 0
-        self._begun = False
+        self._rest = 0
+        self._carry = b""
         self._quiet = QUIET_FIRST
         if self._needed is not None and not self._hold:
             self._attrs = self._termios()
@@ -280,14 +281,11 @@ class FdReader:
         and the fallback read's time."""
         got = len(data)
         if got:
-            tail = 0 if rest else _header_bytes(data)
-            self._learn(got, rest, tail)
-            self._begun = rest > 0
-            self._pending = tail
+            self._learn(data, rest)
         if rest > 0:
             vmin = min(rest, LONGEST_FRAME)
         elif got or polled:
-            vmin = self._frame - self._pending if self._frame else 1
+            vmin = self._frame - len(self._carry) if self._frame else 1
         else:
             # A fallback read that found the port idle: the stream stopped (the next bytes may
             # be a short answer) or another reader takes them; read every byte until bytes come.
@@ -303,14 +301,24 @@ class FdReader:
             wait = self._vmin * BITS_PER_BYTE / self._baud + self._quiet
             self._timer = self._loop.call_later(wait, self._woken)
 
-    def _learn(self, got: int, rest: int, tail: int) -> None:
-        """A whole frame's length, from a read that began with no frame begun: the frame it
-        began (the header bytes held before it, what it brought and what is still needed), or
-        the one frame it held (less ``tail``, a next one's header bytes). Two frames or more (a
-        reader behind), or noise, are not one."""
-        if self._begun:
-            return
-        length = self._pending + got + rest - tail
+    def _learn(self, data: bytes, rest: int) -> None:
+        """Follow the frames through ``data`` by their length bytes, from where the frame begun
+        before it ends (``self._rest`` on): a whole frame's length is the last one's, and what
+        ends ``data`` short of a length byte is the next frame's header begun (``_carry``).
+        Noise stops the walk: then nothing is learned, and the fallback read covers a VMIN
+        that is a byte or two too many."""
+        buf = self._carry + data if self._carry else data
+        pos, end = self._rest, len(buf)
+        self._carry = b""
+        self._rest = rest
+        length = 0
+        while pos + 2 < end and buf[pos] == _HEADER_0 and buf[pos + 1] == _HEADER_1:
+            length = buf[pos + 2]
+            pos += max(length, 1)
+        if rest == 0 and pos < end:
+            if not HEADER.startswith(buf[pos:]):
+                return  # noise
+            self._carry = bytes(buf[pos:])
         if MIN_FRAME_LENGTH <= length <= LONGEST_FRAME:
             self._frame = length
 
@@ -330,13 +338,6 @@ class FdReader:
         if self._timer is not None:  # a hang-up is told even while not watched
             self._timer.cancel()
         self._timer = self._loop.call_later(seconds, self._woken)
-
-
-def _header_bytes(data: bytes) -> int:
-    """How many bytes of a next frame's header end ``data`` (before its length byte)."""
-    if data.endswith(HEADER):
-        return 2
-    return 1 if data[-1] == HEADER[0] else 0
 
 
 def _hung_up(fd: int) -> bool:
