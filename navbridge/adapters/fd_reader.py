@@ -315,9 +315,12 @@ class FdReader:
         while pos + 2 < end and buf[pos] == _HEADER_0 and buf[pos + 1] == _HEADER_1:
             length = buf[pos + 2]
             pos += max(length, 1)
-        if rest == 0 and pos < end:
-            if not HEADER.startswith(buf[pos:]):
-                return  # noise
+        if rest:
+            if pos - end != rest:
+                return  # the walk and the decoder disagree (noise, a false header)
+        elif pos > end or not HEADER.startswith(buf[pos:]):
+            return
+        else:
             self._carry = bytes(buf[pos:])
         if MIN_FRAME_LENGTH <= length <= LONGEST_FRAME:
             self._frame = length
