@@ -28,6 +28,7 @@ import logging
 import os
 import select
 import termios
+import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -56,6 +57,10 @@ _TTY_PIECE = 64
 # between frames, so that a steady stream never meets it.
 QUIET_FIRST = 0.010
 QUIET_MOST = 0.25
+# A VMIN change that takes this long (a driver that sends each termios change to its chip), this
+# many times in a row: VMIN is left at 1 for the session (reading as bytes come, as before).
+SLOW_TERMIOS = 0.0005
+SLOW_TERMIOS_IN_A_ROW = 3
 
 
 class _PortWatch:
@@ -155,6 +160,7 @@ class FdReader:
         self._rest = 0
         self._carry = b""
         self._quiet = QUIET_FIRST
+        self._slow = 0  # VMIN changes in a row that took SLOW_TERMIOS or longer
         if self._needed is not None and not self._hold:
             self._attrs = self._termios()
 
@@ -330,11 +336,24 @@ class FdReader:
         if attrs is None or vmin == self._vmin:
             return
         attrs[6][termios.VMIN] = max(1, min(vmin, 255))  # one byte of termios
+        started = time.perf_counter()
         try:
             termios.tcsetattr(self._fd, termios.TCSANOW, attrs)
         except termios.error:
             return  # the port is going: the next read says so
         self._vmin = vmin
+        # The kernel passes every termios change to the adapter's driver; one that talks to
+        # its chip for it, even when only VMIN changed, would hold the loop each time.
+        if time.perf_counter() - started < SLOW_TERMIOS:
+            self._slow = 0
+            return
+        self._slow += 1
+        if self._slow >= SLOW_TERMIOS_IN_A_ROW and vmin > 1:
+            self._set_vmin(1)
+            self._attrs = None
+            log.info(
+                "%s: termios changes are slow here; the port is read as bytes come", self._link.port
+            )
 
     def _sleep(self, seconds: float) -> None:
         self._watch.off()
