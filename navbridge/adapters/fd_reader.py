@@ -17,6 +17,9 @@ reader of the port. After each read a fallback read is due when ``VMIN`` bytes, 
 should long have come; one that finds nothing doubles the margin (a quiet port is not looked
 at often) and reads byte by byte (``VMIN`` 1) until the next read.
 
+Each VMIN change is a tcsetattr, which the kernel passes to the adapter's driver: one that
+takes long three times in a row (a driver that tells its chip) leaves VMIN at 1 for the session.
+
 ``[serial] max_latency`` reads on a timer instead, at most that often; ``VMIN`` is then left as
 pyserial set it.
 """
