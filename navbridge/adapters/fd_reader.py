@@ -13,9 +13,11 @@ the reads and the decoding run once.
 
 Nothing may be held for ever by a count that is never reached: a frame cut off for good, an
 answer shorter than the frame awaited while the stream is stopped, bytes taken by another
-reader of the port. After each read a fallback read is due when ``VMIN`` bytes, and a margin,
-should long have come; one that finds nothing doubles the margin (a quiet port is not looked
-at often) and reads byte by byte (``VMIN`` 1) until the next read.
+reader of the port. A fallback read is due when ``VMIN`` bytes, and a margin, should long have
+come after the last read; its timer is not moved at each read (that cost more than the read on
+the benchmark's machine): when it comes due with reads since, it is due again that long after
+the last one, the margin doubled up to a second. A fallback read that finds
+nothing reads byte by byte (``VMIN`` 1) until bytes come.
 
 Each VMIN change is a tcsetattr, which the kernel passes to the adapter's driver: one that
 takes long three times in a row (a driver that tells its chip) leaves VMIN at 1 for the session.
@@ -55,11 +57,11 @@ _TIMER_GRAIN = 0.001
 # n_tty hands a read over in pieces of this many bytes when VMIN is more (kernels 5.11 on): a
 # read that returns exactly that much is followed by another.
 _TTY_PIECE = 64
-# The fallback read's margin beyond VMIN's time on the line: at first, and at most (doubled at
-# each fallback read that finds the port idle). The first is above a 200 Hz stream's gap
-# between frames, so that a steady stream never meets it.
+# The fallback read's margin beyond VMIN's time on the line, after the last read: at first, and
+# at most (doubled each time it comes due with reads since, so that a steady stream meets it
+# seldom; back to the first when it finds bytes held).
 QUIET_FIRST = 0.010
-QUIET_MOST = 0.25
+QUIET_MOST = 1.0
 # A VMIN change that takes this long (a driver that sends each termios change to its chip), this
 # many times in a row: VMIN is left at 1 for the session (reading as bytes come, as before).
 SLOW_TERMIOS = 0.0005
@@ -163,6 +165,7 @@ class FdReader:
         self._rest = 0
         self._carry = b""
         self._quiet = QUIET_FIRST
+        self._armed = self._last_read = 0.0  # loop times: the fallback armed, the last bytes read
         self._slow = 0  # VMIN changes in a row that took SLOW_TERMIOS or longer
         if self._needed is not None and not self._hold:
             self._attrs = self._termios()
@@ -201,7 +204,20 @@ class FdReader:
 
     def _woken(self) -> None:
         self._timer = None
+        if self._attrs is not None and self._last_read > self._armed:
+            # Reads came since it was armed: nothing was held. Due again that long after the
+            # last read, and later each time while the port reads (a timer moved at every
+            # read costs more than the read on the benchmark's machine).
+            self._quiet = min(self._quiet * 2, QUIET_MOST)
+            self._arm(self._last_read)
+            return
         self._pull(polled=False)
+
+    def _arm(self, since: float) -> None:
+        """The fallback read, due when VMIN bytes and the margin should long have come."""
+        self._armed = self._loop.time()
+        wait = self._vmin * BITS_PER_BYTE / self._baud + self._quiet
+        self._timer = self._loop.call_at(since + wait, self._woken)
 
     def _pull(self, polled: bool) -> None:
         """Read, then choose what makes the next read: ``polled``, the port said it was
@@ -290,6 +306,7 @@ class FdReader:
         and the fallback read's time."""
         got = len(data)
         if got:
+            self._last_read = self._loop.time()
             self._learn(data, rest)
         if rest > 0:
             vmin = min(rest, LONGEST_FRAME)
@@ -298,17 +315,16 @@ class FdReader:
         else:
             # A fallback read that found the port idle: the stream stopped (the next bytes may
             # be a short answer) or another reader takes them; read every byte until bytes come.
-            self._quiet = min(self._quiet * 2, QUIET_MOST)
             vmin = 1
-        if got and not polled and self._quiet > QUIET_FIRST:
+        if got and not polled:
             self._quiet = QUIET_FIRST  # it held bytes back: look sooner next time
         self._set_vmin(vmin)
-        if self._timer is not None:
-            self._timer.cancel()
-            self._timer = None
-        if self._vmin > 1:
-            wait = self._vmin * BITS_PER_BYTE / self._baud + self._quiet
-            self._timer = self._loop.call_later(wait, self._woken)
+        if self._vmin <= 1:
+            if self._timer is not None:  # nothing can be held
+                self._timer.cancel()
+                self._timer = None
+        elif self._timer is None:
+            self._arm(self._loop.time())
 
     def _learn(self, data: bytes, rest: int) -> None:
         """Follow the frames through ``data`` by their length bytes, from where the frame begun
