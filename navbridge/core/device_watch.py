@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from navbridge.core.arrivals import Silence
 from navbridge.core.device_status import (
     attitude_news,
     fix_news,
@@ -24,7 +25,6 @@ from navbridge.core.device_status import (
     state_news,
     system_status,
 )
-from navbridge.core.arrivals import Silence
 from navbridge.core.position import FIX_FOR_HOME
 from navbridge.core.state import (
     OPEN,

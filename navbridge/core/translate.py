@@ -10,11 +10,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from navbridge.core.arrivals import RATE_IDLE, FrameFloor, FrameRate
 from navbridge.core.baud import LineNote
 from navbridge.core.device_status import ahrs_class
 from navbridge.core.device_watch import DeviceWatch
 from navbridge.core.gpsclock import GpsClock
-from navbridge.core.arrivals import RATE_IDLE, FrameFloor, FrameRate
 from navbridge.core.output import Output
 from navbridge.core.position import (
     FIX_FOR_HOME,
