@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, TypeVar
 from navbridge.adapters.endpoints import Link, endpoint_state, make_link
 from navbridge.adapters.health import Health
 from navbridge.adapters.notify import Notifier
-from navbridge.adapters.serial import SerialLink
+from navbridge.adapters.serial import SerialPort
 from navbridge.adapters.signing_files import SigningService
 from navbridge.adapters.udp import Address
 from navbridge.config import Config, core_settings
@@ -99,9 +99,9 @@ class Bridge:
                 mav, core.system_id, core.component_id, clock(), wall_clock()
             )
             self.signing.state.attach(core.encoder)
-        self.serial: SerialLink | Replay
+        self.serial: SerialPort | Replay
         if source is None:
-            self.serial = SerialLink(
+            self.serial = SerialPort(
                 config.serial.port,
                 core.baud,
                 on_data=self.on_serial_data,

@@ -34,7 +34,7 @@ from prometheus_client.parser import text_string_to_metric_families
 from pymavlink import mavutil
 from uart import misread
 
-from navbridge.adapters.serial import SerialLink
+from navbridge.adapters.serial import SerialPort
 from navbridge.bench.background import Background
 from navbridge.bench.children import stop_child, then_die_with_parent
 from navbridge.bench.half_open import PARTIAL_HEAD, begin_connections
@@ -618,11 +618,11 @@ TAIL_SITTER = dict(
 )
 
 
-# -- a SerialLink in the test's own event loop ---------------------------------------------
+# -- a SerialPort in the test's own event loop ---------------------------------------------
 
 
 @contextlib.asynccontextmanager
-async def running(link: SerialLink, connected: bool = True) -> AsyncIterator[asyncio.Task[None]]:
+async def running(link: SerialPort, connected: bool = True) -> AsyncIterator[asyncio.Task[None]]:
     """``link.run()`` as a task for the block; entered once the link is up, unless told not to
     wait (``connected=False``); cancelled at its end."""
     task = asyncio.create_task(link.run())

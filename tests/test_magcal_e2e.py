@@ -148,7 +148,7 @@ def quick_polls(directory: Path) -> Path:
 
 
 def port_open(conn: Any) -> None:
-    # SerialLink drops writes until the port is open; an ATTITUDE proves it is.
+    # SerialPort drops writes until the port is open; an ATTITUDE proves it is.
     wait_for(conn, "ATTITUDE", timeout=15)
 
 

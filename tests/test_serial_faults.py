@@ -35,7 +35,7 @@ from helpers import (
 )
 from uart import misread
 
-from navbridge.adapters.serial import MAX_PENDING_WRITE, SerialLink
+from navbridge.adapters.serial import MAX_PENDING_WRITE, SerialPort
 from navbridge.core.baud import BAUD_RATES
 
 MAV_STATE_ACTIVE = 4
@@ -231,11 +231,11 @@ def test_a_device_that_does_not_read_never_stalls_the_frames(start_daemon, devic
 
 
 async def test_writes_to_a_device_that_never_reads_are_bounded(tmp_path: Path) -> None:
-    """SerialLink itself on a real pty: a flood of writes the device never takes is bounded by
+    """SerialPort itself on a real pty: a flood of writes the device never takes is bounded by
     MAX_PENDING_WRITE (the rest dropped and counted) while every frame sent is still read."""
     dev = PtyDevice(tmp_path / "stuck")
     received = bytearray()
-    link = SerialLink(dev.path, 115200, on_data=received.extend)
+    link = SerialPort(dev.path, 115200, on_data=received.extend)
     try:
         async with running(link):
             assert dev.slave is not None
@@ -267,7 +267,7 @@ async def test_a_read_that_finds_nothing_is_not_an_unplug(tmp_path: Path, caplog
     its reconnect interval."""
     dev = PtyDevice(tmp_path / "pty")
     received = bytearray()
-    link = SerialLink(dev.path, 115200, on_data=received.extend, reconnect_interval=30.0)
+    link = SerialPort(dev.path, 115200, on_data=received.extend, reconnect_interval=30.0)
     loop = asyncio.get_running_loop()
     try:
         async with running(link):
@@ -299,7 +299,7 @@ async def test_a_tty_that_hangs_up_is_a_lost_device(tmp_path: Path) -> None:
     """What an unplugged USB adapter's tty does: hung up, it reads 0 bytes and polls POLLHUP.
     TIOCVHANGUP does that to a pty (it needs CAP_SYS_ADMIN: skipped without it)."""
     dev = PtyDevice(tmp_path / "pty")
-    link = SerialLink(dev.path, 115200, on_data=lambda _: None, reconnect_interval=30.0)
+    link = SerialPort(dev.path, 115200, on_data=lambda _: None, reconnect_interval=30.0)
     try:
         async with running(link):
             assert dev.slave is not None
@@ -316,9 +316,9 @@ async def test_a_second_reader_of_the_port_waits_until_it_is_free(tmp_path: Path
     """Two navbridges on one device would each lose the frames the other read: the second
     waits, saying the port is in use, and takes it over once the first lets go."""
     dev = PtyDevice(tmp_path / "pty")
-    first = SerialLink(dev.path, 115200, on_data=lambda _: None)
+    first = SerialPort(dev.path, 115200, on_data=lambda _: None)
     received = bytearray()
-    second = SerialLink(dev.path, 115200, on_data=received.extend, reconnect_interval=0.1)
+    second = SerialPort(dev.path, 115200, on_data=received.extend, reconnect_interval=0.1)
     try:
         async with running(first) as first_task, running(second, connected=False):
             await asyncio.sleep(0.5)

@@ -1,5 +1,5 @@
 """Reading the port once per frame (adapters/serial.py, docs/service.md "Reading the port"): the
-real SerialLink on real pseudo-terminals, a frame in pieces as a USB adapter hands it over, a
+real SerialPort on real pseudo-terminals, a frame in pieces as a USB adapter hands it over, a
 frame cut short, ``[serial] max_latency``; the low-latency setting and the two keys' checks.
 
 No timing is asserted beyond generous bounds (a frame arrives "within 1 s"): what is checked is
@@ -22,7 +22,7 @@ import pytest
 from helpers import PtyDevice, nav_bytes, navbridge, running, until, write_config
 
 from navbridge.adapters.low_latency import TIOCGSERIAL, set_low_latency
-from navbridge.adapters.serial import SerialLink
+from navbridge.adapters.serial import SerialPort
 from navbridge.config import SerialConfig, load_config
 from navbridge.config_errors import ConfigError
 from navbridge.exits import EX_CONFIG
@@ -34,14 +34,14 @@ BAUD = 460800
 
 
 class Reader:
-    """A SerialLink on ``device`` paced by its own decoder, as the daemon's is: the counters of
+    """A SerialPort on ``device`` paced by its own decoder, as the daemon's is: the counters of
     the NAV frames' counters it decoded, in order, and the calibration answers."""
 
     def __init__(self, device: PtyDevice, max_latency: float = 0.0) -> None:
         self.decoder = FrameDecoder()
         self.counters: list[int] = []
         self.answers: list[MagCalStatus] = []
-        self.link = SerialLink(device.path, BAUD, on_data=self._data, reconnect_interval=30.0)
+        self.link = SerialPort(device.path, BAUD, on_data=self._data, reconnect_interval=30.0)
         self.link.pace(self.decoder.needed, SerialConfig(port=device.path, max_latency=max_latency))
 
     def _data(self, data: bytes) -> None:

@@ -1,4 +1,4 @@
-"""How a device path is read on the event loop (SerialLink's sessions, adapters/serial.py):
+"""How a device path is read on the event loop (SerialPort's sessions, adapters/serial.py):
 once per frame, however many pieces a USB adapter hands it over in (docs/service.md, "Reading
 the port").
 
@@ -120,7 +120,7 @@ class _PortWatch:
 
 
 class Link(Protocol):
-    """What a reader takes from its SerialLink (adapters/serial.py), and counts on it."""
+    """What a reader takes from its SerialPort (adapters/serial.py), and counts on it."""
 
     port: str
     baud: int

@@ -1,7 +1,7 @@
 """A MAVLink endpoint on a serial line: ``serial:PATH:BAUD`` or ``serial:PATH:BAUD:rtscts``
 (an autopilot's TELEM port, a telemetry radio; docs/ground-stations.md).
 
-The line is kept as the NAV port is, by a SerialLink of its own (adapters/serial.py): a device
+The line is kept as the NAV port is, by a SerialPort of its own (adapters/serial.py): a device
 that is not there at start, or goes, is waited for and opened again every ``[serial]
 reconnect_interval``, said once in the log, and locked while open. Writes never wait: what the
 line has not taken waits, at most what it carries in :data:`QUEUE_SECONDS` at its rate; a
@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 
-from navbridge.adapters.serial import SerialLink
+from navbridge.adapters.serial import SerialPort
 from navbridge.adapters.udp import Address
 from navbridge.addresses import SerialEndpoint
 from navbridge.log_summary import LogSummary
@@ -54,7 +54,7 @@ class MavSerialLink:
         self._parser = new_parser()
         # Where requests come from, for their limit; and the peer's name: "PATH:BAUD".
         self._address: Address = (endpoint.path, endpoint.baud)
-        self.line = SerialLink(
+        self.line = SerialPort(
             endpoint.path,
             endpoint.baud,
             on_data=self._received,

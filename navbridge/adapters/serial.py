@@ -1,5 +1,5 @@
 """The serial adapter: opens the NAV device, reads it, writes commands, reconnects forever.
-(A serial MAVLink endpoint's line is kept by a SerialLink too: adapters/mav_serial.py.)
+(A serial MAVLink endpoint's line is kept by a SerialPort too: adapters/mav_serial.py.)
 
 An unplugged USB adapter is normal life, not an error: the link retries the same path every
 ``reconnect_interval`` seconds for as long as the daemon runs, and a port that does not exist at
@@ -15,7 +15,7 @@ Writes are bounded: a device that does not read its input (a wedged unit, a half
 would otherwise grow that buffer without limit, one command at a time. Beyond
 :data:`MAX_PENDING_WRITE` bytes queued, a write is dropped and counted (``writes_overflowed``);
 the ground station gets no answer from the device and retries, as over a lossy link. At a stop,
-:meth:`SerialLink.drain` lets the last command (a calibration's cancel) reach the line, for a
+:meth:`SerialPort.drain` lets the last command (a calibration's cancel) reach the line, for a
 bounded time, and then discards what is left, so that a port that takes nothing cannot hold up
 the stop.
 
@@ -27,7 +27,7 @@ read that then finds nothing is not an unplug (only a hung-up tty is); it is sai
 A device path is read once per frame, not once per piece of it that a USB adapter hands over:
 the port's termios VMIN makes the kernel hold the reader until the frame begun, or a whole
 frame, is in (adapters/fd_reader.py); ``[serial] max_latency`` reads it at most that often
-instead (:meth:`SerialLink.pace`; docs/service.md, "Reading the port").
+instead (:meth:`SerialPort.pace`; docs/service.md, "Reading the port").
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ _DRAIN_POLL = 0.01
 
 
 class _Protocol(asyncio.Protocol):
-    def __init__(self, link: SerialLink) -> None:
+    def __init__(self, link: SerialPort) -> None:
         self._link = link
         self.lost: asyncio.Future[Exception | None] = asyncio.get_running_loop().create_future()
 
@@ -137,7 +137,7 @@ class _FdWriter:
             self._buf.clear()
 
 
-class SerialLink:
+class SerialPort:
     """The connection to the device, kept open for as long as ``run()`` runs."""
 
     def __init__(

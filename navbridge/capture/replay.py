@@ -1,7 +1,7 @@
 """A capture as the daemon's byte source: ``navbridge run --replay FILE [--speed X|--max-speed]``.
 
 :class:`Replay` is handed to the Bridge at construction in the serial link's place
-(``Bridge(config, source=...)``): it has what the Bridge uses of :class:`SerialLink` (``run()``,
+(``Bridge(config, source=...)``): it has what the Bridge uses of :class:`SerialPort` (``run()``,
 ``write()``, ``drain()``, ``connected``, ``port``, ``baud`` and the counters). It feeds each
 recorded chunk to ``on_data`` at its recorded time, ``speed`` times as fast, or as fast as the
 event loop allows (``speed=None``).
@@ -90,7 +90,7 @@ class Replay:
         """UNIX seconds of the capture's time line."""
         return (self._unix_base_us + self._now_us) / 1e6
 
-    # -- SerialLink's interface ----------------------------------------------------------------
+    # -- SerialPort's interface ----------------------------------------------------------------
 
     def write(self, data: bytes) -> bool:
         """The recorded device does not listen: the bytes are counted and dropped."""

@@ -35,10 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 async def record(
     port: str, baud: int, recorder: Recorder, duration: float | None, stop: asyncio.Event
 ) -> None:
-    from navbridge.adapters.serial import SerialLink
+    from navbridge.adapters.serial import SerialPort
 
-    link = SerialLink(port, baud, on_data=recorder.write)
-    task = asyncio.create_task(link.run())
+    device = SerialPort(port, baud, on_data=recorder.write)
+    task = asyncio.create_task(device.run())
     try:
         if duration is None:
             await stop.wait()
