@@ -37,7 +37,7 @@ from navbridge.mavlink.units import UINT8_MAX, clamp_int, f32
 from navbridge.nav.frames import NavFrame
 
 if TYPE_CHECKING:
-    from navbridge.core.messages import Source
+    from navbridge.core.messages import BuildContext
 
 # The rates (Hz). ArduPilot takes a MAVLink GPS for a healthy one only while its messages come
 # on average less than 215 ms apart and never two in a row more than 245 ms apart
@@ -125,7 +125,7 @@ def gps_input_message(
     )
 
 
-def gps_input(frame: NavFrame, s: Source) -> Fields:
+def gps_input(frame: NavFrame, s: BuildContext) -> Fields:
     """The stream table's builder (core/messages.py): GPS_INPUT as of the frame."""
     yaw, _ = s.gps_heading(frame)
     return gps_input_message(frame, s.gps_id, s.fix, s.lat_e7, s.lon_e7, s.gps_time(frame), yaw)

@@ -2,7 +2,7 @@
 (``streams.py``), as docs/mavlink-mapping.md maps each field. No I/O, no clock.
 
 A builder takes the latest frame (None for a periodic message before the first frame) and the
-translator's view of it (:class:`Source`: the time, the position as reported, home, the fix)
+translator's view of it (:class:`BuildContext`: the time, the position as reported, home, the fix)
 and returns the message, or None when there is nothing to put in it. Every value is made
 packable with the helpers of ``mavlink/units.py``.
 
@@ -101,7 +101,7 @@ SENSORS_PRESENT = (
 _GEOFENCE_NOT_BREACHED = _ml.MAV_SYS_STATUS_GEOFENCE
 
 
-class Source(Protocol):
+class BuildContext(Protocol):
     """What the builders read of the translator, as of the frame or tick being answered."""
 
     identity: Identity
@@ -133,7 +133,7 @@ class Source(Protocol):
 # a call per field (docs/performance.md has what that saves).
 
 
-def attitude(frame: NavFrame, s: Source) -> Fields:
+def attitude(frame: NavFrame, s: BuildContext) -> Fields:
     roll = frame.roll
     pitch = frame.pitch
     yaw = frame.yaw
@@ -151,7 +151,7 @@ def attitude(frame: NavFrame, s: Source) -> Fields:
     )
 
 
-def global_position_int(frame: NavFrame, s: Source) -> Fields:
+def global_position_int(frame: NavFrame, s: BuildContext) -> Fields:
     alt = frame.alt * 1000.0
     home = s.home_alt
     relative = 0
@@ -179,7 +179,7 @@ def global_position_int(frame: NavFrame, s: Source) -> Fields:
     )
 
 
-def vfr_hud(frame: NavFrame, s: Source) -> Fields:
+def vfr_hud(frame: NavFrame, s: BuildContext) -> Fields:
     groundspeed = math.hypot(frame.velocity_n, frame.velocity_e)
     heading = frame.yaw * RAD_TO_DEG
     alt = frame.alt
@@ -194,7 +194,7 @@ def vfr_hud(frame: NavFrame, s: Source) -> Fields:
     )
 
 
-def gps_raw_int(frame: NavFrame, s: Source) -> Fields:
+def gps_raw_int(frame: NavFrame, s: BuildContext) -> Fields:
     t = s.gps_time(frame)
     time_usec = t.unix_usec if t is not None and 0 <= t.unix_usec <= UINT64_MAX else 0
     yaw, hdg_acc = s.gps_heading(frame)
@@ -239,14 +239,14 @@ gps_part = attrgetter(
 )
 
 
-def altitude(frame: NavFrame, s: Source) -> Fields:
+def altitude(frame: NavFrame, s: BuildContext) -> Fields:
     alt = frame.alt
     home = s.home_alt
     rel = alt - home if home is not None else NAN
     return _Altitude, (s.boot_usec(), f32(frame.alt_baro), f32(alt), NAN, f32(rel), NAN, NAN)
 
 
-def attitude_quaternion(frame: NavFrame, s: Source) -> Fields:
+def attitude_quaternion(frame: NavFrame, s: BuildContext) -> Fields:
     q = euler_to_quaternion(frame.roll, frame.pitch, frame.yaw)
     # repr_offset_q stays 0: QGroundControl would show the attitude turned by it.
     return _AttitudeQuaternion, (
@@ -262,7 +262,7 @@ def has_second_attitude(frame: NavFrame) -> bool:
     return frame.roll2 is not None
 
 
-def ahrs2(frame: NavFrame, s: Source) -> Fields | None:
+def ahrs2(frame: NavFrame, s: BuildContext) -> Fields | None:
     """The other base's attitude (roll2..yaw2 as the translator sees the frame) at the INS
     position and altitude; None while the frames carry one attitude."""
     roll2, pitch2, yaw2 = frame.roll2, frame.pitch2, frame.yaw2
@@ -271,7 +271,7 @@ def ahrs2(frame: NavFrame, s: Source) -> Fields | None:
     return _Ahrs2, (f32(roll2), f32(pitch2), wrap_pi(yaw2), f32(frame.alt), s.lat_e7, s.lon_e7)
 
 
-def scaled_pressure(frame: NavFrame, s: Source) -> Fields:
+def scaled_pressure(frame: NavFrame, s: BuildContext) -> Fields:
     # No pressure reported: NaN, since 0 hPa would read as a vacuum.
     temperature = clamp_int(frame.temperature * 100, INT16_MIN, INT16_MAX, 0)
     return _ScaledPressure, (s.boot_ms, NAN, NAN, temperature, 0)
@@ -280,7 +280,7 @@ def scaled_pressure(frame: NavFrame, s: Source) -> Fields:
 # -- periodic -----------------------------------------------------------------------------------
 
 
-def heartbeat(frame: NavFrame | None, s: Source) -> Fields:
+def heartbeat(frame: NavFrame | None, s: BuildContext) -> Fields:
     identity = s.identity
     # No modes: base_mode 0, custom_mode 0.
     return _Heartbeat, (
@@ -293,7 +293,7 @@ def heartbeat(frame: NavFrame | None, s: Source) -> Fields:
     )
 
 
-def sys_status(frame: NavFrame | None, s: Source) -> Fields:
+def sys_status(frame: NavFrame | None, s: BuildContext) -> Fields:
     present = SENSORS_PRESENT if frame is not None else 0
     stats = s.stats
     return _SysStatus, (
@@ -313,5 +313,5 @@ def sys_status(frame: NavFrame | None, s: Source) -> Fields:
     )
 
 
-def system_time(frame: NavFrame | None, s: Source) -> Fields:
+def system_time(frame: NavFrame | None, s: BuildContext) -> Fields:
     return _SystemTime, (s.unix_usec(), s.boot_ms)

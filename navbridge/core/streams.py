@@ -40,7 +40,7 @@ class Stream:
     msg_id: int
     param: str  # the RATE_* parameter
     default: float  # Hz; EVERY_FRAME: with every device frame; 0: off
-    build: Callable[[Any, m.Source], Fields | None]  # (frame, translator)
+    build: Callable[[Any, m.BuildContext], Fields | None]  # (frame, translator)
     per_frame: bool = True  # made for each device frame; else periodic, from the ticks
     group: int | None = None  # the REQUEST_DATA_STREAM group, as ArduPilot fills them
     min_hz: float = 0.0  # never slower than this, and never off unless ``may_be_off``

@@ -122,7 +122,7 @@ class Translator:
         for name, hz in self._configured.items():
             self.set_rate(name, hz)
 
-        # What the builders read (core/messages.py: Source), as of the frame or tick answered.
+        # What the builders read (core/messages.py: BuildContext), as of the frame or tick answered.
         self.boot_ms = 0
         self.unix_now = 0.0
         self.lat_e7 = self.lon_e7 = 0  # the position last sent (0/0: none)
