@@ -367,6 +367,7 @@ async def test_garbage_on_the_command_topic_is_ignored(
 async def test_a_flood_of_commands_reaches_the_device_only_as_far_as_the_rate_limit(
     start_daemon, device, broker, config_file
 ) -> None:
+    from navbridge.log_summary import SUMMARY_INTERVAL
     from navbridge.mqtt.service import COMMAND_BURST, COMMAND_RATE
 
     flood = 2000
@@ -394,12 +395,23 @@ async def test_a_flood_of_commands_reaches_the_device_only_as_far_as_the_rate_li
         # What the bucket lets through while the flood lasted, at most.
         allowed = COMMAND_BURST + COMMAND_RATE * elapsed
         assert accepted() <= allowed
-        # The refusals: one line at once, then a summary per interval, adding up.
+
+        # The refusals: one line at once, then a summary per interval, adding up. A flood
+        # that outlasts an interval (a busy machine) has a second summary, at that interval's
+        # end: up to SUMMARY_INTERVAL after the last refusal.
+        def refusal_lines() -> list[str]:
+            return [line for line in d.log.splitlines() if "mqtt: refused" in line]
+
+        def summarised() -> int:
+            return sum(int(line.split("refused ")[1].split()[0]) for line in refusal_lines()[1:])
+
         await wait_for_log(d, "more commands on cmd/magcal in the last")
-        lines = [line for line in d.log.splitlines() if "mqtt: refused" in line]
-        assert 2 <= len(lines) <= 2 + elapsed / 10
-        counted = [int(line.split("refused ")[1].split()[0]) for line in lines[1:]]
-        assert 1 + sum(counted) == refused
+        deadline = time.monotonic() + SUMMARY_INTERVAL + 20
+        while 1 + summarised() < refused and time.monotonic() < deadline:
+            await asyncio.sleep(0.1)
+        lines = refusal_lines()
+        assert 2 <= len(lines) <= 2 + (time.monotonic() - began) / SUMMARY_INTERVAL
+        assert 1 + summarised() == refused
         magcal_publishes = sum(r.topic == MAGCAL for r in sub.received)
     device.read_available()
     frames = bytes(device.received)
