@@ -40,7 +40,7 @@ from navbridge.core.baud import LineNote
 from navbridge.core.core import Core, HandlerFailed
 from navbridge.core.endpoint_limits import EndpointCaps, endpoint_caps
 from navbridge.core.output import Output
-from navbridge.core.state import LinkState, Observer, Snapshot
+from navbridge.core.state import Observer, SerialState, Snapshot
 from navbridge.mavlink.dialect import MAVLinkMessage, Message
 from navbridge.mavlink.packer import DATAGRAM_LIMIT, datagrams
 from navbridge.mavlink.signing import SignedParser, robust_parser
@@ -274,7 +274,7 @@ class Bridge:
         """The state as of now (core/state.py): what every observer reads."""
         return self.core.snapshot(
             self.clock(),
-            LinkState(self.serial.port, self.serial.baud, self.serial.connected),
+            SerialState(self.serial.port, self.serial.baud, self.serial.connected),
             tuple(endpoint_state(ep) for ep in self.endpoints),
             None if self.mqtt is None else self.mqtt.counts(),
             self.signing is not None,

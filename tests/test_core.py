@@ -15,7 +15,7 @@ from navbridge.core.state import (
     CalibrationChanged,
     DeviceNews,
     FixChanged,
-    LinkState,
+    SerialState,
     Snapshot,
 )
 from navbridge.mavlink.dialect import mavlink
@@ -44,7 +44,7 @@ def _gcs_bytes(*messages: object, src: tuple[int, int] = (255, 190)) -> bytes:
 
 
 def _snapshot(core: Core, now: float) -> Snapshot:
-    return core.snapshot(now, LinkState("/dev/nav", 115200, True), (), None, False, None)
+    return core.snapshot(now, SerialState("/dev/nav", 115200, True), (), None, False, None)
 
 
 def test_a_frame_gives_its_messages_and_is_counted() -> None:

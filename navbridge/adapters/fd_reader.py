@@ -119,38 +119,38 @@ class _PortWatch:
         self._on = False
 
 
-class Link(Protocol):
+class Owner(Protocol):
     """What a reader takes from its SerialPort (adapters/serial.py), and counts on it."""
 
     port: str
     baud: int
     max_latency: float
     empty_reads: int
-    _needed: Callable[[], int] | None
-    _shared_logged: bool
+    needed: Callable[[], int] | None
+    shared_logged: bool
 
-    def _received(self, data: bytes) -> None: ...
+    def received(self, data: bytes) -> None: ...
 
 
 class FdReader:
-    """One session's reads of a device path's descriptor, each handed to ``link._received``;
+    """One session's reads of a device path's descriptor, each handed to ``owner.received``;
     ``lost`` is given why the session is over. ``start()`` once, ``close()`` at the end."""
 
     def __init__(
         self,
-        link: Link,
+        owner: Owner,
         loop: asyncio.AbstractEventLoop,
         port: serial.Serial,
         lost: asyncio.Future[str],
     ) -> None:
-        self._link = link
+        self._owner = owner
         self._loop = loop
         self._port = port
         self._fd = port.fileno()
         self._lost = lost
-        self._needed = link._needed
-        self._baud = link.baud
-        hold = link.max_latency
+        self._needed = owner.needed
+        self._baud = owner.baud
+        hold = owner.max_latency
         self._hold = max(hold - _TIMER_GRAIN, _TIMER_GRAIN) if hold else 0.0
         self._empty_reads = 0  # in a row, of a port that has not hung up
         self._timer: asyncio.TimerHandle | None = None
@@ -251,7 +251,7 @@ class FdReader:
             data += self._more(fd)
         if data:
             self._empty_reads = 0
-            self._link._received(data)
+            self._owner.received(data)
             return data
         if polled and not self._empty(fd):
             return None
@@ -278,9 +278,9 @@ class FdReader:
         tty (an unplugged adapter) also reads 0 bytes, but also polls as POLLHUP or POLLERR:
         that alone is the device gone. Endless empty reads of a port that never hangs up are a
         loss too, rather than a spinning loop."""
-        link = self._link
+        owner = self._owner
         self._empty_reads += 1
-        link.empty_reads += 1
+        owner.empty_reads += 1
         if _hung_up(fd) or self._empty_reads > MAX_EMPTY_READS:
             if not self._lost.done():
                 self._lost.set_result(
@@ -288,14 +288,14 @@ class FdReader:
                     "(device disconnected or multiple access on port?)"
                 )
             return False
-        if not link._shared_logged:
+        if not owner.shared_logged:
             # What takes the bytes from under us is another reader of the same tty: the frames
             # it gets are lost to the bridge. Said once per connection.
-            link._shared_logged = True
+            owner.shared_logged = True
             log.warning(
                 "%s: bytes were taken before they could be read: another program is "
                 "reading this port (ModemManager, gpsd, a terminal?); its frames are lost",
-                link.port,
+                owner.port,
             )
         return True
 
@@ -371,7 +371,8 @@ class FdReader:
             self._set_vmin(1)
             self._attrs = None
             log.info(
-                "%s: termios changes are slow here; the port is read as bytes come", self._link.port
+                "%s: termios changes are slow here; the port is read as bytes come",
+                self._owner.port,
             )
 
     def _sleep(self, seconds: float) -> None:

@@ -72,9 +72,9 @@ def status_text(s: Snapshot) -> str:
     """The live state in a few words: "device connected, 200 Hz, 3D fix, 14 satellites"."""
     activity = s.activity
     if activity == WAITING:
-        text = f"waiting for {s.link.port}"
+        text = f"waiting for {s.serial.port}"
     elif activity == OPEN:
-        text = f"{s.link.port} open, no frames yet"
+        text = f"{s.serial.port} open, no frames yet"
     elif activity == SILENT:
         text = f"device silent for {s.last_frame_age or 0.0:.0f} s"
     else:

@@ -105,7 +105,7 @@ class BridgeCollector(Collector):
         yield _gauge(
             "navbridge_serial_connected",
             "1 while the serial port is open",
-            float(snapshot.link.connected),
+            float(snapshot.serial.connected),
         )
         yield CounterMetricFamily(
             "navbridge_serial_bytes_received", "Bytes read from the device", value=st.bytes_received

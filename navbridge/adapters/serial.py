@@ -64,7 +64,7 @@ class _Protocol(asyncio.Protocol):
         self.lost: asyncio.Future[Exception | None] = asyncio.get_running_loop().create_future()
 
     def data_received(self, data: bytes) -> None:
-        self._link._received(data)
+        self._link.received(data)
 
     def connection_lost(self, exc: Exception | None) -> None:
         if not self.lost.done():
@@ -170,16 +170,16 @@ class SerialPort:
         self.writes_dropped = 0  # commands that found no device to go to
         self.writes_overflowed = 0  # commands dropped because the device does not read
         self.empty_reads = 0  # reads that found their bytes gone (another reader of the port)
-        self._shared_logged = False
+        self.shared_logged = False
         # How a device path is read (pace()): the bytes the frame begun still needs, if known.
-        self._needed: Callable[[], int] | None = None
+        self.needed: Callable[[], int] | None = None
         self.low_latency = False
         self.max_latency = 0.0  # seconds
 
     def pace(self, needed: Callable[[], int], settings: SerialConfig) -> None:
         """Read a device path once per frame: ``needed`` says how many bytes the frame begun
         still needs (FrameDecoder.needed); ``settings``' low_latency and max_latency (ms)."""
-        self._needed = needed
+        self.needed = needed
         self.low_latency = settings.low_latency
         self.max_latency = settings.max_latency / 1000
 
@@ -220,7 +220,7 @@ class SerialPort:
             except (serial.SerialException, OSError, ValueError) as exc:
                 log.warning("%s: cannot set %d baud: %s", self.port, baud, _reason(exc))
 
-    def _received(self, data: bytes) -> None:
+    def received(self, data: bytes) -> None:
         self.bytes_read += len(data)
         self._on_data(data)
 
@@ -342,7 +342,7 @@ class SerialPort:
                 except (serial.SerialException, OSError) as exc:
                     return _reason(exc)
                 if data:
-                    loop.call_soon_threadsafe(self._received, data)
+                    loop.call_soon_threadsafe(self.received, data)
             return "closed"
 
         # One writer thread keeps the commands in order and off the event loop.
@@ -382,7 +382,7 @@ class SerialPort:
             await loop.run_in_executor(None, port.close)
 
     def _up(self) -> None:
-        self._shared_logged = False
+        self.shared_logged = False
         self.connected = True
         self.connects += 1
         log.info("connected to %s at %d baud", self.port, self.baud)

@@ -26,10 +26,10 @@ from navbridge.core.params import ParamRefused, bridge_params
 from navbridge.core.state import (
     DecoderCounts,
     EndpointState,
-    LinkState,
     LoopState,
     MavlinkCounts,
     MqttCounts,
+    SerialState,
     Snapshot,
 )
 from navbridge.core.stream_control import StreamControl
@@ -272,7 +272,7 @@ class Core:
     def snapshot(
         self,
         now: float,
-        link: LinkState,
+        serial: SerialState,
         endpoints: tuple[EndpointState, ...],
         mqtt: MqttCounts | None,
         signing: bool,
@@ -285,7 +285,7 @@ class Core:
         inbound = self.inbound
         return Snapshot(
             now=now,
-            link=link,
+            serial=serial,
             device=self.translator.state(),
             decoder=DecoderCounts(
                 bytes_received=st.bytes_received,

@@ -52,8 +52,8 @@ class DeviceWatch:
         "events",
         "fix",
         "frames",
-        "link",
         "redundancy",
+        "silence",
         "silent",
         "state",
         "wanted",
@@ -64,7 +64,7 @@ class DeviceWatch:
     ) -> None:
         """``device_state``: the whole state as of now, which an ActivityChanged carries."""
         self._device_state = device_state
-        self.link = Silence(silent_timeout, boot_time)
+        self.silence = Silence(silent_timeout, boot_time)
         self.frames = 0  # NAV frames seen (the translator counts them)
         self.silent = False  # taken as silent (by a tick) and no frame since
         # WAITING, OPEN, STREAMING or SILENT as last told; None before the first look, which is
@@ -85,7 +85,7 @@ class DeviceWatch:
 
     def current_activity(self) -> str:
         """WAITING, OPEN, STREAMING or SILENT, as of the latest frame or tick."""
-        if not self.link.connected:
+        if not self.silence.connected:
             return WAITING
         if self.frames == 0:
             return OPEN
@@ -116,7 +116,7 @@ class DeviceWatch:
         events = self.events
         if self.silent:
             self.silent = False
-            self.link.resume(out)
+            self.silence.resume(out)
         reinitialising = False
         state = frame.state
         if state != self.state:
@@ -146,7 +146,7 @@ class DeviceWatch:
         STATUSTEXTs to ``out``, the activity's change kept. True when the device is to be
         taken as silent from now on."""
         at = len(self.events)
-        silent = self.link.tick(now, connected, last_frame_at, self.frames > 0, out)
+        silent = self.silence.tick(now, connected, last_frame_at, self.frames > 0, out)
         if silent:
             self.silent = True
         self._look(at)

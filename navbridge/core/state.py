@@ -27,7 +27,7 @@ SILENT = "silent"
 
 
 @dataclass(frozen=True, slots=True)
-class LinkState:
+class SerialState:
     """The serial port."""
 
     port: str
@@ -128,7 +128,7 @@ class Snapshot:
     """The whole state at ``now`` (the daemon's monotonic clock)."""
 
     now: float
-    link: LinkState
+    serial: SerialState
     device: DeviceState
     decoder: DecoderCounts
     mavlink: MavlinkCounts
@@ -143,7 +143,7 @@ class Snapshot:
     @property
     def activity(self) -> str:
         """WAITING, OPEN, STREAMING or SILENT."""
-        if not self.link.connected:
+        if not self.serial.connected:
             return WAITING
         if self.device.frames == 0:
             return OPEN

@@ -217,13 +217,13 @@ class Translator:
 
     @property
     def silent_timeout(self) -> float:
-        return self.watch.link.silent_timeout
+        return self.watch.silence.silent_timeout
 
     @silent_timeout.setter
     def silent_timeout(self, seconds: float) -> None:
         if not 0.0 < seconds < math.inf:
             raise ValueError(f"silent timeout {seconds} is not > 0")
-        self.watch.link.silent_timeout = seconds
+        self.watch.silence.silent_timeout = seconds
 
     @property
     def frame_rate(self) -> float:
@@ -445,7 +445,7 @@ class Translator:
                 due = slot
         if due < self._periodic_floor:
             due = self._periodic_floor
-        due = min(due, self.watch.link.next_due(self._last_frame_at))
+        due = min(due, self.watch.silence.next_due(self._last_frame_at))
         return None if due == math.inf else due
 
     def system_status(self) -> int:
@@ -514,7 +514,7 @@ class Translator:
             ahrs = AHRS_NAMES[ahrs_class(frame.state)]
         return DeviceState(
             silent=self.watch.silent or frame is None,  # a device never heard is silent too
-            silent_timeout=self.watch.link.silent_timeout,
+            silent_timeout=self.watch.silence.silent_timeout,
             frames=self.watch.frames,
             last_frame_at=self._last_frame_at,
             frame_rate_hz=self._rate.hz,

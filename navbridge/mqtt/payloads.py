@@ -364,7 +364,7 @@ def snapshot_status(
         unix_now=unix_now,
         uptime=uptime,
         device={
-            "connected": snapshot.link.connected,
+            "connected": snapshot.serial.connected,
             "silent": device.silent,
             "last_frame_age": snapshot.last_frame_age,
             "frame_rate_hz": device.frame_rate_hz,

@@ -167,9 +167,9 @@ def calibration(
 
 
 def bridge(snapshot: Snapshot, console: Console) -> dict[str, Any]:
-    link = snapshot.link
+    serial = snapshot.serial
     return {
-        "serial": {"port": link.port, "baud": link.baud, "connected": link.connected},
+        "serial": {"port": serial.port, "baud": serial.baud, "connected": serial.connected},
         "endpoints": [
             {
                 "name": ep.name,
