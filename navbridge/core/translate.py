@@ -1,7 +1,7 @@
 """NAV frames to MAVLink messages (docs/mavlink-mapping.md): the schedule of every stream of the
 table (core/streams.py) and what the frames so far say. No I/O, no clock: ``on_frame`` answers a
 frame, ``tick`` the passage of time, ``next_due`` says when to tick next, and every time is passed
-in. Its parts: position.py (position, home), gpsclock.py, link.py (frame rate), vertical.py (the
+in. Its parts: position.py (position, home), gpsclock.py, arrivals.py (frame rate), vertical.py (the
 vertical base) and device_watch.py, which finds every change of the device's state (status bits,
 fix, attitude base, port, silence) and makes its STATUSTEXTs and events."""
 
