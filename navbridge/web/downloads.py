@@ -12,7 +12,9 @@ none of which may hold the event loop the bridge runs on.
   killed. A capture's track (GPX, KML) is made the same way, by
   ``python -m navbridge.offline.track_worker``, one at a time with the CSV.
 
-When the console closes, every download under way ends at once.
+When the console closes, every download under way ends at once, and its worker is killed and
+reaped before the close returns: none outlives the event loop (whose end would find its
+transport still open and say so with a traceback).
 
 A response cut short (the client gone, the worker failed) closes its connection: a client sees
 an incomplete download, never a shorter file that looks whole.
@@ -37,6 +39,7 @@ log = logging.getLogger("navbridge.web")
 CHUNK = 64 * 1024  # bytes read and written at a time
 STALL = 30.0  # s a client may take nothing before its download is given up
 _GONE_CHECK = 1.0  # s between looks at the client while waiting for the worker
+_REAPED = 2.0  # s the close waits for a killed worker to be reaped (SIGKILL: at once)
 # What a capture can be made into, each by a worker process: (command, content type).
 MADE = {
     "csv": ((sys.executable, "-m", "navbridge.offline.csv_worker"), "text/csv; charset=utf-8"),
@@ -64,13 +67,21 @@ class Downloads:
         self._busy = False  # a CSV or a track is being made
         self._closing = False
         self._worker: asyncio.subprocess.Process | None = None
+        self._idle = asyncio.Event()  # no worker is being started, run or reaped
+        self._idle.set()
 
-    def close(self) -> None:
-        """End every download under way, cut short, and kill the CSV worker (the console
-        closes): none waits for its client."""
+    async def close(self) -> None:
+        """End every download under way, cut short, kill the worker and wait until it is
+        reaped (the console closes): none waits for its client."""
         self._closing = True  # the worker's end is no failure to report
         for request in list(self._active.values()):
             abort(request)
+        self._kill()
+        # A worker being started now is killed as soon as it is (send_made sees _closing).
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self._idle.wait(), _REAPED)
+
+    def _kill(self) -> None:
         if self._worker is not None and self._worker.returncode is None:
             with contextlib.suppress(ProcessLookupError):
                 self._worker.kill()
@@ -104,7 +115,10 @@ class Downloads:
             }
             if request.method == "HEAD":
                 return web.Response(headers=headers)
+            if self._closing:
+                return error(503, "the console is closing")
             self._busy = True  # before the first await: a second request sees it
+            self._idle.clear()
             try:
                 worker = await asyncio.create_subprocess_exec(
                     *command,
@@ -114,6 +128,7 @@ class Downloads:
                 )
             except OSError as exc:
                 self._busy = False
+                self._idle.set()
                 log.warning(
                     "web console: cannot start the %s decoder: %s",
                     kind.upper(),
@@ -125,17 +140,19 @@ class Downloads:
         self._worker = worker
         self._active[id(request)] = request
         try:
+            if self._closing:  # the console closed while the worker started
+                abort(request)
+                return web.Response()
             return await self._stream(request, worker, opened.name, headers)
         finally:
             self._active.pop(id(request), None)
-            if worker.returncode is None:
-                with contextlib.suppress(ProcessLookupError):
-                    worker.kill()
+            self._kill()
             try:
                 await worker.wait()
             finally:
                 self._worker = None
                 self._busy = False
+                self._idle.set()
 
     async def _stream(
         self,

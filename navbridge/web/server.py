@@ -326,7 +326,7 @@ class WebConsole:
         self.command_limit.close()
         for summary in (self._misdirected, self._paused):
             summary.close()
-        self.downloads.close()
+        await self.downloads.close()
         self._stop_recording()
         for page in list(self.pages):
             with contextlib.suppress(Exception):
