@@ -29,6 +29,7 @@ pyserial set it.
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import os
 import select
@@ -154,7 +155,8 @@ class FdReader:
         self._hold = max(hold - _TIMER_GRAIN, _TIMER_GRAIN) if hold else 0.0
         self._empty_reads = 0  # in a row, of a port that has not hung up
         self._timer: asyncio.TimerHandle | None = None
-        self._watch = _PortWatch(loop, self._fd, self._readable)
+        # The port said it is readable: _pull(polled=True), with no call of ours between.
+        self._watch = _PortWatch(loop, self._fd, functools.partial(self._pull, True))
         # VMIN's bookkeeping, when it is ours to set (a paced tty without max_latency): the
         # port's termios (changed in VMIN only), the VMIN set, a whole frame's length as last
         # seen, what the frame begun needed after the last read, the bytes of a next frame's
@@ -198,9 +200,6 @@ class FdReader:
             self._set_vmin(vmin)
 
     # -- the reads ---------------------------------------------------------------------------
-
-    def _readable(self) -> None:
-        self._pull(polled=True)
 
     def _woken(self) -> None:
         self._timer = None
@@ -248,7 +247,15 @@ class FdReader:
                 self._lost.set_result(f"read failed: {exc}")
             return None
         if len(data) == _TTY_PIECE and self._vmin > _TTY_PIECE:
-            data += self._more(fd)
+            # The rest of a read that n_tty handed over in pieces (VMIN over _TTY_PIECE).
+            while True:
+                try:
+                    more = os.read(fd, READ_SIZE)
+                except OSError:  # nothing more (EAGAIN), or the port is going: the next read says
+                    break
+                data += more
+                if len(more) != _TTY_PIECE:
+                    break
         if data:
             self._empty_reads = 0
             self._owner.received(data)
@@ -256,19 +263,6 @@ class FdReader:
         if polled and not self._empty(fd):
             return None
         return data
-
-    @staticmethod
-    def _more(fd: int) -> bytes:
-        """The rest of a read that n_tty handed over in pieces (VMIN over _TTY_PIECE)."""
-        out = b""
-        while True:
-            try:
-                more = os.read(fd, READ_SIZE)
-            except OSError:  # nothing more (EAGAIN), or the port is going: the next read says
-                return out
-            out += more
-            if len(more) != _TTY_PIECE:
-                return out
 
     def _empty(self, fd: int) -> bool:
         """A read the port announced found nothing; False when that ends the session.
@@ -307,7 +301,21 @@ class FdReader:
         got = len(data)
         if got:
             self._last_read = self._loop.time()
-            self._learn(data, rest)
+            if (
+                got == self._frame
+                and not rest
+                and not self._rest
+                and not self._carry
+                and data[2] == got
+                and data[0] == _HEADER_0
+                and data[1] == _HEADER_1
+            ):
+                # The steady state: one whole frame, nothing begun after it. What _learn
+                # would find (the frame's length, no carry) is what it found last time.
+                if polled and got == self._vmin and self._timer is not None:
+                    return  # and VMIN and the fallback stay as they are
+            else:
+                self._learn(data, rest)
         if rest > 0:
             vmin = min(rest, LONGEST_FRAME)
         elif got or polled:

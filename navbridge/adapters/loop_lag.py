@@ -64,7 +64,10 @@ class LoopLag:
         if woke is None:
             return
         now = self._clock()
-        held = now - woke
+        self._passed(now, now - woke)
+
+    def _passed(self, now: float, held: float) -> None:
+        """A pass that held the loop ``held`` s ended ``now``."""
         if now - self._bucket_start >= WINDOW:
             # One bucket on, or more after a long sleep (then the previous one is empty).
             stale = now - self._bucket_start >= 2 * WINDOW
@@ -82,13 +85,23 @@ class LoopLag:
 
 
 class _TimedSelector(selectors.DefaultSelector):
+    """polling() and woken() around each select, inlined: a pass that sets no record and
+    starts no bucket (nearly every one) costs the two clock reads and no call more."""
+
     def __init__(self, lag: LoopLag) -> None:
         super().__init__()
         self._lag = lag
 
     def select(self, timeout: float | None = None) -> list[tuple[Any, int]]:
-        self._lag.polling()
+        lag = self._lag
+        clock = lag._clock
+        woke = lag._woke
+        if woke is not None:
+            now = clock()
+            held = now - woke
+            if held > lag._current or now - lag._bucket_start >= WINDOW:
+                lag._passed(now, held)
         try:
             return super().select(timeout)
         finally:
-            self._lag.woken()
+            lag._woke = clock()

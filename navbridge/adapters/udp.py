@@ -64,6 +64,7 @@ class UdpLink:
         self.peer_timeout = peer_timeout
         self.max_peers = max_peers
         self._transport: asyncio.DatagramTransport | None = None
+        self._sock: socket.socket | None = None
         # udpin: peer -> when last heard, the one heard from longest ago first.
         self._peers: OrderedDict[Address, float] = OrderedDict()
         self._target: Address | None = None
@@ -95,21 +96,22 @@ class UdpLink:
         ep = self.endpoint
         infos = await loop.getaddrinfo(ep.host, ep.port, type=socket.SOCK_DGRAM)
         family, _, _, _, address = infos[0]
-        if ep.kind == "udpin":
-            # The stub takes (host, port) only; asyncio reads the first two items of any
-            # address getaddrinfo gives, an IPv6 one's four included.
-            transport, _ = await loop.create_datagram_endpoint(
-                lambda: _Protocol(self),
-                local_addr=address,  # type: ignore[arg-type]
-                family=family,
-            )
-        else:
-            self._target = address
-            local = ("::", 0) if family == socket.AF_INET6 else ("0.0.0.0", 0)
-            transport, _ = await loop.create_datagram_endpoint(
-                lambda: _Protocol(self), local_addr=local, family=family, allow_broadcast=True
-            )
+        sock = socket.socket(family, socket.SOCK_DGRAM)
+        try:
+            sock.setblocking(False)
+            if ep.kind == "udpin":
+                sock.bind(address)
+            else:
+                self._target = address
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_BROADCAST, 1)
+                sock.bind(("::", 0) if family == socket.AF_INET6 else ("0.0.0.0", 0))
+            transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), sock=sock)
+        except BaseException:
+            sock.close()
+            raise
+        # The transport receives; sending is the socket's own sendto (see send).
         self._transport = transport
+        self._sock = sock
 
     async def run(self) -> None:
         """Nothing to keep up: the socket stays bound from open() to close()."""
@@ -125,11 +127,18 @@ class UdpLink:
         return [addr for addr, heard in self._peers.items() if heard >= horizon]
 
     def send(self, data: bytes) -> None:
-        transport = self._transport
-        if transport is None:
+        """``data`` to the target or to each peer, now or never: straight from the socket, not
+        through the transport's queue, which a datagram would only wait in to be stale (a
+        full send buffer, EAGAIN, loses it as an unreachable port does: counted)."""
+        sock = self._sock
+        if sock is None:
             return
         if self._target is not None:
-            transport.sendto(data, self._target)
+            try:
+                sock.sendto(data, self._target)
+            except OSError:
+                self.send_errors += 1
+                return
             self.datagrams_out += 1
             return
         if not self._peers:
@@ -139,7 +148,11 @@ class UdpLink:
             if heard < horizon:
                 self._forget(addr)
                 continue
-            transport.sendto(data, addr)
+            try:
+                sock.sendto(data, addr)
+            except OSError:
+                self.send_errors += 1
+                continue
             self.datagrams_out += 1
 
     def heard(self, addr: Address) -> None:
@@ -185,8 +198,9 @@ class UdpLink:
 
     def close(self) -> None:
         if self._transport is not None:
-            self._transport.close()
+            self._transport.close()  # and the socket with it
             self._transport = None
+        self._sock = None
         self._arrivals.close()
         self._departures.close()
 
