@@ -300,7 +300,9 @@ class FdReader:
         and the fallback read's time."""
         got = len(data)
         if got:
-            self._last_read = self._loop.time()
+            # The loop's clock (asyncio's selector loop's time() is time.monotonic()), read
+            # without the call of loop.time(): this is once a read.
+            self._last_read = time.monotonic()
             if (
                 got == self._frame
                 and not rest
