@@ -110,12 +110,21 @@ def assert_adapter_runs(adapters: dict, figures: dict) -> None:
     for s in adapters["steps"]:
         assert s["sent"] == 2 * per_round, s
         assert s["wakeups_per_frame"] > 0, s
+        # The daemon's own count, from its metrics: it woke for the frames it delivered.
+        assert s["loop_wakeups_per_frame"] * s["sent"] >= s["delivered"] / 4, s
         assert s["sent"] == s["delivered"] + s["lost"] and s["delivered"] > 0, s
         assert s["baud"] == DEFAULT_BAUD and s["rate_hz"] == 200.0
         assert all(s[name] is not None for name in STEP_FIELDS if name != "achieved_hz"), s
         assert s["writer_error_us_max"] is not None and s["writes_per_frame"] >= 1
     for mode in MODES:
-        for name in ("wakeups_per_frame", "cpu_share", "cpu_ratio", "latency_ms_p99", "lost"):
+        for name in (
+            "wakeups_per_frame",
+            "loop_wakeups_per_frame",
+            "cpu_share",
+            "cpu_ratio",
+            "latency_ms_p99",
+            "lost",
+        ):
             assert figures.get(f"{mode}_{name}") is not None, (mode, name)
     assert figures["whole_cpu_ratio"] == 1.0
     if held:

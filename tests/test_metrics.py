@@ -156,6 +156,27 @@ def test_the_longest_hold_of_the_event_loop_is_a_gauge(bridge, device):
     assert 0.0 < lag <= worst
 
 
+def test_the_loop_counts_its_wake_ups_about_one_a_frame(bridge, device):
+    _daemon, port, conn = bridge
+    until_flowing(conn, device)
+    frame = nav_bytes(122)
+    before = scrape(port)
+    decoded = value(before, "navbridge_frames_decoded_total", frame="nav")
+    sent = 100
+    for _ in range(sent):  # each frame a write of its own, 20 ms apart: a wake-up each
+        device.write(frame)
+        time.sleep(0.02)
+    after = scrape_until(
+        port, lambda s: value(s, "navbridge_frames_decoded_total", frame="nav") >= decoded + sent
+    )
+    assert value(after, "navbridge_frames_decoded_total", frame="nav") >= decoded + sent
+    woke = value(after, "navbridge_loop_wakeups_total") - value(before, "navbridge_loop_wakeups_total")
+    # About one a frame: fewer only where the daemon was kept from running for 20 ms and more
+    # (frames that wait together are one read), on a busy machine; the scrapes, the timers and
+    # the heartbeats add a few.
+    assert sent / 4 <= woke <= 2 * sent + 50, woke
+
+
 def test_other_paths_and_methods(bridge):
     _daemon, port, _conn = bridge
     assert http_get(port, "/nothing").status == 404

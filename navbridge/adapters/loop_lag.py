@@ -7,6 +7,10 @@ descriptor: a serial byte or a datagram that arrives meanwhile waits that long a
 longest such pass bounds from above the longest any one callback held the loop, and is exactly
 the longest the real-time path could have been kept waiting by the rest.
 
+It also counts the polls that returned: the daemon's wake-ups (for a frame, a datagram, a timer),
+which the kernel's context switches overstate (a tty wakes its reader's poll at every chunk, and
+the poll goes back to sleep until VMIN bytes are in: docs/performance.md).
+
 It costs two clock reads a pass and no wake-up of its own (a timer measuring its own lateness
 would wake an idle daemon, and miss what falls between its ticks). The figures: the longest
 pass in the last ``WINDOW`` to ``2 * WINDOW`` seconds (two buckets, the older dropped as the
@@ -35,6 +39,7 @@ class LoopLag:
         self._current = 0.0  # the longest pass in the bucket since _bucket_start
         self._previous = 0.0  # in the bucket before it
         self.worst = 0.0  # the longest since started()
+        self.wakeups = 0  # the polls that returned (the daemon's wake-ups): a counter
 
     def new_loop(self) -> asyncio.AbstractEventLoop:
         """An event loop measured by this (asyncio.Runner's ``loop_factory``)."""
@@ -56,7 +61,7 @@ class LoopLag:
 
     def state(self) -> LoopState:
         """Both figures, for the daemon's snapshot."""
-        return LoopState(self.recent(), self.worst)
+        return LoopState(self.recent(), self.worst, self.wakeups)
 
     def polling(self) -> None:
         """The loop is about to poll: a pass of callbacks has ended."""
@@ -105,3 +110,4 @@ class _TimedSelector(selectors.DefaultSelector):
             return super().select(timeout)
         finally:
             lag._woke = clock()
+            lag.wakeups += 1

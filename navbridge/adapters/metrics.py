@@ -91,6 +91,11 @@ class BridgeCollector(Collector):
                 "The same, the longest since the daemon was up",
                 snapshot.loop.lag_max,
             )
+            yield CounterMetricFamily(
+                "navbridge_loop_wakeups",
+                "The event loop's polls that returned (for a frame, a datagram or a timer)",
+                value=snapshot.loop.wakeups,
+            )
         if snapshot.mqtt is not None:
             yield from self._mqtt(snapshot)
         state = StateSetMetricFamily(

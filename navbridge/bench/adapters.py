@@ -87,6 +87,8 @@ class AdapterStep:
     lost: int
     writes_per_frame: float
     wakeups_per_frame: float  # the daemon's voluntary context switches, every thread
+    # Its event loop's polls that returned (its metrics): None from a tree that has no count.
+    loop_wakeups_per_frame: float | None
     cpu_us_per_frame: float
     cpu_share: float
     # From the os.write of the frame's last byte (the daemon's part) to its ATTITUDE.
@@ -149,6 +151,7 @@ class _Delivery:
     cpu_ns: int
     wall_ns: int
     switches: int
+    loop_wakeups: int | None
     latencies: list[float]  # ms, from the write of each delivered frame's last byte
     line: list[float]  # ms, from its last byte on the line
     holds: list[float]  # ms, the adapter's hold of each frame's last byte
@@ -179,6 +182,7 @@ def _deliver(
     master = bench.pty.master
     pid = bench.proc.pid
 
+    loop_before = bench.loop_wakeups()
     with _realtime() as writer_realtime:
         switches_before = voluntary_switches(pid)
         cpu_before = cpu_ns(pid)
@@ -218,13 +222,18 @@ def _deliver(
             bench.poller.poll(20)
             _attitudes(list(bench.gcs.receive()), first, count, arrived)
     wall_ns = time.monotonic_ns() - start_mono
+    switches = voluntary_switches(pid) - switches_before
+    cpu = cpu_ns(pid) - cpu_before
+    loop_after = bench.loop_wakeups()
     return _Delivery(
         sent=count,
         delivered=len(arrived),
         writes=len(errors),
-        cpu_ns=cpu_ns(pid) - cpu_before,
+        cpu_ns=cpu,
         wall_ns=wall_ns,
-        switches=voluntary_switches(pid) - switches_before,
+        switches=switches,
+        # The two scrapes' own wake-ups (accept, read, write) are a few of it: some 1 %.
+        loop_wakeups=None if loop_before is None or loop_after is None else loop_after - loop_before,
         latencies=[(t - written_wall[i]) / 1e6 for i, t in arrived.items()],
         line=[(t - (start_mono + wall_offset + line_end_ns[i])) / 1e6 for i, t in arrived.items()],
         holds=[(written_mono[i] - start_mono - line_end_ns[i]) / 1e6 for i in range(count)],
@@ -259,6 +268,11 @@ def summary(
         lost=sent - delivered,
         writes_per_frame=sum(r.writes for r in runs) / sent,
         wakeups_per_frame=sum(r.switches for r in runs) / sent,
+        loop_wakeups_per_frame=(
+            None
+            if any(r.loop_wakeups is None for r in runs)
+            else sum(r.loop_wakeups or 0 for r in runs) / sent
+        ),
         cpu_us_per_frame=cpu / 1e3 / sent,
         cpu_share=cpu / sum(r.wall_ns for r in runs),
         latency_ms_p50=_percentile(latencies, 0.50),
@@ -371,7 +385,12 @@ def run(
             where.mkdir(parents=True, exist_ok=True)
             extra = f"max_latency = {held:g}\n" if held else ""
             benches[held] = DaemonBench(
-                where, where / "daemon.log", baud=baud, serial_extra=extra, daemon_path=daemon_path
+                where,
+                where / "daemon.log",
+                baud=baud,
+                serial_extra=extra,
+                daemon_path=daemon_path,
+                metrics=True,
             )
         for held, bench in list(benches.items()):
             try:
@@ -418,7 +437,7 @@ def run(
 
 
 def figures(result: dict[str, Any]) -> dict[str, Any]:
-    """Per mode: wake-ups per frame, CPU share and its ratio to ``whole``'s of the same daemon,
+    """Per mode: wake-ups per frame (the loop's and the kernel's context switches), CPU share and its ratio to ``whole``'s of the same daemon,
     p99 latency and frames lost; ``max_latency_<mode>_*`` for the second daemon's runs, whose
     ratio is to the same mode without max_latency; ``late_`` before either for the writes made
     late, whose ratios are to the late runs'."""
@@ -429,6 +448,7 @@ def figures(result: dict[str, Any]) -> dict[str, Any]:
         prefix = f"late_{prefix}" if s.get("lateness_ms") else prefix
         versus = plain.get((s.get("lateness_ms", 0), s["mode"] if s["max_latency_ms"] else "whole"))
         out[f"{prefix}_wakeups_per_frame"] = s["wakeups_per_frame"]
+        out[f"{prefix}_loop_wakeups_per_frame"] = s.get("loop_wakeups_per_frame")
         out[f"{prefix}_cpu_share"] = s["cpu_share"]
         out[f"{prefix}_cpu_ratio"] = (
             s["cpu_share"] / versus["cpu_share"] if versus and versus["cpu_share"] else None
@@ -461,9 +481,10 @@ def table(result: dict[str, Any]) -> list[str]:
         f"packets and the latency timer at 16 or 1 ms{lateness}. Latency from the write of "
         "the frame's last byte (the adapter's hold is in \"from the line\").",
         "",
-        "| delivery | max_latency | late | writes/frame | wake-ups/frame | CPU share | ÷ whole | "
-        "latency p50 / p99 / max | from the line, p99 | lost | writer's error p99 / max |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| delivery | max_latency | late | writes/frame | wake-ups/frame | context switches/frame "
+        "| CPU share | ÷ whole | latency p50 / p99 / max | from the line, p99 | lost | "
+        "writer's error p99 / max |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in result["steps"]:
         late_ms = s.get("lateness_ms", 0)
@@ -477,7 +498,7 @@ def table(result: dict[str, Any]) -> list[str]:
         lines.append(
             f"| `{s['mode']}` | {_n(s['max_latency_ms'], 0) + ' ms' if s['max_latency_ms'] else ''}"
             f" | {f'≤ {late_ms:g} ms' if late_ms else ''} | {_n(s['writes_per_frame'], 2)} | "
-            f"{_n(s['wakeups_per_frame'], 2)} | "
+            f"{_n(s.get('loop_wakeups_per_frame'), 2)} | {_n(s['wakeups_per_frame'], 2)} | "
             f"{_n(s['cpu_share'] * 100, 2)} % | {ratio_text} | {_n(s['latency_ms_p50'], 3)} / "
             f"{_n(s['latency_ms_p99'], 3)} / {_n(s['latency_ms_max'], 3)} ms | "
             f"{_n(s['line_latency_ms_p99'], 3)} ms | {s['lost']} | "

@@ -196,7 +196,8 @@ class DaemonBench:
     """Start the daemon, measure its start-up and idle cost, then run the rate steps;
     ``extra_args`` go on its command line (``--web``: pages.py), ``serial_extra`` (TOML lines)
     into its ``[serial]`` section; ``daemon_path``, when given, is the daemon's PYTHONPATH:
-    which tree's navbridge runs (adapters.py)."""
+    which tree's navbridge runs (adapters.py); ``metrics``, its metrics served on a port of
+    loopback, for :meth:`loop_wakeups`."""
 
     def __init__(
         self,
@@ -206,6 +207,7 @@ class DaemonBench:
         baud: int = 921600,
         serial_extra: str = "",
         daemon_path: Path | None = None,
+        metrics: bool = False,
     ) -> None:
         self.workdir = workdir
         self.log_path = log
@@ -218,6 +220,12 @@ class DaemonBench:
             f"[mavlink]\nendpoints = ['udp:127.0.0.1:{self.gcs.port}']\n"
             f"state_dir = {str(workdir)!r}\n"
         )
+        self.metrics_port: int | None = None
+        if metrics:
+            with socket.socket() as probe:  # a free port (taken back at once: loopback only)
+                probe.bind(("127.0.0.1", 0))
+                self.metrics_port = probe.getsockname()[1]
+            extra_args = [*extra_args, "--metrics", f"127.0.0.1:{self.metrics_port}"]
         env = None
         if daemon_path is not None:
             env = {**os.environ, "PYTHONPATH": str(daemon_path)}
@@ -428,6 +436,22 @@ class DaemonBench:
                 view = view[os.write(self.pty.master, view) :]
             except BlockingIOError:
                 time.sleep(0.001)
+
+    def loop_wakeups(self) -> int | None:
+        """The daemon's wake-ups so far (its event loop's polls that returned, from its
+        metrics): None without ``metrics``, or from a tree that does not count them."""
+        if self.metrics_port is None:
+            return None
+        try:
+            with socket.create_connection(("127.0.0.1", self.metrics_port), timeout=5.0) as sock:
+                sock.sendall(b"GET /metrics HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
+                text = b"".join(iter(lambda: sock.recv(65536), b"")).decode(errors="replace")
+        except OSError:
+            return None
+        for line in text.splitlines():
+            if line.startswith("navbridge_loop_wakeups_total "):
+                return int(float(line.split()[1]))
+        return None
 
     def pause(self, seconds: float) -> None:
         """``seconds`` without frames, the datagrams that come meanwhile read and dropped."""

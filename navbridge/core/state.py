@@ -121,6 +121,7 @@ class LoopState:
 
     lag: float  # the longest in the last 10 to 20 s
     lag_max: float  # the longest since the daemon was up
+    wakeups: int  # the polls that returned since the loop started: its wake-ups
 
 
 @dataclass(frozen=True, slots=True)

@@ -193,7 +193,11 @@ def bridge(snapshot: Snapshot, console: Console) -> dict[str, Any]:
         },
         "loop": None
         if snapshot.loop is None
-        else {"lag": snapshot.loop.lag, "lag_max": snapshot.loop.lag_max},
+        else {
+            "lag": snapshot.loop.lag,
+            "lag_max": snapshot.loop.lag_max,
+            "wakeups": snapshot.loop.wakeups,
+        },
     }
 
 
