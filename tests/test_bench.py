@@ -222,7 +222,7 @@ def test_the_adapter_table_gives_each_lateness_its_rows() -> None:
     rows = [line for line in table(result) if line.startswith("| `")]
     # Each ratio is to whole frames delivered alike.
     assert [row.split(" | ")[2] for row in rows] == ["", "", "≤ 1 ms", "≤ 1 ms"]
-    assert [row.split(" | ")[6] for row in rows] == ["1.00", "1.20", "1.00", "1.50"]
+    assert [row.split(" | ")[7] for row in rows] == ["1.00", "1.20", "1.00", "1.50"]
     assert "each write up to 1 ms late, at random" in table(result)[0]
 
 

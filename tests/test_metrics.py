@@ -170,7 +170,9 @@ def test_the_loop_counts_its_wake_ups_about_one_a_frame(bridge, device):
         port, lambda s: value(s, "navbridge_frames_decoded_total", frame="nav") >= decoded + sent
     )
     assert value(after, "navbridge_frames_decoded_total", frame="nav") >= decoded + sent
-    woke = value(after, "navbridge_loop_wakeups_total") - value(before, "navbridge_loop_wakeups_total")
+    woke = value(after, "navbridge_loop_wakeups_total") - value(
+        before, "navbridge_loop_wakeups_total"
+    )
     # About one a frame: fewer only where the daemon was kept from running for 20 ms and more
     # (frames that wait together are one read), on a busy machine; the scrapes, the timers and
     # the heartbeats add a few.

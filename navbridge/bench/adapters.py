@@ -233,7 +233,9 @@ def _deliver(
         wall_ns=wall_ns,
         switches=switches,
         # The two scrapes' own wake-ups (accept, read, write) are a few of it: some 1 %.
-        loop_wakeups=None if loop_before is None or loop_after is None else loop_after - loop_before,
+        loop_wakeups=(
+            None if loop_before is None or loop_after is None else loop_after - loop_before
+        ),
         latencies=[(t - written_wall[i]) / 1e6 for i, t in arrived.items()],
         line=[(t - (start_mono + wall_offset + line_end_ns[i])) / 1e6 for i, t in arrived.items()],
         holds=[(written_mono[i] - start_mono - line_end_ns[i]) / 1e6 for i in range(count)],
@@ -437,10 +439,11 @@ def run(
 
 
 def figures(result: dict[str, Any]) -> dict[str, Any]:
-    """Per mode: wake-ups per frame (the loop's and the kernel's context switches), CPU share and its ratio to ``whole``'s of the same daemon,
-    p99 latency and frames lost; ``max_latency_<mode>_*`` for the second daemon's runs, whose
-    ratio is to the same mode without max_latency; ``late_`` before either for the writes made
-    late, whose ratios are to the late runs'."""
+    """Per mode: wake-ups per frame (the loop's, and the kernel's context switches), CPU share
+    and its ratio to ``whole``'s of the same daemon, p99 latency and frames lost;
+    ``max_latency_<mode>_*`` for the second daemon's runs, whose ratio is to the same mode
+    without max_latency; ``late_`` before either for the writes made late, whose ratios are
+    to the late runs'."""
     plain = _plain(result)
     out: dict[str, Any] = {}
     for s in result["steps"]:

@@ -444,7 +444,9 @@ class DaemonBench:
             return None
         try:
             with socket.create_connection(("127.0.0.1", self.metrics_port), timeout=5.0) as sock:
-                sock.sendall(b"GET /metrics HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
+                sock.sendall(
+                    b"GET /metrics HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+                )
                 text = b"".join(iter(lambda: sock.recv(65536), b"")).decode(errors="replace")
         except OSError:
             return None
