@@ -182,6 +182,9 @@ def _deliver(
     master = bench.pty.master
     pid = bench.proc.pid
 
+    # Two scrapes in a row: the second less the first is what a scrape wakes the daemon for
+    # (accept, read, write), taken off the stretch's count with the scrape after it.
+    first_scrape = bench.loop_wakeups()
     loop_before = bench.loop_wakeups()
     with _realtime() as writer_realtime:
         switches_before = voluntary_switches(pid)
@@ -232,9 +235,10 @@ def _deliver(
         cpu_ns=cpu,
         wall_ns=wall_ns,
         switches=switches,
-        # The two scrapes' own wake-ups (accept, read, write) are a few of it: some 1 %.
         loop_wakeups=(
-            None if loop_before is None or loop_after is None else loop_after - loop_before
+            None
+            if first_scrape is None or loop_before is None or loop_after is None
+            else loop_after - loop_before - (loop_before - first_scrape)
         ),
         latencies=[(t - written_wall[i]) / 1e6 for i, t in arrived.items()],
         line=[(t - (start_mono + wall_offset + line_end_ns[i])) / 1e6 for i, t in arrived.items()],
