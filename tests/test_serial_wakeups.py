@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 from helpers import PtyDevice, nav_bytes, navbridge, running, until, write_config
 
+from navbridge.adapters.fd_reader import READ_SIZE
 from navbridge.adapters.low_latency import TIOCGSERIAL, set_low_latency
 from navbridge.adapters.serial import SerialPort
 from navbridge.config import SerialConfig, load_config
@@ -35,16 +36,19 @@ BAUD = 460800
 
 class Reader:
     """A SerialPort on ``device`` paced by its own decoder, as the daemon's is: the counters of
-    the NAV frames' counters it decoded, in order, and the calibration answers."""
+    the NAV frames' counters it decoded, in order, the calibration answers and the size of each
+    read."""
 
     def __init__(self, device: PtyDevice, max_latency: float = 0.0) -> None:
         self.decoder = FrameDecoder()
         self.counters: list[int] = []
         self.answers: list[MagCalStatus] = []
+        self.sizes: list[int] = []  # of each read handed over
         self.link = SerialPort(device.path, BAUD, on_data=self._data, reconnect_interval=30.0)
         self.link.pace(self.decoder.needed, SerialConfig(port=device.path, max_latency=max_latency))
 
     def _data(self, data: bytes) -> None:
+        self.sizes.append(len(data))
         for frame in self.decoder.feed(data):
             if isinstance(frame, MagCalStatus):
                 self.answers.append(frame)
@@ -130,6 +134,39 @@ async def test_a_frame_in_many_pieces_decodes_once(tmp_path: Path) -> None:
                 await asyncio.sleep(0.0002)
             assert await until(lambda: reader.counters == [7], 1.0)
     finally:
+        device.unplug()
+
+
+async def test_a_stream_that_keeps_coming_is_read_a_bounded_read_at_a_time(
+    tmp_path: Path,
+) -> None:
+    """Frames written as fast as the pty takes them, for a second and more: n_tty hands a read
+    over 64 bytes at a time (VMIN above 64), and the reader gathers the pieces of one read, no
+    more than one read's worth; never the stream itself, which would hold the loop and its
+    memory for as long as the stream outran the pieces. Every frame decodes once, in order."""
+    device = PtyDevice(tmp_path / "pty")
+    reader = Reader(device)
+    count = 20000
+    assert device.master is not None
+    master = os.dup(device.master)
+
+    def flood() -> None:
+        for k in range(count):
+            frame = memoryview(nav_bytes(counter=k))
+            while frame:
+                try:
+                    frame = frame[os.write(master, frame) :]
+                except BlockingIOError:
+                    time.sleep(0.0005)
+
+    try:
+        async with running(reader.link):
+            await asyncio.to_thread(flood)
+            assert await until(lambda: len(reader.counters) >= count, 30.0), len(reader.counters)
+        assert reader.counters == list(range(count))
+        assert max(reader.sizes) <= READ_SIZE, max(reader.sizes)
+    finally:
+        os.close(master)
         device.unplug()
 
 

@@ -247,15 +247,21 @@ class FdReader:
                 self._lost.set_result(f"read failed: {exc}")
             return None
         if len(data) == _TTY_PIECE and self._vmin > _TTY_PIECE:
-            # The rest of a read that n_tty handed over in pieces (VMIN over _TTY_PIECE).
-            while True:
+            # The rest of a read that n_tty handed over in pieces (VMIN over _TTY_PIECE), as
+            # much as one read would have returned: a stream that keeps coming (a port behind
+            # at a high rate) never holds the loop here, nor makes one read without end.
+            pieces = [data]
+            size = len(data)
+            while size < READ_SIZE:
                 try:
-                    more = os.read(fd, READ_SIZE)
+                    more = os.read(fd, READ_SIZE - size)
                 except OSError:  # nothing more (EAGAIN), or the port is going: the next read says
                     break
-                data += more
+                pieces.append(more)
+                size += len(more)
                 if len(more) != _TTY_PIECE:
                     break
+            data = b"".join(pieces)
         if data:
             self._empty_reads = 0
             self._owner.received(data)
