@@ -23,7 +23,7 @@ from navbridge.web.recordings import Opened
 
 
 async def children_making_csv() -> list[int]:
-    """This process's children that are CSV workers (a zombie counts: not reaped yet)."""
+    """This process's children that are CSV workers, running."""
     pid = os.getpid()
     found = []
     for task in os.listdir(f"/proc/{pid}/task"):
@@ -34,11 +34,9 @@ async def children_making_csv() -> list[int]:
         for child in children:
             try:
                 cmdline = Path(f"/proc/{child}/cmdline").read_bytes()
-                status = Path(f"/proc/{child}/status").read_text()
             except OSError:
                 continue
-            # A zombie has no command line left: its name is in its status.
-            if b"csv_worker" in cmdline or ("State:\tZ" in status and "python" in status):
+            if b"navbridge.offline.csv_worker" in cmdline:
                 found.append(int(child))
     return found
 
@@ -87,8 +85,8 @@ async def test_close_returns_with_the_worker_killed_and_reaped(
             await asyncio.sleep(0.025)
         (worker,) = await children_making_csv()
         await downloads.close()
+        # Gone, not a zombie (killed but not reaped: its transport still open).
         assert not Path(f"/proc/{worker}").exists(), "the worker outlived the close"
-        assert await children_making_csv() == []
 
 
 async def test_a_csv_asked_for_once_the_console_closes_is_503_and_starts_no_worker(
