@@ -228,6 +228,9 @@ def _deliver(
     switches = voluntary_switches(pid) - switches_before
     cpu = cpu_ns(pid) - cpu_before
     loop_after = bench.loop_wakeups()
+    loop_wakeups = None
+    if first_scrape is not None and loop_before is not None and loop_after is not None:
+        loop_wakeups = loop_after - loop_before - (loop_before - first_scrape)
     return _Delivery(
         sent=count,
         delivered=len(arrived),
@@ -235,11 +238,7 @@ def _deliver(
         cpu_ns=cpu,
         wall_ns=wall_ns,
         switches=switches,
-        loop_wakeups=(
-            None
-            if first_scrape is None or loop_before is None or loop_after is None
-            else loop_after - loop_before - (loop_before - first_scrape)
-        ),
+        loop_wakeups=loop_wakeups,
         latencies=[(t - written_wall[i]) / 1e6 for i, t in arrived.items()],
         line=[(t - (start_mono + wall_offset + line_end_ns[i])) / 1e6 for i, t in arrived.items()],
         holds=[(written_mono[i] - start_mono - line_end_ns[i]) / 1e6 for i in range(count)],
