@@ -24,10 +24,13 @@ import subprocess
 import sys
 import time
 import tty
+import urllib.request
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+from prometheus_client.parser import text_string_to_metric_families
 
 from navbridge.bench.children import die_with_parent, stop_child
 from navbridge.bench.stream import (
@@ -192,6 +195,13 @@ def number(value: float | None, digits: int = 1) -> str:
     return f"{value:,.{digits}f}"
 
 
+def free_port() -> int:
+    """A TCP port of loopback free now (taken back at once)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 class DaemonBench:
     """Start the daemon, measure its start-up and idle cost, then run the rate steps;
     ``extra_args`` go on its command line (``--web``: pages.py), ``serial_extra`` (TOML lines)
@@ -222,9 +232,7 @@ class DaemonBench:
         )
         self.metrics_port: int | None = None
         if metrics:
-            with socket.socket() as probe:  # a free port (taken back at once: loopback only)
-                probe.bind(("127.0.0.1", 0))
-                self.metrics_port = probe.getsockname()[1]
+            self.metrics_port = free_port()
             extra_args = [*extra_args, "--metrics", f"127.0.0.1:{self.metrics_port}"]
         env = None
         if daemon_path is not None:
@@ -443,16 +451,15 @@ class DaemonBench:
         if self.metrics_port is None:
             return None
         try:
-            with socket.create_connection(("127.0.0.1", self.metrics_port), timeout=5.0) as sock:
-                sock.sendall(
-                    b"GET /metrics HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
-                )
-                text = b"".join(iter(lambda: sock.recv(65536), b"")).decode(errors="replace")
+            url = f"http://127.0.0.1:{self.metrics_port}/metrics"
+            with urllib.request.urlopen(url, timeout=5.0) as response:
+                text = response.read().decode()
         except OSError:
             return None
-        for line in text.splitlines():
-            if line.startswith("navbridge_loop_wakeups_total "):
-                return int(float(line.split()[1]))
+        for family in text_string_to_metric_families(text):
+            for sample in family.samples:
+                if sample.name == "navbridge_loop_wakeups_total":
+                    return int(sample.value)
         return None
 
     def pause(self, seconds: float) -> None:

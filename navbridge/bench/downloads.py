@@ -24,8 +24,8 @@ from typing import Any
 import aiohttp
 
 from navbridge.bench.children import die_with_parent
-from navbridge.bench.daemon import DaemonBench, memory_mb
-from navbridge.bench.pages import free_port, tell, wait_listening
+from navbridge.bench.daemon import DaemonBench, free_port, memory_mb
+from navbridge.bench.pages import tell, wait_listening
 from navbridge.bench.stream import write_capture
 
 CAPTURE_MB = 8.0

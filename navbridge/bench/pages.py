@@ -24,7 +24,7 @@ from typing import Any
 import aiohttp
 
 from navbridge.bench.children import die_with_parent
-from navbridge.bench.daemon import STARTUP_TIMEOUT, DaemonBench, Step
+from navbridge.bench.daemon import STARTUP_TIMEOUT, DaemonBench, Step, free_port
 from navbridge.config import WebConfig
 
 PAGES = 3
@@ -44,12 +44,6 @@ class WebRun:
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_listening(port: int, bench: DaemonBench) -> None:

@@ -16,8 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from navbridge.bench.children import stop_child, then_die_with_parent
-from navbridge.bench.daemon import STARTUP_TIMEOUT
-from navbridge.bench.pages import free_port
+from navbridge.bench.daemon import STARTUP_TIMEOUT, free_port
 
 
 class SimDaemon:

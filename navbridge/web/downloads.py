@@ -64,10 +64,10 @@ class Downloads:
 
     def __init__(self) -> None:
         self._active: dict[int, web.Request] = {}  # by id(): a Request is not hashable
-        self._busy = False  # a CSV or a track is being made
         self._closing = False
         self._worker: asyncio.subprocess.Process | None = None
-        self._idle = asyncio.Event()  # no worker is being started, run or reaped
+        # Set while no CSV or track is being made: no worker started, run or reaped.
+        self._idle = asyncio.Event()
         self._idle.set()
 
     async def close(self) -> None:
@@ -105,7 +105,7 @@ class Downloads:
         if kind != "csv":
             command = (*command, opened.name)  # the track's name
         try:
-            if self._busy:
+            if not self._idle.is_set():
                 response = error(429, BUSY)
                 response.headers["Retry-After"] = "5"
                 return response
@@ -117,8 +117,7 @@ class Downloads:
                 return web.Response(headers=headers)
             if self._closing:
                 return error(503, "the console is closing")
-            self._busy = True  # before the first await: a second request sees it
-            self._idle.clear()
+            self._idle.clear()  # before the first await: a second request sees it
             try:
                 worker = await asyncio.create_subprocess_exec(
                     *command,
@@ -127,7 +126,6 @@ class Downloads:
                     stderr=asyncio.subprocess.PIPE,
                 )
             except OSError as exc:
-                self._busy = False
                 self._idle.set()
                 log.warning(
                     "web console: cannot start the %s decoder: %s",
@@ -151,7 +149,6 @@ class Downloads:
                 await worker.wait()
             finally:
                 self._worker = None
-                self._busy = False
                 self._idle.set()
 
     async def _stream(
