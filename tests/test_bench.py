@@ -390,6 +390,20 @@ def _running(pid: int) -> bool:
         return False
 
 
+def test_the_paced_loops_each_print_their_cpu_per_frame(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from navbridge.bench import baseline
+
+    figures = {}
+    for kind in ("pymavlink", "bridge", "sleep"):
+        assert baseline.main([kind, "200", "20"]) == 0
+        ready, line = capsys.readouterr().out.splitlines()
+        assert ready == "ready"
+        figures[kind] = json.loads(line)["paced_us"]
+    assert all(value > 0 for value in figures.values())
+
+
 def test_versus_times_each_tree_in_a_process_of_its_own_and_refuses_what_is_not_one(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -399,7 +413,13 @@ def test_versus_times_each_tree_in_a_process_of_its_own_and_refuses_what_is_not_
         versus.main([str(REPO), "--rounds", "1", "--frames", "200", "--repeat", "1", "--no-daemon"])
         == 0
     )
-    medians = capsys.readouterr().out.split("medians of 1 rounds")[1].splitlines()[1:]
-    assert len(medians) == 2 and all(" in process " in line and " µs (" in line for line in medians)
+    out = capsys.readouterr().out
+    medians = out.split("medians of 1 rounds")[1].splitlines()[1:]
+    assert len(medians) == 3 and all(
+        " in process " in line and " µs (" in line for line in medians[:2]
+    )
+    # This tree's floor: its parts back to back, as a share of its whole in-process path.
+    assert medians[2].startswith("this tree's work alone, in process: ")
+    assert " of its whole path)" in medians[2]
     assert versus.main([str(tmp_path), "--rounds", "1", "--no-daemon"]) == 2
     assert "not a tree of navbridge" in capsys.readouterr().err

@@ -34,6 +34,7 @@ from navbridge.config import Config, core_settings
 from navbridge.core.translate import Translator
 from navbridge.mavlink.dialect import Message, mavlink, message_of
 from navbridge.nav.decoder import DecoderStats, FrameDecoder
+from navbridge.nav.frames import NavFrame
 
 UNIX_START = 1_700_000_000.0
 
@@ -177,6 +178,52 @@ def paced_bridge(rate: float, frames: int, ready: Callable[[], None] = lambda: N
         if pause > 0:
             time.sleep(pause)
     return (time.thread_time_ns() - start_cpu) / max(len(data), 1) / 1e3
+
+
+def paced_sleep(rate: float, frames: int, ready: Callable[[], None] = lambda: None) -> float:
+    """The pacing of :func:`paced` and :func:`paced_bridge` with no work between the sleeps:
+    µs of this thread's CPU per wake-up, the part of their figures that is waking at all."""
+    period = 1.0 / rate
+    ready()
+    start_cpu = time.thread_time_ns()
+    due = time.monotonic()
+    for _ in range(frames):
+        due += period
+        pause = due - time.monotonic()
+        if pause > 0:
+            time.sleep(pause)
+    return (time.thread_time_ns() - start_cpu) / max(frames, 1) / 1e3
+
+
+def _raise(cls: type, exc: Exception) -> None:
+    raise exc
+
+
+def work_alone(stream: FrameStream, count: int, repeat: int) -> float:
+    """µs per frame of the three parts a frame goes through, back to back with nothing
+    between: the decoder's feed, the translator's on_frame, the packer's pack_all and the
+    datagram's join; no Core, no Output, no daemon. What :func:`bridging` would cost with all
+    that joins the parts gone."""
+    from navbridge.core.core import Core
+
+    frames = stream.frames(0, count)
+
+    def run() -> int:
+        core = Core(core_settings(Config()), boot_time=0.0)
+        feed = core.decoder.feed
+        translate = core.translator.on_frame
+        pack = core.packer.pack_all
+        join = b"".join
+        now = 0.0
+        for f in frames:
+            now += 0.005
+            for frame in feed(f):
+                if isinstance(frame, NavFrame):
+                    packets, _ = pack(translate(frame, now, UNIX_START + now), _raise)
+                    join(packets)
+        return count
+
+    return _best(run, repeat) / count / 1e3
 
 
 def decoding(stream: FrameStream, count: int, repeat: int) -> tuple[float, float, float]:

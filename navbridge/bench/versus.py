@@ -5,14 +5,20 @@ Each round runs, for this tree and each TREE in turn (the order reversed every o
 that no tree always follows another), the in-process loop (``core.bridging``: decode, translate,
 pack) in a process of its own with that tree's navbridge, then, unless ``--no-daemon``, the whole
 daemon for ``--seconds`` at 200 Hz (``daemon.DaemonBench``), each followed by the asyncio relay
-(``floor.measure``). It prints every round and then the medians, with each tree's in-process
-median over the first tree's and each daemon's over the relay's. On a shared host single rounds
-swing by a third: the medians are the figures.
+(``floor.measure``). For this tree each round also measures two floors: its work alone in
+process (``core.work_alone``: the decoder, the translator and the packer back to back, nothing
+between them) and, unless ``--no-daemon``, that work paced at 200 Hz as the daemon is woken
+(``core.paced_bridge``), beside the pacing with no work (``core.paced_sleep``): their difference
+is what the work itself costs a frame with cold caches, which the daemon pays on top of what
+the relay pays. It prints every round and then the medians, with each tree's in-process median
+over the first tree's and each daemon's over the relay's. On a shared host single rounds swing
+by a third: the medians are the figures.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -35,11 +41,15 @@ _IN_PROCESS = (
 )
 
 
-def in_process(tree: Path, frames: int, repeat: int) -> float:
-    """µs per frame of ``tree``'s ``bench.core.bridging``, in a process of its own."""
+_WORK_ALONE = _IN_PROCESS.replace("bridging", "work_alone")
+
+
+def in_process(tree: Path, frames: int, repeat: int, program: str = _IN_PROCESS) -> float:
+    """µs per frame of ``tree``'s ``bench.core.bridging`` (or ``program``'s figure), in a
+    process of its own."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     done = subprocess.run(
-        [sys.executable, "-c", _IN_PROCESS, str(frames), str(repeat)],
+        [sys.executable, "-c", program, str(frames), str(repeat)],
         cwd=tree,
         env=env,
         capture_output=True,
@@ -66,6 +76,27 @@ def whole_daemon(tree: Path, seconds: float) -> float:
     return step.cpu_us_per_frame
 
 
+def paced_floors(seconds: float) -> tuple[float, float]:
+    """This tree's work paced at 200 Hz and the pacing alone, at the same time, each in a
+    process of its own (``bench/baseline.py``): µs of CPU per frame each."""
+    frames = str(round(RATE * seconds))
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "navbridge.bench.baseline", kind, str(RATE), frames],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for kind in ("bridge", "sleep")
+    ]
+    figures = []
+    for proc in procs:
+        out, _ = proc.communicate(timeout=seconds + 60.0)
+        if proc.returncode != 0:
+            raise RuntimeError("a paced loop failed")
+        figures.append(json.loads(out.splitlines()[-1])["paced_us"])
+    return figures[0], figures[1]
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m navbridge.bench.versus", description=__doc__)
     p.add_argument("trees", nargs="*", type=Path, help="other trees (git worktrees) of navbridge")
@@ -87,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     inproc: dict[Path, list[float]] = {t: [] for t in trees}
     daemon: dict[Path, list[float]] = {t: [] for t in trees}
     relay: list[float] = []
+    alone: list[float] = []  # this tree's work alone, in process
+    paced: list[tuple[float, float]] = []  # this tree's work paced, the pacing alone
     from navbridge.bench import floor
 
     for k in range(args.rounds):
@@ -98,6 +131,13 @@ def main(argv: list[str] | None = None) -> int:
                 relay.append(floor.measure(RATE, args.seconds).cpu_us_per_frame)
                 line += f", daemon {daemon[tree][-1]:.1f} µs, relay {relay[-1]:.1f} µs"
             print(line, flush=True)
+            if tree == HERE:
+                alone.append(in_process(tree, args.frames, args.repeat, _WORK_ALONE))
+                line = f"round {k + 1}: {tree}: its work alone {alone[-1]:.2f} µs"
+                if not args.no_daemon:
+                    paced.append(paced_floors(args.seconds))
+                    line += f", paced {paced[-1][0]:.1f} µs, the pacing alone {paced[-1][1]:.1f} µs"
+                print(line, flush=True)
     first = statistics.median(inproc[trees[0]])
     print(f"\nmedians of {args.rounds} rounds (first: this tree, {HERE})")
     for tree in trees:
@@ -107,8 +147,21 @@ def main(argv: list[str] | None = None) -> int:
             d = statistics.median(daemon[tree])
             line += f"; daemon {d:.1f} µs ({d / statistics.median(relay):.2f} of the relay)"
         print(line)
+    floor_in = statistics.median(alone)
+    print(
+        f"this tree's work alone, in process: {floor_in:.2f} µs "
+        f"({floor_in / first:.2f} of its whole path)"
+    )
     if relay:
-        print(f"the asyncio relay: {statistics.median(relay):.1f} µs")
+        r = statistics.median(relay)
+        print(f"the asyncio relay: {r:.1f} µs")
+        work = statistics.median(p - s for p, s in paced)
+        print(
+            f"this tree's work paced at {RATE:g} Hz: "
+            f"{statistics.median(p for p, _ in paced):.1f} µs, the pacing alone "
+            f"{statistics.median(s for _, s in paced):.1f} µs: the work's own {work:.1f} µs a "
+            f"frame, {work / r:.2f} of the relay"
+        )
     return 0
 
 
