@@ -1,18 +1,18 @@
 """The cost of a frame against other trees of navbridge, in one session:
 ``python -m navbridge.bench.versus TREE [TREE ...]`` (docs/performance.md).
 
-Each round runs, for this tree and each TREE in turn (the order reversed every other round, so
-that no tree always follows another), the in-process loop (``core.bridging``: decode, translate,
-pack) in a process of its own with that tree's navbridge, then, unless ``--no-daemon``, the whole
-daemon for ``--seconds`` at 200 Hz (``daemon.DaemonBench``), each followed by the asyncio relay
-(``floor.measure``). For this tree each round also measures two floors: its work alone in
-process (``core.work_alone``: the decoder, the translator and the packer back to back, nothing
-between them) and, unless ``--no-daemon``, that work paced at 200 Hz as the daemon is woken
-(``core.paced_bridge``), beside the pacing with no work (``core.paced_sleep``): their difference
-is what the work itself costs a frame with cold caches, which the daemon pays on top of what
-the relay pays. It prints every round and then the medians, with each tree's in-process median
-over the first tree's and each daemon's over the relay's. On a shared host single rounds swing
-by a third: the medians are the figures.
+Each round runs, for this tree and each TREE in turn (the order reversed every other round, so that
+no tree always follows another), the in-process loop (``core.bridging``: decode, translate, pack) in
+a process of its own with that tree's navbridge, then, unless ``--no-daemon``, the whole daemon for
+``--seconds`` at 200 Hz (``daemon.DaemonBench``), each followed by the asyncio relay
+(``floor.measure``). For this tree each round also measures two floors: its work alone in process
+(``core.work_alone``: the decoder, the translator and the packer back to back, nothing between them)
+and, unless ``--no-daemon``, its in-process path (``core.paced_bridge``: ``Bridge.on_serial_data``,
+what ``bridging`` times) paced at 200 Hz as the daemon is woken, beside the pacing with no work
+(``core.paced_sleep``): their difference is what a frame's work costs with cold caches, which the
+daemon pays on top of what the relay pays. It prints every round and then the medians, with each
+tree's in-process median over the first tree's and each daemon's over the relay's. On a shared host
+single rounds swing by a third: the medians are the figures.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import tempfile
 from pathlib import Path
 
 import navbridge
+from navbridge.bench.children import die_with_parent
 
 RATE = 200.0
 HERE = Path(navbridge.__file__).resolve().parent.parent
@@ -77,23 +78,30 @@ def whole_daemon(tree: Path, seconds: float) -> float:
 
 
 def paced_floors(seconds: float) -> tuple[float, float]:
-    """This tree's work paced at 200 Hz and the pacing alone, at the same time, each in a
-    process of its own (``bench/baseline.py``): µs of CPU per frame each."""
+    """This tree's in-process path paced at 200 Hz and the pacing alone, at the same time,
+    each in a process of its own (``bench/baseline.py``): µs of CPU per frame each."""
     frames = str(round(RATE * seconds))
     procs = [
         subprocess.Popen(
             [sys.executable, "-m", "navbridge.bench.baseline", kind, str(RATE), frames],
             stdout=subprocess.PIPE,
             text=True,
+            preexec_fn=die_with_parent,
         )
         for kind in ("bridge", "sleep")
     ]
     figures = []
-    for proc in procs:
-        out, _ = proc.communicate(timeout=seconds + 60.0)
-        if proc.returncode != 0:
-            raise RuntimeError("a paced loop failed")
-        figures.append(json.loads(out.splitlines()[-1])["paced_us"])
+    try:
+        for proc in procs:
+            out, _ = proc.communicate(timeout=seconds + 60.0)
+            if proc.returncode != 0:
+                raise RuntimeError("a paced loop failed")
+            figures.append(json.loads(out.splitlines()[-1])["paced_us"])
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
     return figures[0], figures[1]
 
 
@@ -119,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     daemon: dict[Path, list[float]] = {t: [] for t in trees}
     relay: list[float] = []
     alone: list[float] = []  # this tree's work alone, in process
-    paced: list[tuple[float, float]] = []  # this tree's work paced, the pacing alone
+    paced: list[tuple[float, float]] = []  # this tree's path paced, the pacing alone
     from navbridge.bench import floor
 
     for k in range(args.rounds):
@@ -157,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"the asyncio relay: {r:.1f} µs")
         work = statistics.median(p - s for p, s in paced)
         print(
-            f"this tree's work paced at {RATE:g} Hz: "
+            f"this tree's in-process path paced at {RATE:g} Hz: "
             f"{statistics.median(p for p, _ in paced):.1f} µs, the pacing alone "
             f"{statistics.median(s for _, s in paced):.1f} µs: the work's own {work:.1f} µs a "
             f"frame, {work / r:.2f} of the relay"
