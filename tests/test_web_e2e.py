@@ -483,6 +483,7 @@ async def test_a_rate_set_on_the_page_is_the_parameter_a_ground_station_reads(co
             {"name": "RATE_GPS_RAW", "value": 2},
             headers=console.origin,
         )
+        uptime = data.pop("uptime")
         assert (status, data) == (200, {"name": "RATE_GPS_RAW", "value": 2.0, "accepted": True})
         status, data = await post(
             session,
@@ -507,6 +508,8 @@ async def test_a_rate_set_on_the_page_is_the_parameter_a_ground_station_reads(co
         assert status == 400 and "is not a rate parameter" in data["error"]
         state = await get_json(session, f"{console.url}/api/state")
         assert state["bridge"]["rates"]["RATE_GPS_RAW"] == 2.0
+        # The answer's uptime is the states' clock: a state made later is no earlier.
+        assert state["bridge"]["uptime"] >= uptime
     gcs.mav.param_request_read_send(1, 1, b"RATE_GPS_RAW", -1)
     value = wait_for(gcs, "PARAM_VALUE", condition=lambda m: m.param_id == "RATE_GPS_RAW")
     assert value.param_value == 2.0

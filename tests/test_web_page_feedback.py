@@ -7,6 +7,7 @@ faults are the simulator's own (``--sim-fault``).
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Iterator
 
@@ -119,6 +120,52 @@ async def test_a_typed_rate_is_kept_and_marked_until_set_or_escape(page, console
     await field.fill("1")
     await field.press("Enter")
     await expect(said).to_contain_text("now 1 Hz")
+
+
+async def test_a_state_made_before_a_set_does_not_undo_it_on_the_page(page, console):
+    """A state already queued for the page (or in flight) when a rate is set can reach it after
+    the answer does: the page keeps the answer, not that older news. The page's WebSocket is
+    routed through the test (Playwright's route_web_socket), which keeps a state from before
+    the Set and hands it to the page after the answer, holding back the newer ones meanwhile."""
+    routes: list = []
+    states: list[str] = []
+    held: list[object] = []
+
+    async def route(ws) -> None:
+        server = ws.connect_to_server()
+
+        def from_server(message) -> None:
+            if routes[0] is ws and held:  # the old state is being looked at: the new ones wait
+                held.append(message)
+                return
+            states.append(message)
+            ws.send(message)
+
+        routes.append(ws)
+        server.on_message(from_server)
+
+    await page.route_web_socket(re.compile(r"/ws$"), route)
+    await open_page(page, console)
+    field = page.get_by_label("altitude Hz", exact=True)
+    await expect(field).to_have_value("5")
+    before = json.loads(states[-1])
+    assert before["type"] == "state" and before["bridge"]["rates"]["RATE_ALTITUDE"] == 5
+    await field.fill("2")
+    await page.get_by_role("button", name="Set altitude", exact=True).click()
+    said = page.get_by_test_id("rate-feedback-altitude")
+    await expect(said).to_contain_text("now 2 Hz")
+    # The old state, marked so that the page is seen to have shown it, and nothing newer.
+    held.append(None)
+    before["bridge"]["version"] = "the state from before the Set"
+    routes[0].send(json.dumps(before))
+    version = page.get_by_test_id("version")
+    await expect(version).to_have_text("the state from before the Set")
+    await expect(field).to_have_value("2")
+    await expect(said).to_contain_text("now 2 Hz")
+    held.clear()  # the states go on: the next one shown is newer than the answer
+    await expect(version).not_to_have_text("the state from before the Set")
+    await expect(field).to_have_value("2")
+    assert console.state()["bridge"]["rates"]["RATE_ALTITUDE"] == 2
 
 
 async def test_calibration_buttons_are_enabled_only_where_they_mean_something(page, console):

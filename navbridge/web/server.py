@@ -507,7 +507,14 @@ class WebConsole:
         answer = self.bridge.set_param(name, hz)
         assert answer is not None  # every rate is a parameter
         in_force, refused = answer
-        reply: dict[str, Any] = {"name": name, "value": in_force, "accepted": refused is None}
+        # The console's uptime at the change, as the states carry theirs: the page takes no rate
+        # from a state made before it (one still queued for the page, or in flight).
+        reply: dict[str, Any] = {
+            "name": name,
+            "value": in_force,
+            "accepted": refused is None,
+            "uptime": round(self.clock() - self._started, 3),
+        }
         if refused is not None:  # the bridge logs it (once, then a count: adapters/health.py)
             reply["error"] = f"{name} = {hz:g}: {refused}"
             return web.json_response(reply, status=400)

@@ -30,14 +30,20 @@ export function showBridge(bridge) {
       return li;
     }));
   }
-  showRates(bridge.rates, bridge.rate_keys || {});
+  showRates(bridge.rates, bridge.rate_keys || {}, bridge.uptime);
 }
 
 // Each rate by its [mavlink.rates] key ("attitude"), the parameter a ground station sets
 // (RATE_ATTITUDE) beside it; -1 (with every frame) shown and typed as the file's "frame".
 // A typed value stays, marked "not applied", until Set (or Enter) sends it or Escape puts the
-// value in force back: the state's updates never overwrite it, nor does leaving the field.
-function showRates(rates, keys) {
+// value in force back: the state's updates never overwrite it, nor does leaving the field. A
+// state made before the answer to this page's Set (its uptime no later: one still queued for
+// the page or in flight) is older news than the answer, and its rate for that row is not
+// shown; the states come in order, so the first newer one ends that. One more than
+// QUEUE_SECONDS older than the answer is not a queued state but a restarted daemon's: news.
+const QUEUE_SECONDS = 5;
+
+function showRates(rates, keys, uptime) {
   const body = byTestId("rates").tBodies[0];
   for (const [name, hz] of Object.entries(rates)) {
     const key = keys[name] || name;
@@ -45,6 +51,11 @@ function showRates(rates, keys) {
     if (!row) {
       row = rateRow(name, key);
       body.append(row, row.feedbackRow);
+    }
+    const answered = row.answeredAt;
+    if (answered !== undefined) {
+      if (uptime <= answered && answered - uptime < QUEUE_SECONDS) continue;
+      row.answeredAt = undefined;
     }
     const input = row.querySelector("input");
     row.dataset.inForce = rateText(hz);
@@ -135,6 +146,7 @@ async function setRate(row, name, key, value, say) {
   try {
     const data = await post("/api/rates", { name, value: hz });
     row.classList.remove("unapplied");
+    row.answeredAt = data.uptime;
     row.dataset.inForce = rateText(data.value);
     row.querySelector("input").value = rateText(data.value);
     message(`${key}: now ${rateText(data.value)}`);
