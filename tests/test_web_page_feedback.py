@@ -138,7 +138,8 @@ async def test_a_state_made_before_a_set_does_not_undo_it_on_the_page(page, cons
             if routes[0] is ws and held:  # the old state is being looked at: the new ones wait
                 held.append(message)
                 return
-            states.append(message)
+            if json.loads(message).get("type") == "state":
+                states.append(message)
             ws.send(message)
 
         routes.append(ws)
@@ -148,14 +149,16 @@ async def test_a_state_made_before_a_set_does_not_undo_it_on_the_page(page, cons
     await open_page(page, console)
     field = page.get_by_label("altitude Hz", exact=True)
     await expect(field).to_have_value("5")
+    await field.fill("2")
+    # From here no state reaches the page but the last one it was shown before the Set, as if
+    # that one had been the last still queued for it when the answer came.
+    held.append(None)
     before = json.loads(states[-1])
     assert before["type"] == "state" and before["bridge"]["rates"]["RATE_ALTITUDE"] == 5
-    await field.fill("2")
     await page.get_by_role("button", name="Set altitude", exact=True).click()
     said = page.get_by_test_id("rate-feedback-altitude")
     await expect(said).to_contain_text("now 2 Hz")
-    # The old state, marked so that the page is seen to have shown it, and nothing newer.
-    held.append(None)
+    # The old state, marked so that the page is seen to have shown it.
     before["bridge"]["version"] = "the state from before the Set"
     routes[0].send(json.dumps(before))
     version = page.get_by_test_id("version")
